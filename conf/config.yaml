@@ -1,0 +1,24 @@
+# dr-train's primary config. Each group below is one swappable axis; its options are
+# conf/<group>/<option>.yaml, each extending a typed schema (difference_rewards/*/configs.py).
+defaults:
+  - schema_config
+  - domain: bar
+  - reward: approx_difference
+  - learner: value_table
+  - approximator: table
+  - tracking: sqlite
+  - scale: quick
+  # the scale's sizes for the chosen domain: conf/preset/<domain>_<scale>.yaml
+  - preset@_global_: ${domain}_${scale}
+  - experiment: null
+  - override hydra/launcher: joblib
+  - _self_
+
+hydra:
+  job:
+    chdir: false
+  launcher:
+    n_jobs: 2
+  callbacks:
+    mlflow:
+      _target_: difference_rewards.tracking.callbacks.MlflowSweepCallback

@@ -1,0 +1,5 @@
+# @package _global_
+# The paper's bar (1000 agents, 10 nights) for a fifth of its steps: seconds per trial.
+learner:
+  steps: 100000
+log_every: 1000

@@ -1,0 +1,4 @@
+# G: every agent learns from the broadcast system evaluation.
+defaults:
+  - schema_global
+  - _self_

@@ -1,0 +1,3 @@
+# @package _global_
+# Scale preset name; the sizes it sets per domain are in conf/preset/<domain>_quick.yaml.
+scale: quick

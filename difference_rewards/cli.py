@@ -1,0 +1,83 @@
+"""``dr-train``: the Hydra entry point, a thin wrapper over :class:`Experiment`."""
+from __future__ import annotations
+
+import sys
+import traceback
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
+from omegaconf import DictConfig, OmegaConf
+
+from .config import register_configs, to_config, validate
+from .errors import ConfigError
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+GROUPS = ("domain", "reward", "learner", "approximator")
+
+
+def _job_config(cfg: DictConfig) -> DictConfig:
+    return OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"])
+
+
+def run_job(cfg: DictConfig):
+    """Run one Hydra job: validate, open its MLflow run, run the experiment."""
+    from .experiment import Experiment
+    from .tracking.callbacks import read_sweep_info
+    from .tracking.mlflow_store import RunTracker, flatten, git_commit
+
+    hc = HydraConfig.get()
+    multirun = hc.mode == RunMode.MULTIRUN
+    typed = validate(to_config(cfg))  # before any compute or any record
+    job_cfg = _job_config(cfg)
+    tracker = None
+    if typed.tracking.enabled:
+        choices = {g: str(hc.runtime.choices.get(g)) for g in GROUPS}
+        parent = None
+        if multirun:
+            info = read_sweep_info(str(hc.sweep.dir))
+            parent = info["parent_run_id"] if info else None
+        commit = git_commit()
+        tags = {
+            **choices,
+            "seed": str(typed.seed),
+            "seeds": ",".join(str(typed.seed + j) for j in range(typed.trials)),
+            "trials": str(typed.trials),
+            "scale": typed.scale,
+            "overrides": " ".join(hc.overrides.task),
+            "git_commit": commit,
+            "mlflow.source.git.commit": commit,
+            **{f"label.{k}": str(v) for k, v in typed.labels.items()},
+        }
+        name = typed.tracking.run_name or f"{choices['domain']}-{choices['reward']}-seed{typed.seed}"
+        tracker = RunTracker(typed.tracking.uri, typed.tracking.experiment, name, typed.tracking.flush_every)
+        tracker.start(flatten(OmegaConf.to_container(job_cfg, resolve=True)), tags, parent)
+    try:
+        result = Experiment(typed, in_worker=multirun, tracker=tracker).run()
+    except BaseException:
+        if tracker is not None:
+            tracker.fail(traceback.format_exc())
+        raise
+    if tracker is not None:
+        tracker.finish(OmegaConf.to_yaml(job_cfg, resolve=True), result.state if typed.checkpoint else {})
+    return float(result.final("G").mean())
+
+
+def _task(cfg: DictConfig):
+    try:
+        return run_job(cfg)
+    except ConfigError as e:
+        if HydraConfig.get().mode == RunMode.MULTIRUN:
+            raise
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
+
+
+def main() -> None:
+    register_configs()
+    hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")(_task)()
+
+
+if __name__ == "__main__":
+    main()

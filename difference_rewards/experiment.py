@@ -1,0 +1,74 @@
+"""Experiment: builds the components one config names and runs them; Hydra-free.
+
+    from difference_rewards import Config, Experiment
+    result = Experiment(Config()).run()          # no tracking
+    result.curve["G"]                             # [n_logs, trials]
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from omegaconf import DictConfig
+
+from .approximators import APPROXIMATORS
+from .config import Config, to_config, validate
+from .domains import DOMAINS
+from .learners import LEARNERS
+from .progress import progress_bar
+from .rewards import REWARDS
+
+
+@dataclass
+class Result:
+    """What a run produced: logged steps, per-trial metric curves, final state."""
+
+    seeds: list[int]
+    steps: list[int] = field(default_factory=list)
+    curve: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    state: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def final(self, name: str) -> np.ndarray:
+        return self.curve[name][-1]
+
+    def as_arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.stack(v) for k, v in self.curve.items()}
+
+
+class Experiment:
+    """One job: ``cfg.trials`` batched trials of one domain/reward/learner setting."""
+
+    def __init__(self, cfg: Config | DictConfig, tracker=None, in_worker: bool = False):
+        self.cfg = validate(to_config(cfg))
+        self.tracker = tracker
+        self.in_worker = in_worker
+        self.seeds = [self.cfg.seed + j for j in range(self.cfg.trials)]
+
+    def build(self):
+        cfg = self.cfg
+        domain = DOMAINS.get(cfg.domain.name).from_config(cfg.domain)
+        approximator = None
+        if cfg.reward.needs_approximator:
+            approximator = APPROXIMATORS.get(cfg.approximator.name)(cfg.approximator, domain, len(self.seeds))
+        reward = REWARDS.get(cfg.reward.name)(cfg.reward, domain, approximator)
+        learner = LEARNERS.get(cfg.learner.name)(cfg.learner, domain, reward, self.seeds, device=cfg.device)
+        return domain, approximator, reward, learner
+
+    def run(self) -> Result:
+        domain, approximator, reward, learner = self.build()
+        result = Result(seeds=self.seeds)
+
+        def on_log(step: int, metrics: dict[str, np.ndarray]) -> None:
+            result.steps.append(step)
+            for name, values in metrics.items():
+                result.curve.setdefault(name, []).append(np.asarray(values, dtype=np.float64))
+            if self.tracker is not None:
+                self.tracker.log_step(step, metrics, self.seeds)
+
+        steps = self.cfg.learner.steps
+        with progress_bar(steps, self.cfg.reward.name, self.cfg.progress, self.in_worker) as bar:
+            learner.run(steps, self.cfg.log_every, on_log, progress=bar)
+        result.state = dict(learner.state_dict())
+        if approximator is not None:
+            result.state.update(approximator.state_dict())
+        return result

@@ -1,0 +1,8 @@
+"""Learners: how agents turn rewards into behaviour."""
+from ..registry import Registry
+from .value_table import ValueTableLearner
+
+LEARNERS: Registry = Registry("learner")
+LEARNERS.register("value_table")(ValueTableLearner)
+
+__all__ = ["LEARNERS", "ValueTableLearner"]

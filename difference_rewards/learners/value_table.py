@@ -1,0 +1,110 @@
+"""Stateless value-table reinforcement learning (paper Algorithm 2, Eq. 6).
+
+Every agent of every batched trial keeps a value vector V_i(a). One step, for all
+agents and trials at once:
+  1. choose a_i: epsilon-greedy (or softmax) on V_i;
+  2. the domain evaluates G of the joint action;
+  3. the reward turns the outcome into r_i (G, D or D_hat);
+  4. V_i(a_i) <- (1 - alpha2) V_i(a_i) + alpha2 r_i.
+The only Python loop inside a step runs over trials, to draw each trial's random
+numbers from its own stream, so a trial gives the same result alone or batched.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from ..ops import ema
+
+
+class ValueTableLearner:
+    domains = ("bar",)
+    backend = "numpy"
+
+    def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu"):
+        self.cfg, self.domain, self.reward = cfg, domain, reward
+        T, N, K = len(seeds), domain.n_agents, domain.n_actions
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+        self.V = np.zeros((T, N, K), dtype=np.float32)
+        if cfg.tie_break > 0:
+            for j, rng in enumerate(self.rngs):
+                self.V[j] = rng.random((N, K), dtype=np.float32) * np.float32(cfg.tie_break)
+        self._rows = (np.arange(T * N, dtype=np.intp) * K).reshape(T, N)
+        self._u = np.empty((T, N), dtype=np.float32)
+        self.step = 0
+
+    # -- acting ------------------------------------------------------------------
+    def greedy_actions(self) -> np.ndarray:
+        return self.V.argmax(axis=-1)
+
+    def act(self, u: np.ndarray):
+        """Actions from uniforms ``u`` ``[T, N]``; returns (actions, greedy or None)."""
+        cfg, K = self.cfg, self.V.shape[-1]
+        if cfg.exploration == "softmax":
+            z = (self.V - self.V.max(axis=-1, keepdims=True)) / np.float32(cfg.temperature)
+            cdf = np.cumsum(np.exp(z), axis=-1)
+            a = (cdf < u[..., None] * cdf[..., -1:]).sum(axis=-1)
+            return np.minimum(a, K - 1), None
+        greedy = self.greedy_actions()
+        if cfg.epsilon <= 0:
+            return greedy, greedy
+        # One uniform per agent decides both: explore when u < eps, and then
+        # u / eps is itself uniform on [0, 1) and picks the random action.
+        explore = u < cfg.epsilon
+        random_a = np.minimum((u * np.float32(K / cfg.epsilon)).astype(np.intp), K - 1)
+        return np.where(explore, random_a, greedy), greedy
+
+    def policy_probs(self, greedy) -> np.ndarray:
+        """Each agent's current action distribution ``[T, N, K]``."""
+        cfg, K = self.cfg, self.V.shape[-1]
+        if cfg.exploration == "softmax":
+            z = (self.V - self.V.max(axis=-1, keepdims=True)) / np.float32(cfg.temperature)
+            p = np.exp(z)
+            return p / p.sum(axis=-1, keepdims=True)
+        p = np.full(self.V.shape, cfg.epsilon / K, dtype=np.float32)
+        np.put_along_axis(p, greedy[..., None], (1 - cfg.epsilon) + cfg.epsilon / K, axis=-1)
+        return p
+
+    # -- learning ----------------------------------------------------------------
+    def train_step(self):
+        """One joint step of every trial; returns (outcome, rewards)."""
+        for j, rng in enumerate(self.rngs):
+            rng.random(out=self._u[j], dtype=np.float32)
+        actions, greedy = self.act(self._u)
+        outcome = self.domain.evaluate(
+            actions, policy_probs=lambda: self.policy_probs(greedy if greedy is not None else self.greedy_actions())
+        )
+        r = self.reward(outcome)
+        flat = self.V.reshape(-1)
+        idx = (self._rows + actions).ravel()
+        flat[idx] = ema(flat[idx], r.ravel().astype(np.float32), self.cfg.alpha, self.cfg.ema)
+        self.step += 1
+        return outcome, r
+
+    def run(self, steps: int, log_every: int, on_log: Callable[[int, dict], None], progress=None):
+        """Train for ``steps`` steps, calling ``on_log(step, metrics)`` every ``log_every``.
+
+        Metrics are per trial (arrays ``[T]``): ``G`` is the mean G over the steps
+        since the last log (exploration included); ``G_greedy`` is G of the joint
+        greedy action now; ``D_hat_error`` is mean |D_hat_i - D_i| at this step.
+        """
+        T = self.V.shape[0]
+        window = np.zeros(T)
+        count = 0
+        while self.step < steps:
+            outcome, r = self.train_step()
+            window += outcome.G
+            count += 1
+            if self.step % log_every == 0 or self.step == steps:
+                metrics = {"G": window / count, "G_greedy": self.domain.evaluate(self.greedy_actions()).G}
+                if self.reward.approximate:
+                    metrics["D_hat_error"] = np.abs(r - self.domain.difference(outcome)).mean(axis=-1)
+                on_log(self.step, metrics)
+                if progress is not None:
+                    progress.update(count)
+                window[:] = 0
+                count = 0
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        return {"learner/V": self.V, "learner/step": np.array(self.step)}

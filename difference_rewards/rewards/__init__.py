@@ -1,0 +1,49 @@
+"""Rewards: what each agent learns from. ``global`` (G), ``difference`` (analytic D),
+``approx_difference`` (the paper's D_hat). Each is a callable StepOutcome -> [T, N]."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..registry import Registry
+
+REWARDS: Registry = Registry("reward")
+
+
+@REWARDS.register("global")
+class GlobalReward:
+    """r_i = G: the broadcast system evaluation."""
+
+    approximate = False
+
+    def __init__(self, cfg, domain, approximator=None):
+        self.n_agents = domain.n_agents
+
+    def __call__(self, outcome):
+        return np.broadcast_to(outcome.G[:, None], (outcome.G.shape[0], self.n_agents))
+
+
+@REWARDS.register("difference")
+class DifferenceReward:
+    """r_i = D_i = G(z) - G(z without i), from the domain's analytic counterfactual."""
+
+    approximate = False
+
+    def __init__(self, cfg, domain, approximator=None):
+        self.domain = domain
+
+    def __call__(self, outcome):
+        return self.domain.difference(outcome)
+
+
+@REWARDS.register("approx_difference")
+class ApproxDifferenceReward:
+    """r_i = D_hat_i = G - G_hat_i(c) (Eq. 3/5), after G_hat_i is fitted to this step's G."""
+
+    approximate = True
+
+    def __init__(self, cfg, domain, approximator):
+        self.approximator = approximator
+
+    def __call__(self, outcome):
+        self.approximator.observe(outcome)
+        return outcome.G[:, None] - self.approximator.counterfactual(outcome)

@@ -1,0 +1,1 @@
+"""Tracking: every trial recorded in MLflow (params, tags, metrics, artifacts)."""

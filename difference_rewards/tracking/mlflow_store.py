@@ -1,0 +1,135 @@
+"""One MLflow run per job, written through MlflowClient (no global MLflow state).
+
+Metrics are buffered and sent with ``log_batch``; artifacts are the resolved config,
+the checkpoint (``checkpoint.npz``, plain arrays, loads with ``allow_pickle=False``)
+and the learning curve (``curve.csv``).
+"""
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+
+PARAM_LIMIT = 6000  # MLflow's longest param value; longer ones live in config.yaml
+
+
+def client(uri: str):
+    from mlflow.tracking import MlflowClient
+
+    return MlflowClient(tracking_uri=uri)
+
+
+def ensure_experiment(uri: str, name: str) -> str:
+    """The id of experiment ``name`` in the store at ``uri``, creating both if needed."""
+    c = client(uri)
+    exp = c.get_experiment_by_name(name)
+    if exp is not None:
+        return exp.experiment_id
+    try:
+        return c.create_experiment(name)
+    except Exception:  # created meanwhile by another process
+        exp = c.get_experiment_by_name(name)
+        if exp is None:
+            raise
+        return exp.experiment_id
+
+
+def git_commit() -> str:
+    root = Path(__file__).resolve().parents[2]
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10
+        )
+        return out.stdout.strip() if out.returncode == 0 else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, str]:
+    """{'domain': {'n_agents': 5}} -> {'domain.n_agents': '5'}."""
+    out: dict[str, str] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and v:
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = str(v)
+    return out
+
+
+class RunTracker:
+    """Records one job as one MLflow run (a child of the sweep's parent run, if any)."""
+
+    def __init__(self, uri: str, experiment: str, run_name: str, flush_every: int = 200):
+        self.uri, self.experiment, self.run_name = uri, experiment, run_name
+        self.flush_every = flush_every
+        self._buffer: list = []
+        self._rows: list[dict[str, Any]] = []
+        self.run_id: str | None = None
+
+    def start(self, params: dict[str, str], tags: dict[str, str], parent_run_id: str | None = None) -> str:
+        from mlflow.entities import Param, RunTag
+
+        self._client = client(self.uri)
+        exp_id = ensure_experiment(self.uri, self.experiment)
+        tags = dict(tags)
+        if parent_run_id:
+            tags["mlflow.parentRunId"] = parent_run_id
+        run = self._client.create_run(exp_id, run_name=self.run_name, tags=tags)
+        self.run_id = run.info.run_id
+        items = [Param(k, v) for k, v in params.items() if len(v) <= PARAM_LIMIT]
+        for i in range(0, len(items), 100):  # log_batch takes at most 100 params
+            self._client.log_batch(self.run_id, params=items[i : i + 100])
+        return self.run_id
+
+    def log_step(self, step: int, metrics: dict[str, np.ndarray], seeds: list[int]) -> None:
+        """Per-trial arrays -> ``name`` (mean over the job's trials) and, with several
+        trials, ``name/seed_<s>`` for each."""
+        from mlflow.entities import Metric
+
+        ts = int(time.time() * 1000)
+        for name, values in metrics.items():
+            values = np.asarray(values, dtype=np.float64).reshape(-1)
+            self._buffer.append(Metric(name, float(values.mean()), ts, step))
+            if len(seeds) > 1:
+                for s, v in zip(seeds, values):
+                    self._buffer.append(Metric(f"{name}/seed_{s}", float(v), ts, step))
+            for s, v in zip(seeds, values):
+                self._rows.append({"step": step, "seed": s, "metric": name, "value": float(v)})
+        if len(self._buffer) >= self.flush_every:
+            self.flush()
+
+    def flush(self) -> None:
+        for i in range(0, len(self._buffer), 1000):  # log_batch takes at most 1000 metrics
+            self._client.log_batch(self.run_id, metrics=self._buffer[i : i + 1000])
+        self._buffer = []
+
+    def finish(self, config_yaml: str, state: dict[str, np.ndarray], status: str = "FINISHED") -> None:
+        self.flush()
+        with tempfile.TemporaryDirectory() as tmp:
+            Path(tmp, "config.yaml").write_text(config_yaml)
+            if state:
+                np.savez(Path(tmp, "checkpoint.npz"), **state)
+            with open(Path(tmp, "curve.csv"), "w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=["step", "seed", "metric", "value"])
+                w.writeheader()
+                w.writerows(self._rows)
+            self._client.log_artifacts(self.run_id, tmp)
+        self._client.set_terminated(self.run_id, status)
+
+    def fail(self, message: str) -> None:
+        if self.run_id is None:
+            return
+        try:
+            self.flush()
+            self._client.set_tag(self.run_id, "error", message[:5000])
+        finally:
+            self._client.set_terminated(self.run_id, "FAILED")
