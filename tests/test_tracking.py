@@ -1,0 +1,90 @@
+"""dr-train writes what a researcher needs into a real MLflow sqlite store."""
+import io
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from mlflow.tracking import MlflowClient
+
+ENV = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "CI": "true"}
+
+
+def dr_train(args, cwd):
+    proc = subprocess.run(
+        [sys.executable, "-m", "difference_rewards", *args],
+        cwd=cwd, capture_output=True, text=True, env=ENV, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc
+
+
+@pytest.mark.slow
+def test_smoke_multirun_with_two_joblib_workers(tmp_path, store):
+    proc = dr_train(
+        [
+            "-m",
+            "reward=global,difference,approx_difference",
+            "seed=0,1",
+            "scale=smoke",
+            f"tracking.uri={store}",
+            "tracking.experiment=smoke-sweep",
+            f"hydra.sweep.dir={tmp_path / 'sweep'}",
+        ],
+        tmp_path,
+    )
+    assert "Joblib.Parallel(n_jobs=2" in proc.stdout + proc.stderr
+    client = MlflowClient(store)
+    exp = client.get_experiment_by_name("smoke-sweep")
+    runs = client.search_runs([exp.experiment_id])
+    parents = [r for r in runs if r.data.tags.get("kind") == "sweep"]
+    children = [r for r in runs if r.data.tags.get("kind") != "sweep"]
+    assert len(parents) == 1 and len(children) == 6
+    assert parents[0].info.status == "FINISHED"
+    seen = set()
+    for run in children:
+        tags, params = run.data.tags, run.data.params
+        assert run.info.status == "FINISHED"
+        assert tags["mlflow.parentRunId"] == parents[0].info.run_id
+        assert tags["scale"] == "smoke" and tags["domain"] == "bar" and tags["learner"] == "value_table"
+        seen.add((tags["reward"], tags["seed"]))
+        assert params["domain.n_agents"] == "1000" and params["learner.steps"] == "300"
+        assert params["seed"] == tags["seed"]
+        # 300 steps logged every 50 -> 6 points per metric
+        assert len(client.get_metric_history(run.info.run_id, "G")) == 6
+        has_error = "D_hat_error" in run.data.metrics
+        assert has_error == (tags["reward"] == "approx_difference")
+        arts = {a.path for a in client.list_artifacts(run.info.run_id)}
+        assert arts == {"config.yaml", "checkpoint.npz", "curve.csv"}
+    assert seen == {(r, s) for r in ("global", "difference", "approx_difference") for s in ("0", "1")}
+
+
+@pytest.mark.slow
+def test_single_run_artifacts_load_without_pickle(tmp_path, store):
+    dr_train(["scale=smoke", "domain.n_agents=50", f"tracking.uri={store}"], tmp_path)
+    client = MlflowClient(store)
+    (run,) = client.search_runs([client.get_experiment_by_name("difference-rewards").experiment_id])
+    assert run.data.tags["reward"] == "approx_difference" and run.data.tags["seed"] == "0"
+    assert len(run.data.tags["git_commit"]) in (40, 7) or run.data.tags["git_commit"] == "unknown"
+    path = client.download_artifacts(run.info.run_id, "checkpoint.npz", str(tmp_path))
+    with np.load(path, allow_pickle=False) as ckpt:
+        assert ckpt["learner/V"].shape == (1, 50, 10)
+        assert ckpt["approximator/G_hat"].shape == (1, 50, 10)
+        assert int(ckpt["learner/step"]) == 300
+    curve = open(client.download_artifacts(run.info.run_id, "curve.csv", str(tmp_path))).read()
+    assert curve.startswith("step,seed,metric,value") and curve.count("\n") == 1 + 6 * 3
+    cfg = open(client.download_artifacts(run.info.run_id, "config.yaml", str(tmp_path))).read()
+    assert "n_agents: 50" in cfg
+
+
+@pytest.mark.slow
+def test_batched_trials_log_one_curve_per_seed(tmp_path, store):
+    dr_train(["scale=smoke", "trials=3", "seed=4", f"tracking.uri={store}"], tmp_path)
+    client = MlflowClient(store)
+    (run,) = client.search_runs([client.get_experiment_by_name("difference-rewards").experiment_id])
+    assert run.data.tags["seeds"] == "4,5,6"
+    for s in (4, 5, 6):
+        assert len(client.get_metric_history(run.info.run_id, f"G/seed_{s}")) == 6
+    mean = np.mean([client.get_metric_history(run.info.run_id, f"G/seed_{s}")[-1].value for s in (4, 5, 6)])
+    assert run.data.metrics["G"] == pytest.approx(mean)
