@@ -37,7 +37,9 @@ def test_epsilon_greedy_explores_at_the_configured_rate():
 
     dom = BarDomain(20000, 10, 10.0)
     learner = ValueTableLearner(ValueTableConfig(epsilon=0.2), dom, GlobalReward(None, dom), [0])
-    learner.V[..., 3] = 1.0  # make night 3 greedy for everyone
+    V = np.zeros_like(learner.V)
+    V[..., 3] = 1.0  # make night 3 greedy for everyone
+    learner.load_values(V)
     u = learner.rngs[0].random((1, 20000), dtype=np.float32)
     actions, greedy = learner.act(u)
     assert (greedy == 3).all()
@@ -48,3 +50,15 @@ def test_epsilon_greedy_explores_at_the_configured_rate():
     probs = learner.policy_probs(greedy)
     np.testing.assert_allclose(probs.sum(-1), 1.0, rtol=1e-6)
     assert probs[0, 0, 3] == pytest.approx(0.8 + 0.02)
+
+
+def test_greedy_cache_equals_argmax_after_training():
+    from difference_rewards.domains.bar import BarDomain
+    from difference_rewards.rewards import DifferenceReward
+
+    dom = BarDomain(300, 7, 5.0)
+    learner = ValueTableLearner(ValueTableConfig(tie_break=0.0), dom, DifferenceReward(None, dom), [0, 1])
+    for _ in range(300):
+        learner.train_step()
+    assert (learner.V < 0).any() and (learner.V > 0).any()  # both signs exercised
+    np.testing.assert_array_equal(learner.greedy_actions(), learner.V.argmax(axis=-1))

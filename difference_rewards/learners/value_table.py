@@ -8,6 +8,13 @@ agents and trials at once:
   4. V_i(a_i) <- (1 - alpha2) V_i(a_i) + alpha2 r_i.
 The only Python loop inside a step runs over trials, to draw each trial's random
 numbers from its own stream, so a trial gives the same result alone or batched.
+
+Speed note: numpy's argmax over a short last axis costs about 3 ns per entry and
+dominated the step. So the learner keeps, beside V, an order-preserving int64 key
+per entry (the float's bits made sortable, shifted up, with 255 - action in the
+low byte), laid out [T, K, N]. A max-reduce over the action axis is then one SIMD
+pass, and its low byte gives exactly argmax (ties to the lowest action). Only the
+N entries updated each step have their keys rewritten.
 """
 from __future__ import annotations
 
@@ -18,9 +25,17 @@ import numpy as np
 from ..ops import ema
 
 
+def order_keys(values: np.ndarray, actions) -> np.ndarray:
+    """int64 keys whose order is (value, then lower action first); float32 values."""
+    i = values.view(np.int32).astype(np.int64)
+    sortable = i ^ ((i >> 31) & 0x7FFFFFFF)  # negative floats: flip magnitude bits
+    return (sortable << 8) | (255 - np.asarray(actions, dtype=np.int64))
+
+
 class ValueTableLearner:
     domains = ("bar",)
     backend = "numpy"
+    RNG_BLOCK = 64
 
     def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu"):
         self.cfg, self.domain, self.reward = cfg, domain, reward
@@ -30,13 +45,21 @@ class ValueTableLearner:
         if cfg.tie_break > 0:
             for j, rng in enumerate(self.rngs):
                 self.V[j] = rng.random((N, K), dtype=np.float32) * np.float32(cfg.tie_break)
+        if K > 256:
+            raise ValueError(f"value_table supports at most 256 actions, got {K}")
         self._rows = (np.arange(T * N, dtype=np.intp) * K).reshape(T, N)
-        self._u = np.empty((T, N), dtype=np.float32)
+        self._key_rows = (np.arange(T)[:, None] * K * N + np.arange(N)[None, :]).astype(np.intp)
+        self._keys = np.ascontiguousarray(order_keys(self.V, np.arange(K)).transpose(0, 2, 1))
+        # Uniforms are drawn RNG_BLOCK steps at a time per trial (one call per trial
+        # per block, not per step); the block size is fixed, so a trial's stream is
+        # the same whatever the batch.
+        self._u = np.empty((T, self.RNG_BLOCK, N), dtype=np.float32)
         self.step = 0
 
     # -- acting ------------------------------------------------------------------
     def greedy_actions(self) -> np.ndarray:
-        return self.V.argmax(axis=-1)
+        """argmax_a V_i(a) for every agent, ``[T, N]`` (ties: the lowest action)."""
+        return 255 - (self._keys.max(axis=1) & 0xFF)
 
     def act(self, u: np.ndarray):
         """Actions from uniforms ``u`` ``[T, N]``; returns (actions, greedy or None)."""
@@ -69,16 +92,20 @@ class ValueTableLearner:
     # -- learning ----------------------------------------------------------------
     def train_step(self):
         """One joint step of every trial; returns (outcome, rewards)."""
-        for j, rng in enumerate(self.rngs):
-            rng.random(out=self._u[j], dtype=np.float32)
-        actions, greedy = self.act(self._u)
+        pos = self.step % self.RNG_BLOCK
+        if pos == 0:
+            for j, rng in enumerate(self.rngs):
+                rng.random(out=self._u[j], dtype=np.float32)
+        actions, greedy = self.act(self._u[:, pos])
         outcome = self.domain.evaluate(
             actions, policy_probs=lambda: self.policy_probs(greedy if greedy is not None else self.greedy_actions())
         )
         r = self.reward(outcome)
         flat = self.V.reshape(-1)
         idx = (self._rows + actions).ravel()
-        flat[idx] = ema(flat[idx], r.ravel().astype(np.float32), self.cfg.alpha, self.cfg.ema)
+        new = ema(flat[idx], r.ravel().astype(np.float32), self.cfg.alpha, self.cfg.ema)
+        flat[idx] = new
+        self._keys.reshape(-1)[(self._key_rows + actions * self.V.shape[1]).ravel()] = order_keys(new, actions.ravel())
         self.step += 1
         return outcome, r
 
@@ -108,3 +135,13 @@ class ValueTableLearner:
 
     def state_dict(self) -> dict[str, np.ndarray]:
         return {"learner/V": self.V, "learner/step": np.array(self.step)}
+
+    def load_values(self, V: np.ndarray, step: int | None = None) -> None:
+        """Replace the value tables (and rebuild the greedy keys from them)."""
+        if V.shape != self.V.shape:
+            raise ValueError(f"value tables of shape {V.shape} do not fit {self.V.shape}")
+        self.V[...] = V
+        K = V.shape[-1]
+        self._keys[...] = order_keys(self.V, np.arange(K)).transpose(0, 2, 1)
+        if step is not None:
+            self.step = int(step)

@@ -1,0 +1,21 @@
+# The two set-up commands of the README. Each creates .venv on first use.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+
+.PHONY: run test benchmark
+
+$(BIN)/dr-train: requirements-ci.txt pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q -r requirements-ci.txt
+	$(BIN)/pip install -q --no-deps -e .
+	touch $@
+
+run: $(BIN)/dr-train          ## the main job: bar problem, D_hat, quick scale, into ./mlflow.db
+	MLFLOW_DISABLE_TELEMETRY=true $(BIN)/dr-train $(ARGS)
+
+test: $(BIN)/dr-train         ## the test suite (benchmarks excluded)
+	MLFLOW_DISABLE_TELEMETRY=true $(BIN)/python -m pytest $(ARGS)
+
+benchmark: $(BIN)/dr-train
+	$(BIN)/python benchmarks/bench_bar.py

@@ -1,0 +1,86 @@
+"""Bar-problem throughput: agent-steps per second at the paper's sizes.
+
+One agent choosing a night, being rewarded and updating its table is one
+agent-step. Runs whole Experiments (logging every 1000 steps, as a job does, no
+MLflow), first one process at a time for each reward and trial batch size, then two
+processes at once (this machine's 2 cores) to project the full Figure 2 experiment
+(3 rewards x 100 trials x 500,000 steps x 1000 agents).
+
+    python benchmarks/bench_bar.py            # ~3 minutes
+    python benchmarks/bench_bar.py --steps 2000 --batches 1,25
+"""
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+import platform
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+FIG2_AGENT_STEPS = 3 * 100 * 500_000 * 1000
+REWARDS = ("global", "difference", "approx_difference")
+
+
+def rate(reward: str, trials: int, steps: int) -> float:
+    from difference_rewards import Config, Experiment
+    from difference_rewards.config import SCHEMAS
+
+    cfg = Config(reward=SCHEMAS["reward"][reward](), trials=trials, log_every=1000, progress="off")
+    cfg.learner.steps = steps
+    exp = Experiment(cfg)
+    t0 = time.perf_counter()
+    exp.run()
+    return trials * 1000 * steps / (time.perf_counter() - t0)
+
+
+def _worker(args, barrier, queue):
+    reward, trials, steps = args
+    rate(reward, trials, 200)  # warm up: imports, allocations, caches
+    barrier.wait()  # then time both processes over the same interval
+    queue.put(rate(reward, trials, steps))
+
+
+def concurrent_rate(reward: str, trials: int, steps: int, n_proc: int = 2) -> float:
+    ctx = mp.get_context("spawn")
+    q, barrier = ctx.Queue(), ctx.Barrier(n_proc)
+    procs = [ctx.Process(target=_worker, args=((reward, trials, steps), barrier, q)) for _ in range(n_proc)]
+    for p in procs:
+        p.start()
+    rates = [q.get() for _ in procs]
+    for p in procs:
+        p.join()
+    return sum(rates)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--batches", default="1,10,25,50")
+    args = ap.parse_args()
+    batches = [int(b) for b in args.batches.split(",")]
+    print(f"# bar benchmark: 1000 agents, 10 nights, {args.steps} steps, {platform.processor() or platform.machine()}, {os.cpu_count()} cores\n")
+    print("| reward | trials batched | 1 process (M agent-steps/s) |")
+    print("|---|---|---|")
+    best = {}
+    rate("global", 1, 200)  # warm up
+    for reward in REWARDS:
+        for t in batches:
+            r = rate(reward, t, args.steps)
+            best[reward] = max(best.get(reward, (0, 0)), (r, t))
+            print(f"| {reward} | {t} | {r / 1e6:.1f} |", flush=True)
+    print("\n| reward | trials batched | 2 processes together (M agent-steps/s) | Figure 2 share (min) |")
+    print("|---|---|---|---|")
+    total_s = 0.0
+    for reward in REWARDS:
+        t = best[reward][1]
+        r2 = concurrent_rate(reward, t, args.steps)
+        share = FIG2_AGENT_STEPS / 3 / r2
+        total_s += share
+        print(f"| {reward} | {t} | {r2 / 1e6:.1f} | {share / 60:.1f} |", flush=True)
+    print(f"\nProjected Figure 2 (3 x 100 trials x 500,000 steps x 1000 agents) on 2 cores: {total_s / 60:.1f} min")
+
+
+if __name__ == "__main__":
+    main()
