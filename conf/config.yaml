@@ -2,10 +2,13 @@
 # conf/<group>/<option>.yaml, each extending a typed schema (difference_rewards/*/configs.py).
 defaults:
   - schema_config
-  - domain: bar
-  - reward: approx_difference
+  # learner and approximator come before domain: a domain's file picks its own
+  # defaults for them (rover -> ccea, mlp), and Hydra applies such overrides only
+  # to groups listed earlier
   - learner: value_table
   - approximator: table
+  - domain: bar
+  - reward: approx_difference
   - tracking: sqlite
   - scale: quick
   # the scale's sizes for the chosen domain: conf/preset/<domain>_<scale>.yaml

@@ -14,12 +14,13 @@ from omegaconf import DictConfig, OmegaConf
 from . import checks
 from .approximators.configs import (
     ApproximatorConfig,
+    MLPApproximatorConfig,
     NoApproximatorConfig,
     TableApproximatorConfig,
 )
-from .domains.configs import BarConfig, DomainConfig
+from .domains.configs import BarConfig, DomainConfig, RoverConfig
 from .errors import ConfigError
-from .learners.configs import LearnerConfig, ValueTableConfig
+from .learners.configs import CCEAConfig, LearnerConfig, ValueTableConfig
 from .rewards.configs import (
     ApproxDifferenceRewardConfig,
     DifferenceRewardConfig,
@@ -32,14 +33,18 @@ SCALES = ("smoke", "quick", "paper")
 
 # group -> {option name -> schema}; the yaml file conf/<group>/<name>.yaml extends it.
 SCHEMAS: dict[str, dict[str, type]] = {
-    "domain": {"bar": BarConfig},
+    "domain": {"bar": BarConfig, "rover": RoverConfig},
     "reward": {
         "global": GlobalRewardConfig,
         "difference": DifferenceRewardConfig,
         "approx_difference": ApproxDifferenceRewardConfig,
     },
-    "learner": {"value_table": ValueTableConfig},
-    "approximator": {"none": NoApproximatorConfig, "table": TableApproximatorConfig},
+    "learner": {"value_table": ValueTableConfig, "ccea": CCEAConfig},
+    "approximator": {
+        "none": NoApproximatorConfig,
+        "table": TableApproximatorConfig,
+        "mlp": MLPApproximatorConfig,
+    },
     "tracking": {"sqlite": TrackingConfig},
 }
 

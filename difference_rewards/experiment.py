@@ -27,6 +27,7 @@ class Result:
     steps: list[int] = field(default_factory=list)
     curve: dict[str, list[np.ndarray]] = field(default_factory=dict)
     state: dict[str, np.ndarray] = field(default_factory=dict)
+    spec: dict = field(default_factory=dict)
 
     def final(self, name: str) -> np.ndarray:
         return self.curve[name][-1]
@@ -46,12 +47,14 @@ class Experiment:
 
     def build(self):
         cfg = self.cfg
-        domain = DOMAINS.get(cfg.domain.name).from_config(cfg.domain)
+        domain = DOMAINS.get(cfg.domain.name).from_config(cfg.domain, device=cfg.device)
         approximator = None
         if cfg.reward.needs_approximator:
             approximator = APPROXIMATORS.get(cfg.approximator.name)(cfg.approximator, domain, len(self.seeds))
         reward = REWARDS.get(cfg.reward.name)(cfg.reward, domain, approximator)
-        learner = LEARNERS.get(cfg.learner.name)(cfg.learner, domain, reward, self.seeds, device=cfg.device)
+        learner = LEARNERS.get(cfg.learner.name)(
+            cfg.learner, domain, reward, self.seeds, device=cfg.device, approximator=approximator
+        )
         return domain, approximator, reward, learner
 
     def run(self) -> Result:
@@ -65,10 +68,24 @@ class Experiment:
             if self.tracker is not None:
                 self.tracker.log_step(step, metrics, self.seeds)
 
-        steps = self.cfg.learner.steps
-        with progress_bar(steps, self.cfg.reward.name, self.cfg.progress, self.in_worker) as bar:
-            learner.run(steps, self.cfg.log_every, on_log, progress=bar)
+        def on_checkpoint(step: int, state: dict) -> None:
+            if self.tracker is not None:
+                self.tracker.log_checkpoint(step, state, self.spec)
+
+        if learner.backend == "torch" and self.in_worker:
+            import torch
+
+            torch.set_num_threads(1)  # one core per joblib worker
+        self.spec = getattr(learner, "policy_spec", dict)()
+        budget = learner.budget
+        with progress_bar(budget, self.cfg.reward.name, self.cfg.progress, self.in_worker) as bar:
+            learner.run(budget, self.cfg.log_every, on_log, progress=bar, on_checkpoint=on_checkpoint)
         result.state = dict(learner.state_dict())
         if approximator is not None:
-            result.state.update(approximator.state_dict())
+            result.state.update({k: _numpy(v) for k, v in approximator.state_dict().items()})
+        result.spec = self.spec
         return result
+
+
+def _numpy(x):
+    return x.detach().cpu().numpy() if hasattr(x, "detach") else x

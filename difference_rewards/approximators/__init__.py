@@ -4,13 +4,14 @@ from .table import TableApproximator
 
 APPROXIMATORS: Registry = Registry("approximator")
 APPROXIMATORS.register("table")(TableApproximator)
+APPROXIMATORS.register_lazy("mlp", "difference_rewards.approximators.mlp:MLPApproximator")
 
 
 @APPROXIMATORS.register("none")
 class NoApproximator:
     """Placeholder for rewards that need no approximator; fits every domain."""
 
-    domains = ("bar",)
+    domains = ("bar", "rover")
 
 
 __all__ = ["APPROXIMATORS", "TableApproximator"]

@@ -47,3 +47,30 @@ class TableApproximatorConfig(ApproximatorConfig):
         checks.one_of(f"{prefix}.ema", self.ema, EMA_FORMS)
         checks.one_of(f"{prefix}.counterfactual", self.counterfactual, BAR_COUNTERFACTUALS)
         checks.non_negative(f"{prefix}.default_action", self.default_action)
+
+
+@dataclass
+class MLPApproximatorConfig(ApproximatorConfig):
+    """Each agent's two-layer network G_hat_i(s_i, a_i) (paper Sec. 3.2, Alg. 3).
+
+    Trained online by backpropagation on (s_i, a_i, G_t) every step with plain SGD
+    (learning rate ``lr``) on the squared error. ``scope``: ``individual`` keeps one
+    network per population member (Alg. 3; a successor starts from a copy of its
+    parent's), ``population`` one per rover population (Alg. 1; paper-notes row 4).
+    ``counterfactual_state``: the c_s of D_hat = G - G_hat(c_s, c_a), ``zero``
+    sensors or the agent's ``actual`` state; c_a is the zero move (row 3).
+    """
+
+    name: str = "mlp"
+    hidden: int = 16
+    lr: float = 0.01
+    init_std: float = 0.1
+    scope: str = "individual"
+    counterfactual_state: str = "zero"
+
+    def validate(self, prefix: str = "approximator") -> None:
+        checks.positive(f"{prefix}.hidden", self.hidden)
+        checks.rate(f"{prefix}.lr", self.lr)
+        checks.positive(f"{prefix}.init_std", self.init_std)
+        checks.one_of(f"{prefix}.scope", self.scope, ("individual", "population"))
+        checks.one_of(f"{prefix}.counterfactual_state", self.counterfactual_state, ("zero", "actual"))

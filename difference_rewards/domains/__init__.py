@@ -5,5 +5,7 @@ from .bar import BarDomain
 
 DOMAINS: Registry = Registry("domain")
 DOMAINS.register("bar")(BarDomain)
+DOMAINS.register_lazy("rover", "difference_rewards.domains.rover:RoverDomain")
+
 
 __all__ = ["DOMAINS", "BarDomain"]

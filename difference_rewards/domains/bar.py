@@ -134,7 +134,7 @@ class BarDomain:
         return cached
 
     @classmethod
-    def from_config(cls, cfg) -> "BarDomain":
+    def from_config(cls, cfg, device: str = "cpu") -> "BarDomain":
         return cls(cfg.n_agents, cfg.n_nights, float(cfg.capacity))
 
     @staticmethod

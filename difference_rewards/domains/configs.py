@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 from .. import checks
 from ..errors import ConfigError
@@ -29,3 +30,58 @@ class BarConfig(DomainConfig):
         checks.positive(f"{prefix}.capacity", self.capacity)
         if self.n_nights < 2:
             raise ConfigError(f"{prefix}.n_nights", f"must be >= 2, got {self.n_nights!r}")
+
+
+@dataclass
+class RoverConfig(DomainConfig):
+    """Continuous rover domain (paper Sec. 4.2); defaults are the 10-rover setting.
+
+    ``aggregate``: G over an episode, ``sum`` of G_t (Eq. 10) or per-POI ``max`` over t
+    (paper-notes row 7). ``move_clip``: ``norm`` clips a move's length to
+    ``move_limit``, ``axis`` clips each coordinate (row 8). ``start_box``: rovers
+    start uniform in a square of this side at the centre, redrawn per episode
+    (row 9). ``radius`` / ``sensor_radius``: observation radius for G and for the
+    sensors, ``None`` for none (row 6).
+    """
+
+    name: str = "rover"
+    n_rovers: int = 10
+    n_pois: int = 10
+    world_size: float = 25.0
+    steps: int = 25
+    delta_min: float = 1.0
+    move_limit: float = 1.0
+    move_clip: str = "norm"
+    start_box: float = 2.0
+    poi_value_low: float = 1.0
+    poi_value_high: float = 1.0
+    aggregate: str = "sum"
+    radius: Optional[float] = None
+    sensor_radius: Optional[float] = None
+
+    def validate(self, prefix: str = "domain") -> None:
+        checks.positive(f"{prefix}.n_rovers", self.n_rovers)
+        checks.positive(f"{prefix}.n_pois", self.n_pois)
+        checks.positive(f"{prefix}.world_size", self.world_size)
+        checks.positive(f"{prefix}.steps", self.steps)
+        checks.positive(f"{prefix}.delta_min", self.delta_min)
+        checks.positive(f"{prefix}.move_limit", self.move_limit)
+        checks.positive(f"{prefix}.start_box", self.start_box)
+        checks.one_of(f"{prefix}.move_clip", self.move_clip, ("norm", "axis"))
+        checks.one_of(f"{prefix}.aggregate", self.aggregate, ("sum", "max"))
+        if self.start_box > self.world_size:
+            raise ConfigError(f"{prefix}.start_box", f"must fit in the world ({self.world_size}), got {self.start_box}")
+        if self.world_size <= self.delta_min:
+            raise ConfigError(
+                f"{prefix}.world_size",
+                f"must exceed delta_min ({self.delta_min}) for POIs to be told apart, got {self.world_size}",
+            )
+        if not 0 <= self.poi_value_low <= self.poi_value_high:
+            raise ConfigError(
+                f"{prefix}.poi_value_low",
+                f"must satisfy 0 <= poi_value_low <= poi_value_high, got {self.poi_value_low}, {self.poi_value_high}",
+            )
+        for key in ("radius", "sensor_radius"):
+            value = getattr(self, key)
+            if value is not None:
+                checks.positive(f"{prefix}.{key}", value)

@@ -4,5 +4,6 @@ from .value_table import ValueTableLearner
 
 LEARNERS: Registry = Registry("learner")
 LEARNERS.register("value_table")(ValueTableLearner)
+LEARNERS.register_lazy("ccea", "difference_rewards.learners.ccea:CCEALearner")
 
 __all__ = ["LEARNERS", "ValueTableLearner"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .. import checks
+from ..errors import ConfigError
 
 EXPLORATION = ("epsilon_greedy", "softmax")
 
@@ -44,3 +45,43 @@ class ValueTableConfig(LearnerConfig):
         checks.probability(f"{prefix}.epsilon", self.epsilon)
         checks.positive(f"{prefix}.temperature", self.temperature)
         checks.non_negative(f"{prefix}.tie_break", self.tie_break)
+
+
+@dataclass
+class CCEAConfig(LearnerConfig):
+    """Cooperative coevolution (paper Alg. 3): one population of policies per rover.
+
+    Each generation every population adds ``population_size`` mutated successors
+    (N(0, ``mutation_std``) added to ``mutation_count`` random weights each), the
+    2k members are shuffled into 2k teams (one member per population), each team
+    runs one episode, a member's fitness is the sum over steps of its reward, and
+    epsilon-greedy selection keeps k: each pick takes the best remaining member with
+    probability 1 - epsilon, else a random remaining one (paper-notes rows 11-12).
+    Policies are 8 -> ``hidden`` tanh -> 2 tanh networks scaled to the move limit
+    (row 10), initialised N(0, ``init_std``).
+    """
+
+    name: str = "ccea"
+    generations: int = 3000
+    population_size: int = 25
+    hidden: int = 16
+    init_std: float = 1.0
+    mutation_count: int = 10
+    mutation_std: float = 1.0
+    epsilon: float = 0.1
+    checkpoint_every: int = 0
+
+    def validate(self, prefix: str = "learner") -> None:
+        checks.positive(f"{prefix}.generations", self.generations)
+        if self.population_size < 1:
+            raise ConfigError(f"{prefix}.population_size", f"must be >= 1, got {self.population_size}")
+        checks.positive(f"{prefix}.hidden", self.hidden)
+        checks.positive(f"{prefix}.init_std", self.init_std)
+        checks.positive(f"{prefix}.mutation_std", self.mutation_std)
+        checks.probability(f"{prefix}.epsilon", self.epsilon)
+        checks.non_negative(f"{prefix}.checkpoint_every", self.checkpoint_every)
+        n_weights = 8 * self.hidden + self.hidden + self.hidden * 2 + 2
+        if not 0 <= self.mutation_count <= n_weights:
+            raise ConfigError(
+                f"{prefix}.mutation_count", f"must be in [0, {n_weights}] (the policy's weights), got {self.mutation_count}"
+            )

@@ -37,7 +37,7 @@ class ValueTableLearner:
     backend = "numpy"
     RNG_BLOCK = 64
 
-    def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu"):
+    def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu", approximator=None):
         self.cfg, self.domain, self.reward = cfg, domain, reward
         T, N, K = len(seeds), domain.n_agents, domain.n_actions
         self.rngs = [np.random.default_rng(s) for s in seeds]
@@ -55,6 +55,10 @@ class ValueTableLearner:
         # the same whatever the batch.
         self._u = np.empty((T, self.RNG_BLOCK, N), dtype=np.float32)
         self.step = 0
+
+    @property
+    def budget(self) -> int:
+        return self.cfg.steps
 
     # -- acting ------------------------------------------------------------------
     def greedy_actions(self) -> np.ndarray:
@@ -103,13 +107,14 @@ class ValueTableLearner:
         r = self.reward(outcome)
         flat = self.V.reshape(-1)
         idx = (self._rows + actions).ravel()
-        new = ema(flat[idx], r.ravel().astype(np.float32), self.cfg.alpha, self.cfg.ema)
+        new = ema(flat[idx].reshape(actions.shape), r.astype(np.float32), self.cfg.alpha, self.cfg.ema).ravel()
         flat[idx] = new
         self._keys.reshape(-1)[(self._key_rows + actions * self.V.shape[1]).ravel()] = order_keys(new, actions.ravel())
         self.step += 1
         return outcome, r
 
-    def run(self, steps: int, log_every: int, on_log: Callable[[int, dict], None], progress=None):
+    def run(self, steps: int, log_every: int, on_log: Callable[[int, dict], None], progress=None,
+            on_checkpoint=None):
         """Train for ``steps`` steps, calling ``on_log(step, metrics)`` every ``log_every``.
 
         Metrics are per trial (arrays ``[T]``): ``G`` is the mean G over the steps

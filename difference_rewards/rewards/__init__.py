@@ -1,8 +1,9 @@
 """Rewards: what each agent learns from. ``global`` (G), ``difference`` (analytic D),
-``approx_difference`` (the paper's D_hat). Each is a callable StepOutcome -> [T, N]."""
+``approx_difference`` (the paper's D_hat). Each is a callable StepOutcome ->
+per-agent rewards broadcastable to ``[..., N]`` (numpy or torch, as the domain's).
+``episode`` gives the episode-level reward where a domain aggregates G over an
+episode by max (rover, paper-notes row 7)."""
 from __future__ import annotations
-
-import numpy as np
 
 from ..registry import Registry
 
@@ -16,10 +17,13 @@ class GlobalReward:
     approximate = False
 
     def __init__(self, cfg, domain, approximator=None):
-        self.n_agents = domain.n_agents
+        pass
 
     def __call__(self, outcome):
-        return np.broadcast_to(outcome.G[:, None], (outcome.G.shape[0], self.n_agents))
+        return outcome.G[..., None]
+
+    def episode(self, domain, trajectory, pois):
+        return domain.episode_global(trajectory, pois)[..., None]
 
 
 @REWARDS.register("difference")
@@ -34,6 +38,9 @@ class DifferenceReward:
     def __call__(self, outcome):
         return self.domain.difference(outcome)
 
+    def episode(self, domain, trajectory, pois):
+        return domain.episode_difference(trajectory, pois)
+
 
 @REWARDS.register("approx_difference")
 class ApproxDifferenceReward:
@@ -46,4 +53,4 @@ class ApproxDifferenceReward:
 
     def __call__(self, outcome):
         self.approximator.observe(outcome)
-        return outcome.G[:, None] - self.approximator.counterfactual(outcome)
+        return outcome.G[..., None] - self.approximator.counterfactual(outcome)

@@ -1,0 +1,222 @@
+"""Cooperative coevolution of rover policies (paper Algorithm 3), batched in torch.
+
+State: one population of k policy networks per rover, per trial, as a tensor
+``[R, N, k, n_params]`` (trials, rovers, members). One generation:
+  1. every member gets a mutated copy (a successor): 2k members per population;
+  2. each population's 2k members are shuffled into 2k teams, one member per
+     population in each team;
+  3. all 2k teams of all trials run one episode at once, ``[R, 2k, N]``; a member's
+     fitness is the sum over steps of its reward (G, D or D_hat);
+  4. epsilon-greedy selection keeps k members per population;
+  5. the team of each population's fittest member runs a fresh episode, and its G
+     is the plotted performance (paper-notes row 13).
+Python loops run over time steps and over the k selection picks (each pick removes
+a candidate from the next, so picks are sequential); every pick and step is batched
+over trials, teams and rovers.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import torch
+
+from ..nets import MLPShape, forward
+
+
+def trial_generator(seed: int, device) -> torch.Generator:
+    """A torch generator whose stream is independent for each seed (0 included)."""
+    state = np.random.SeedSequence(seed).generate_state(1, dtype=np.uint64)[0]
+    return torch.Generator(device=device).manual_seed(int(state & np.uint64(2**63 - 1)))
+
+
+class CCEALearner:
+    domains = ("rover",)
+    backend = "torch"
+
+    def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu", approximator=None):
+        self.cfg, self.domain, self.reward = cfg, domain, reward
+        self.approximator = approximator
+        self.device, self.dtype = torch.device(device), domain.dtype
+        self.gens = [trial_generator(s, self.device) for s in seeds]
+        R, N, k = len(seeds), domain.n_agents, cfg.population_size
+        self.policy = MLPShape(domain.obs_dim, cfg.hidden, domain.act_dim)
+        self.pois = domain.draw_pois(self.gens)
+        self.pop = self._normal(N, k, self.policy.n_params) * cfg.init_std
+        if approximator is not None:
+            approximator.init(self.gens, N, k)
+        self.champion = self.pop[:, :, 0].clone()  # [R, N, n_params]
+        self.generation = 0
+
+    @property
+    def budget(self) -> int:
+        return self.cfg.generations
+
+    # -- per-trial random draws (each trial its own stream) -----------------------
+    def _uniform(self, *shape) -> torch.Tensor:
+        return torch.stack([torch.rand(*shape, generator=g, device=self.device, dtype=self.dtype) for g in self.gens])
+
+    def _normal(self, *shape) -> torch.Tensor:
+        return torch.stack([torch.randn(*shape, generator=g, device=self.device, dtype=self.dtype) for g in self.gens])
+
+    # -- the evolutionary operators -----------------------------------------------
+    def mutate(self, parents: torch.Tensor) -> torch.Tensor:
+        """Copies of ``parents [R, N, k, P]`` with N(0, std) added to ``mutation_count``
+        distinct random weights of each."""
+        m = self.cfg.mutation_count
+        children = parents.clone()
+        if m == 0:
+            return children
+        R, N, k, P = parents.shape
+        idx = self._uniform(N, k, P).topk(m, dim=-1).indices
+        noise = self._normal(N, k, m) * self.cfg.mutation_std
+        return children.scatter_add_(-1, idx, noise)
+
+    def select(self, fitness: torch.Tensor) -> torch.Tensor:
+        """Epsilon-greedy survival: indices ``[R, N, k]`` of the kept members of 2k.
+
+        Each pick takes the best remaining member with probability 1 - epsilon,
+        else a uniformly random remaining one.
+        """
+        k = self.cfg.population_size
+        R, N, two_k = fitness.shape
+        greedy = self._uniform(N, k) >= self.cfg.epsilon
+        random_keys = self._uniform(N, k, two_k)
+        taken = torch.zeros_like(fitness, dtype=torch.bool)
+        picks = []
+        for slot in range(k):
+            best = fitness.masked_fill(taken, float("-inf")).argmax(-1)
+            rand = random_keys[:, :, slot].masked_fill(taken, -1.0).argmax(-1)
+            pick = torch.where(greedy[:, :, slot], best, rand)
+            taken.scatter_(-1, pick.unsqueeze(-1), True)
+            picks.append(pick)
+        return torch.stack(picks, dim=-1)
+
+    # -- episodes -------------------------------------------------------------------
+    def act(self, team_params: torch.Tensor, states: torch.Tensor) -> torch.Tensor:
+        """Policy outputs, tanh scaled to the move limit: ``[R, B, N, 2]``."""
+        return forward(self.policy, team_params, states, out_tanh=True) * self.domain.cfg.move_limit
+
+    def episode(self, team_params: torch.Tensor, train: bool, measure: bool = False):
+        """Run every team ``[R, B, N, P]`` for one episode from fresh starts.
+
+        Returns (fitness ``[R, B, N]`` or None, team G ``[R, B]``, extras).
+        """
+        dom, B = self.domain, team_params.shape[1]
+        pos = dom.draw_starts(self.gens, B)
+        fitness = torch.zeros(pos.shape[:-1], device=self.device, dtype=self.dtype) if train else None
+        G_sum = torch.zeros(pos.shape[:-2], device=self.device, dtype=self.dtype)
+        trajectory, d_err = [], []
+        for _ in range(dom.cfg.steps):
+            states = dom.observe(pos, self.pois)
+            new_pos = dom.move(pos, self.act(team_params, states))
+            outcome = dom.evaluate(new_pos, self.pois, actions=new_pos - pos, states=states)
+            pos = new_pos
+            G_sum += outcome.G
+            if dom.cfg.aggregate == "max":
+                trajectory.append(pos)
+            if train:
+                r = self.reward(outcome)
+                fitness += r
+                if measure and self.reward.approximate:
+                    d_err.append((r - dom.difference(outcome)).abs().mean((-1, -2)))
+        extras = {}
+        if d_err:
+            extras["D_hat_error"] = torch.stack(d_err).mean(0)
+        if dom.cfg.aggregate == "max":
+            traj = torch.stack(trajectory, dim=2)  # [R, B, T, N, 2]
+            G_team = dom.episode_global(traj, self.pois)
+            if train and not self.reward.approximate:
+                fitness = self.reward.episode(dom, traj, self.pois).expand_as(fitness).clone()
+            return fitness, G_team, extras
+        return fitness, G_sum, extras
+
+    def generation_step(self, measure: bool = False) -> dict[str, torch.Tensor]:
+        R, N, k, P = self.pop.shape
+        pop2 = torch.cat([self.pop, self.mutate(self.pop)], dim=2)  # [R, N, 2k, P]
+        if self.approximator is not None:  # successor j + k starts from parent j's network
+            self.approximator.extend(torch.arange(k, device=self.device).expand(R, N, k))
+        perm = torch.argsort(self._uniform(N, 2 * k), dim=-1)  # team b <- member perm[..., b]
+        members = perm.permute(0, 2, 1)  # [R, B, N]
+        team_params = torch.gather(pop2, 2, perm.unsqueeze(-1).expand(-1, -1, -1, P)).permute(0, 2, 1, 3)
+        if self.approximator is not None:
+            self.approximator.gather(members)
+        team_fitness, G_team, extras = self.episode(team_params, train=True, measure=measure)
+        if self.approximator is not None:
+            self.approximator.scatter(members)
+        fitness = torch.empty(R, N, 2 * k, device=self.device, dtype=self.dtype)
+        fitness.scatter_(2, perm, team_fitness.permute(0, 2, 1))
+        keep = self.select(fitness)
+        self.pop = torch.gather(pop2, 2, keep.unsqueeze(-1).expand(-1, -1, -1, P))
+        if self.approximator is not None:
+            self.approximator.select(keep)
+        best = fitness.argmax(-1)  # [R, N]
+        self.champion = torch.gather(pop2, 2, best[..., None, None].expand(-1, -1, 1, P)).squeeze(2)
+        self.generation += 1
+        metrics = {"G_best_team": G_team.max(-1).values, "fitness_mean": fitness.mean((1, 2))}
+        metrics.update(extras)
+        return metrics
+
+    def evaluate_champion(self) -> torch.Tensor:
+        """G of the team of each population's fittest member on a fresh episode, ``[R]``."""
+        _, G, _ = self.episode(self.champion.unsqueeze(1), train=False)
+        return G[:, 0]
+
+    def run(self, generations: int, log_every: int, on_log: Callable[[int, dict], None], progress=None,
+            on_checkpoint: Callable[[int, dict], None] | None = None):
+        """Evolve until ``generations``; log every ``log_every`` generations.
+
+        Metrics (per trial): ``G`` (the champion team's G on a fresh episode),
+        ``G_best_team`` (the best of this generation's 2k teams), ``fitness_mean``,
+        and for D_hat ``approx_mse`` (squared error of G_hat before each update) and
+        ``D_hat_error`` (mean |D_hat_i,t - D_i,t| over the generation's steps).
+        """
+        done = 0
+        while self.generation < generations:
+            log_now = (self.generation + 1) % log_every == 0 or self.generation + 1 == generations
+            metrics = self.generation_step(measure=log_now)
+            done += 1
+            if log_now:
+                metrics["G"] = self.evaluate_champion()
+                if self.approximator is not None:
+                    metrics["approx_mse"] = torch.full((len(self.gens),), self.approximator.take_mse())
+                on_log(self.generation, {k: v.detach().cpu().double().numpy() for k, v in metrics.items()})
+                if progress is not None:
+                    progress.update(done)
+                done = 0
+            every = self.cfg.checkpoint_every
+            if on_checkpoint is not None and every and self.generation % every == 0:
+                on_checkpoint(self.generation, self.state_dict())
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        state = {
+            "policy/champion": self.champion.detach().cpu().numpy(),
+            "policy/population": self.pop.detach().cpu().numpy(),
+            "domain/poi_pos": self.pois[0].detach().cpu().numpy(),
+            "domain/poi_val": self.pois[1].detach().cpu().numpy(),
+            "learner/generation": np.array(self.generation),
+        }
+        return state
+
+    def policy_spec(self) -> dict:
+        """How to run ``policy/champion`` outside this package (for export/deploy)."""
+        c = self.domain.cfg
+        return {
+            "format": "difference-rewards/rover-policy/v1",
+            "array": "policy/champion [trial, rover, n_params] float32",
+            "layout": f"W1 ({self.policy.n_in}x{self.policy.hidden}, row-major), b1 ({self.policy.hidden}), "
+            f"W2 ({self.policy.hidden}x{self.policy.n_out}, row-major), b2 ({self.policy.n_out})",
+            "n_params": self.policy.n_params,
+            "hidden_activation": "tanh",
+            "output": "tanh(x W1 + b1) W2 + b2 -> tanh -> times move_limit",
+            "observation": [f"poi_q{q}" for q in range(4)] + [f"rover_q{q}" for q in range(4)],
+            "observation_definition": "quadrant q covers [90q, 90q+90) deg CCW from +x, world frame at the rover; "
+            "poi_q = sum V_j / max(d^2, delta_min^2); rover_q = sum 1 / max(d^2, delta_min^2)",
+            "action": ["dx", "dy"],
+            "action_units": "world units per step, world frame",
+            "move_limit": c.move_limit,
+            "move_clip": c.move_clip,
+            "delta_min": c.delta_min,
+            "sensor_radius": c.sensor_radius,
+            "world_size": c.world_size,
+        }
