@@ -150,6 +150,7 @@ class CCEALearner:
         self.pop = torch.gather(pop2, 2, keep.unsqueeze(-1).expand(-1, -1, -1, P))
         if self.approximator is not None:
             self.approximator.select(keep)
+        self.last = {"perm": perm, "fitness": fitness, "team_fitness": team_fitness, "G_team": G_team, "keep": keep}
         best = fitness.argmax(-1)  # [R, N]
         self.champion = torch.gather(pop2, 2, best[..., None, None].expand(-1, -1, 1, P)).squeeze(2)
         self.generation += 1

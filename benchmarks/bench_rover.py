@@ -1,0 +1,103 @@
+"""Rover throughput: agent-steps per second, and peak memory of a paper-scale job.
+
+One rover acting for one step in one team, with its reward and (for D_hat) its
+approximator update, is one agent-step. Each generation runs 2k = 50 teams x 25
+steps x N rovers, plus the champion's evaluation episode on logged generations.
+Runs whole Experiments (no MLflow) on one thread, for 10 and 100 rovers, each
+reward, and a few trial batch sizes; then projects Figures 3 and 4 on 2 cores.
+
+    python benchmarks/bench_rover.py                 # ~5 minutes
+    python benchmarks/bench_rover.py --device cuda   # on a GPU, if present
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import subprocess
+import sys
+import time
+
+REWARDS = ("global", "difference", "approx_difference")
+SETTINGS = {10: dict(n_pois=10, world_size=25.0, generations=3000), 100: dict(n_pois=100, world_size=50.0, generations=5000)}
+
+
+def build(n_rovers: int, reward: str, trials: int, generations: int, device: str):
+    from difference_rewards import Config
+    from difference_rewards.approximators.configs import MLPApproximatorConfig, NoApproximatorConfig
+    from difference_rewards.config import SCHEMAS
+    from difference_rewards.domains.configs import RoverConfig
+    from difference_rewards.learners.configs import CCEAConfig
+
+    s = SETTINGS[n_rovers]
+    return Config(
+        domain=RoverConfig(n_rovers=n_rovers, n_pois=s["n_pois"], world_size=s["world_size"]),
+        reward=SCHEMAS["reward"][reward](),
+        learner=CCEAConfig(generations=generations),
+        approximator=MLPApproximatorConfig() if reward == "approx_difference" else NoApproximatorConfig(),
+        trials=trials, log_every=10, device=device, progress="off",
+    )
+
+
+def rate(n_rovers: int, reward: str, trials: int, generations: int, device: str = "cpu") -> float:
+    import torch
+
+    from difference_rewards import Experiment
+
+    torch.set_num_threads(1)
+    cfg = build(n_rovers, reward, trials, generations, device)
+    Experiment(build(n_rovers, reward, trials, 2, device)).run()  # warm up
+    t0 = time.perf_counter()
+    Experiment(cfg).run()
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+    dt = time.perf_counter() - t0
+    agent_steps = trials * generations * 2 * 25 * 25 * n_rovers  # training episodes only
+    return agent_steps / dt
+
+
+def peak_memory_mb(n_rovers: int, trials: int) -> float:
+    """Peak RSS of a child process running a paper-size job for a few generations."""
+    code = (
+        "import resource,sys; sys.path.insert(0, %r); from bench_rover import rate; "
+        "rate(%d, 'approx_difference', %d, 20); "
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)" % (os.path.dirname(__file__), n_rovers, trials)
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return int(out.stdout.strip().splitlines()[-1]) / 1024
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--generations", type=int, default=20)
+    ap.add_argument("--batches", default="1,10")
+    ap.add_argument("--rovers", default="10,100")
+    args = ap.parse_args()
+    batches = [int(b) for b in args.batches.split(",")]
+    rovers = [int(r) for r in args.rovers.split(",")]
+    print(f"# rover benchmark, device {args.device}, 1 thread, {args.generations} generations\n")
+    print("| rovers | reward | trials batched | agent-steps/s |")
+    print("|---|---|---|---|")
+    best = {}
+    for n in rovers:
+        for reward in REWARDS:
+            for t in batches:
+                r = rate(n, reward, t, args.generations, args.device)
+                best[(n, reward)] = max(best.get((n, reward), 0.0), r)
+                print(f"| {n} | {reward} | {t} | {r:,.0f} |", flush=True)
+    print()
+    for n in rovers:
+        s = SETTINGS[n]
+        per_reward = 150 * s["generations"] * 2 * 25 * 25 * n
+        hours = sum(per_reward / (2 * best[(n, r)]) for r in REWARDS) / 3600
+        fig = 3 if n == 10 else 4
+        print(f"Projected Figure {fig} (3 rewards x 150 trials x {s['generations']} generations, {n} rovers) "
+              f"on 2 cores at the best single-core rates x 2: {hours:.1f} h")
+    if args.device == "cpu":
+        for n in rovers:
+            print(f"Peak RSS, {n} rovers, D_hat, 1 trial: {peak_memory_mb(n, 1):.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
