@@ -79,3 +79,89 @@ def sgd_step(shape: MLPShape, flat: Tensor, x: Tensor, target: Tensor, lr: float
         grad = grad.mean(dim=reduce_dims)
     flat.sub_(lr * grad)
     return y
+
+
+@dataclass
+class Layers:
+    """A batch of networks in compute layout, for the per-step hot path.
+
+    ``W1 [in, *batch, hidden]``, ``b1 [*batch, hidden]``, ``W2 [out, *batch, hidden]``,
+    ``b2 [*batch, out]``. With the input (or output) index leading, each term of a
+    layer is one fused multiply-add over contiguous ``[*batch, hidden]`` slices,
+    about 4x faster on a CPU than a batched matmul of thousands of 8x16 matrices.
+    """
+
+    W1: Tensor
+    b1: Tensor
+    W2: Tensor
+    b2: Tensor
+
+
+def to_layers(shape: MLPShape, flat: Tensor) -> Layers:
+    W1, b1, W2, b2 = shape.split(flat)
+    nd = flat.dim() - 1
+    lead = list(range(nd))
+    return Layers(
+        W1=W1.permute(nd, *lead, nd + 1).contiguous(),
+        b1=b1.contiguous(),
+        W2=W2.permute(nd + 1, *lead, nd).contiguous(),
+        b2=b2.contiguous(),
+    )
+
+
+def to_flat(shape: MLPShape, layers: Layers) -> Tensor:
+    nd = layers.b1.dim() - 1
+    lead = list(range(1, nd + 1))
+    W1 = layers.W1.permute(*lead, 0, nd + 1).flatten(-2)
+    W2 = layers.W2.permute(*lead, nd + 1, 0).flatten(-2)
+    return torch.cat([W1, layers.b1, W2, layers.b2], dim=-1)
+
+
+def layers_hidden(layers: Layers, x: Tensor, n_inputs: int | None = None) -> Tensor:
+    """tanh(x W1 + b1); only the first ``n_inputs`` inputs if given (the rest are 0)."""
+    h = layers.b1.expand(*x.shape[:-1], layers.b1.shape[-1]).clone()
+    for i in range(n_inputs if n_inputs is not None else x.shape[-1]):
+        h.addcmul_(x[..., i : i + 1], layers.W1[i])
+    return h.tanh_()
+
+
+def layers_output(layers: Layers, h: Tensor, out_tanh: bool) -> Tensor:
+    y = torch.stack([(h * layers.W2[o]).sum(-1) for o in range(layers.W2.shape[0])], dim=-1) + layers.b2
+    return y.tanh_() if out_tanh else y
+
+
+def layers_forward(layers: Layers, x: Tensor, out_tanh: bool, n_inputs: int | None = None) -> Tensor:
+    return layers_output(layers, layers_hidden(layers, x, n_inputs), out_tanh)
+
+
+def layers_sgd_step(layers: Layers, x: Tensor, target: Tensor, lr: float, shared_dim: int | None = None) -> Tensor:
+    """:func:`sgd_step` in compute layout: one backpropagation step on
+    0.5 (f(x) - target)^2, in place; returns the prediction before the step.
+
+    With ``shared_dim``, the networks lack that batch dim of ``x`` (one network
+    serves all its entries) and their gradients are averaged over it.
+    """
+    L = layers
+    if shared_dim is not None:  # weights lead with the in/out index, biases do not
+        d = shared_dim
+        L = Layers(layers.W1.unsqueeze(d + 1), layers.b1.unsqueeze(d), layers.W2.unsqueeze(d + 1), layers.b2.unsqueeze(d))
+    h = layers_hidden(L, x)
+    w2 = L.W2[0]
+    err = (h * w2).sum(-1) + L.b2[..., 0] - target
+    pred = err + target
+    dh = err.unsqueeze(-1) * w2 * (1 - h * h)
+    e = err.unsqueeze(-1)
+    if shared_dim is None:
+        for i in range(x.shape[-1]):
+            layers.W1[i].addcmul_(x[..., i : i + 1], dh, value=-lr)
+        layers.b1.add_(dh, alpha=-lr)
+        layers.W2[0].addcmul_(e, h, value=-lr)
+        layers.b2.add_(e, alpha=-lr)
+    else:
+        d = shared_dim
+        for i in range(x.shape[-1]):
+            layers.W1[i].sub_(lr * (x[..., i : i + 1] * dh).mean(d))
+        layers.b1.sub_(lr * dh.mean(d))
+        layers.W2[0].sub_(lr * (e * h).mean(d))
+        layers.b2.sub_(lr * e.mean(d))
+    return pred

@@ -7,7 +7,7 @@ from difference_rewards import Config, Experiment
 from difference_rewards.approximators.configs import MLPApproximatorConfig, NoApproximatorConfig
 from difference_rewards.domains.configs import RoverConfig
 from difference_rewards.learners.configs import CCEAConfig
-from difference_rewards.nets import MLPShape, forward, sgd_step
+from difference_rewards.nets import MLPShape, forward, layers_forward, layers_sgd_step, sgd_step, to_flat, to_layers
 from difference_rewards.rewards.configs import (
     ApproxDifferenceRewardConfig,
     DifferenceRewardConfig,
@@ -88,7 +88,7 @@ def test_difference_fitness_sums_to_the_episode_difference():
         g.set_state(st)
     pos, traj = dom.draw_starts(learner.gens, 2), []
     for _ in range(dom.cfg.steps):
-        pos = dom.move(pos, learner.act(team, dom.observe(pos, learner.pois)))
+        pos = dom.move(pos, learner.act(to_layers(learner.policy, team), dom.observe(pos, learner.pois)))
         traj.append(pos)
     episode_d = dom.episode_difference(torch.stack(traj, 2), learner.pois)
     torch.testing.assert_close(fitness, episode_d, rtol=1e-5, atol=1e-5)

@@ -6,14 +6,15 @@ G_t, and D_hat_i = G_t - G_hat_i(c_s, c_a) is computed with the updated network.
 
 Parameters live per population member, ``[R, N, k, n_params]`` (``individual``
 scope) or per population, ``[R, N, n_params]`` (``population`` scope). During a
-generation the CCEA lays them out per team, ``[R, B, N, n_params]``, via
-``gather`` and writes them back via ``scatter``.
+generation the CCEA lays them out per team, ``[R, B, N]``, in compute layout
+(:class:`~difference_rewards.nets.Layers`) via ``gather``, and ``scatter`` writes
+them back.
 """
 from __future__ import annotations
 
 import torch
 
-from ..nets import MLPShape, forward, sgd_step
+from ..nets import MLPShape, layers_forward, layers_sgd_step, to_flat, to_layers
 
 
 class MLPApproximator:
@@ -24,7 +25,7 @@ class MLPApproximator:
         self.shape = MLPShape(domain.obs_dim + domain.act_dim, cfg.hidden, 1)
         self.device, self.dtype = domain.device, domain.dtype
         self.params = None  # per member or per population; set by init()
-        self.team_params = None  # [R, B, N, P] during a generation (individual scope)
+        self.team = None  # Layers, per team [R, B, N] (or per population) during a generation
         self.sq_err_sum = torch.zeros((), device=self.device, dtype=torch.float64)
         self.sq_err_count = 0
 
@@ -47,16 +48,22 @@ class MLPApproximator:
             self.params = torch.cat([self.params, torch.gather(self.params, 2, idx)], dim=2)
 
     def gather(self, members: torch.Tensor) -> None:
-        """Lay the networks out per team: ``members [R, B, N]`` -> team_params."""
+        """Lay the networks out per team, ``members [R, B, N]``, in compute layout."""
         if self.per_individual:
             idx = members.permute(0, 2, 1).unsqueeze(-1).expand(-1, -1, -1, self.shape.n_params)
-            self.team_params = torch.gather(self.params, 2, idx).permute(0, 2, 1, 3).contiguous()
+            self.team = to_layers(self.shape, torch.gather(self.params, 2, idx).permute(0, 2, 1, 3))
+        else:
+            self.team = to_layers(self.shape, self.params)
 
     def scatter(self, members: torch.Tensor) -> None:
-        """Write the per-team networks back to their members."""
+        """Write the trained per-team networks back to their members."""
+        flat = to_flat(self.shape, self.team)
         if self.per_individual:
             idx = members.permute(0, 2, 1).unsqueeze(-1).expand(-1, -1, -1, self.shape.n_params)
-            self.params.scatter_(2, idx, self.team_params.permute(0, 2, 1, 3))
+            self.params.scatter_(2, idx, flat.permute(0, 2, 1, 3))
+        else:
+            self.params = flat
+        self.team = None
 
     def select(self, keep: torch.Tensor) -> None:
         """Keep the survivors' networks: ``keep [R, N, k]`` indices into 2k."""
@@ -69,21 +76,22 @@ class MLPApproximator:
         """One SGD step of every agent's network towards G_t on (s_i, a_i)."""
         x = torch.cat([outcome.states, outcome.actions], dim=-1)  # [R, B, N, 10]
         target = outcome.G.unsqueeze(-1).expand(x.shape[:-1])
-        if self.per_individual:
-            pred = sgd_step(self.shape, self.team_params, x, target, self.cfg.lr)
-        else:  # one network per population, its gradient averaged over the B teams
-            pred = sgd_step(self.shape, self.params, x, target, self.cfg.lr, reduce_dims=(1,))
-        err = (pred - target).detach()
+        # population scope: one network per population, gradient averaged over teams
+        shared = None if self.per_individual else 1
+        pred = layers_sgd_step(self.team, x, target, self.cfg.lr, shared_dim=shared)
+        err = pred - target
         self.sq_err_sum += (err * err).sum()  # a tensor: no device sync per step
         self.sq_err_count += err.numel()
 
     def counterfactual(self, outcome) -> torch.Tensor:
         """G_hat_i(c_s, c_a) for every agent, ``[R, B, N]``; c_a is the zero move."""
-        s = outcome.states
-        c_s = torch.zeros_like(s) if self.cfg.counterfactual_state == "zero" else s
-        x = torch.cat([c_s, torch.zeros_like(outcome.actions)], dim=-1)
-        params = self.team_params if self.per_individual else self.params.unsqueeze(1)
-        return forward(self.shape, params, x, out_tanh=False).squeeze(-1)
+        L, s = self.team, outcome.states
+        if self.cfg.counterfactual_state == "zero":  # x = 0: only the biases act
+            y = (torch.tanh(L.b1) * L.W2[0]).sum(-1) + L.b2[..., 0]
+            return (y if self.per_individual else y.unsqueeze(1)).expand(s.shape[:-1])
+        if not self.per_individual:
+            L = type(L)(L.W1.unsqueeze(2), L.b1.unsqueeze(1), L.W2.unsqueeze(2), L.b2.unsqueeze(1))
+        return layers_forward(L, s, out_tanh=False, n_inputs=s.shape[-1]).squeeze(-1)
 
     def take_mse(self) -> float:
         """Mean squared error of the predictions (before each step) since the last call."""

@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from ..nets import MLPShape, forward
+from ..nets import MLPShape, layers_forward, to_layers
 
 
 def trial_generator(seed: int, device) -> torch.Generator:
@@ -93,9 +93,11 @@ class CCEALearner:
         return torch.stack(picks, dim=-1)
 
     # -- episodes -------------------------------------------------------------------
-    def act(self, team_params: torch.Tensor, states: torch.Tensor) -> torch.Tensor:
-        """Policy outputs, tanh scaled to the move limit: ``[R, B, N, 2]``."""
-        return forward(self.policy, team_params, states, out_tanh=True) * self.domain.cfg.move_limit
+    def act(self, team, states: torch.Tensor) -> torch.Tensor:
+        """Policy outputs, tanh scaled to the move limit: ``[R, B, N, 2]``.
+
+        ``team``: the team's networks in compute layout (``nets.to_layers``)."""
+        return layers_forward(team, states, out_tanh=True) * self.domain.cfg.move_limit
 
     def episode(self, team_params: torch.Tensor, train: bool, measure: bool = False):
         """Run every team ``[R, B, N, P]`` for one episode from fresh starts.
@@ -103,13 +105,14 @@ class CCEALearner:
         Returns (fitness ``[R, B, N]`` or None, team G ``[R, B]``, extras).
         """
         dom, B = self.domain, team_params.shape[1]
+        team = to_layers(self.policy, team_params)
         pos = dom.draw_starts(self.gens, B)
         fitness = torch.zeros(pos.shape[:-1], device=self.device, dtype=self.dtype) if train else None
         G_sum = torch.zeros(pos.shape[:-2], device=self.device, dtype=self.dtype)
         trajectory, d_err = [], []
         for _ in range(dom.cfg.steps):
             states = dom.observe(pos, self.pois)
-            new_pos = dom.move(pos, self.act(team_params, states))
+            new_pos = dom.move(pos, self.act(team, states))
             outcome = dom.evaluate(new_pos, self.pois, actions=new_pos - pos, states=states)
             pos = new_pos
             G_sum += outcome.G
