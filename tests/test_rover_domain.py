@@ -142,3 +142,18 @@ def test_moves_are_clipped_to_the_limit_and_the_world():
     torch.testing.assert_close(new, torch.tensor([[5.6, 5.8], [10.0, 5.0], [5.3, 4.6]]))
     axis = rover.RoverDomain(RoverConfig(world_size=10.0, move_clip="axis"))
     torch.testing.assert_close(axis.move(pos[:1], act[:1]), torch.tensor([[6.0, 6.0]]))
+
+
+def test_domain_hot_path_equals_pure_functions():
+    from difference_rewards.domains.configs import RoverConfig
+
+    cfg = RoverConfig(n_rovers=5, n_pois=4, world_size=6.0, radius=3.0, sensor_radius=2.5)
+    dom = rover.RoverDomain(cfg, dtype=torch.float64)
+    g = [torch.Generator().manual_seed(s) for s in (0, 1)]
+    pois = dom.draw_pois(g)
+    pos = dom.draw_starts(g, 3) + torch.randn(2, 3, 5, 2, dtype=torch.float64, generator=g[0])
+    pp, pv = pois[0][:, None], pois[1][:, None]
+    torch.testing.assert_close(dom.observe(pos, pois), rover.sensors(pos, pp, pv, 1.0, 2.5))
+    out = dom.evaluate(pos, pois)
+    torch.testing.assert_close(out.G, rover.step_reward(pos, pp, pv, 1.0, 3.0))
+    torch.testing.assert_close(dom.difference(out), rover.step_difference(pos, pp, pv, 1.0, 3.0))

@@ -44,21 +44,55 @@ def quadrant(dx: Tensor, dy: Tensor) -> Tensor:
 
     Exact on the axes: +x -> 0, +y -> 1, -x -> 2, -y -> 3; the zero vector -> 0.
     """
-    upper, lower = dy > 0, dy < 0
-    q_upper = torch.where(dx > 0, 0, 1)
-    q_lower = torch.where(dx < 0, 2, 3)
-    q_axis = torch.where(dx < 0, 2, 0)
-    return torch.where(upper, q_upper, torch.where(lower, q_lower, q_axis))
+    masks = quadrant_masks(dx, dy)
+    return sum(q * m for q, m in enumerate(masks)).round().long()
 
 
-def bounded_sq_dist(a: Tensor, b: Tensor, delta_min: float) -> tuple[Tensor, Tensor]:
-    """Pairwise (b - a) vectors' squared length, raw and bounded below by delta_min^2.
+def quadrant_masks(dx: Tensor, dy: Tensor) -> list[Tensor]:
+    """Four 0/1 float masks, one per quadrant, from the signs of dx and dy.
 
-    ``a``: ``[..., N, 2]``, ``b``: ``[..., M, 2]`` -> ``[..., N, M]`` each.
+    Pure arithmetic on purpose: torch's CPU comparisons cost about 5x a multiply.
     """
-    diff = b.unsqueeze(-3) - a.unsqueeze(-2)
-    d2 = (diff * diff).sum(-1)
-    return d2, d2.clamp(min=delta_min * delta_min)
+    sx, sy = torch.sign(dx), torch.sign(dy)
+    px, py = sx.clamp(min=0), sy.clamp(min=0)  # dx > 0, dy > 0
+    nx, ny = px - sx, py - sy  # dx < 0, dy < 0
+    origin = (1 - sx.abs()) * (1 - sy.abs())
+    return [
+        px * (1 - ny) + origin,  # dx > 0 and dy >= 0, or the zero vector
+        (1 - px) * py,  # dx <= 0 and dy > 0
+        nx * (1 - py),  # dx < 0 and dy <= 0
+        (1 - nx) * ny,  # dx >= 0 and dy < 0
+    ]
+
+
+def pairs(at: Tensor, objs: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """Offsets and squared distances from points ``at [..., N, 2]`` to ``objs [..., M, 2]``.
+
+    Object-major on purpose: each is ``[M, ..., N]``, so sums over objects are
+    reductions over the leading axis, which vectorise across everything else.
+    """
+    ox = objs[..., 0].movedim(-1, 0).unsqueeze(-1)
+    oy = objs[..., 1].movedim(-1, 0).unsqueeze(-1)
+    dx = ox - at[..., 0].unsqueeze(0)
+    dy = oy - at[..., 1].unsqueeze(0)
+    return dx, dy, dx * dx + dy * dy
+
+
+def quadrant_sums(dx: Tensor, dy: Tensor, d2: Tensor, values, delta_min: float,
+                  radius: float | None, exclude_self: bool) -> Tensor:
+    """Sum over objects in each quadrant of value / delta: ``[M, ..., N]`` -> ``[..., N, 4]``.
+
+    ``values`` broadcasts against ``[M, ..., N]``; ``exclude_self`` drops the pairs
+    m == n (a rover does not sense itself).
+    """
+    contrib = values / d2.clamp(min=delta_min * delta_min)
+    if radius is not None:
+        contrib = contrib * (d2 <= radius * radius)
+    if exclude_self:
+        m = d2.shape[0]
+        eye = torch.eye(m, dtype=contrib.dtype, device=contrib.device)
+        contrib = contrib * (1 - eye).reshape(m, *([1] * (d2.dim() - 2)), m)
+    return torch.stack([(contrib * q).sum(0) for q in quadrant_masks(dx, dy)], dim=-1)
 
 
 def sensors(rover_pos, poi_pos, poi_values, delta_min: float = 1.0, radius: float | None = None,
@@ -71,49 +105,50 @@ def sensors(rover_pos, poi_pos, poi_values, delta_min: float = 1.0, radius: floa
     """
     was_numpy, (rp, pp, pv) = _torch(rover_pos, poi_pos, poi_values)
     rover_radius = radius if rover_radius is None else rover_radius
-    poi_part = _quadrant_sums(rp, pp, pv.unsqueeze(-2), delta_min, radius, exclude_self=False)
-    ones = torch.ones(rp.shape[:-1], dtype=rp.dtype, device=rp.device).unsqueeze(-2)
-    rover_part = _quadrant_sums(rp, rp, ones, delta_min, rover_radius, exclude_self=True)
-    return _out(torch.cat([poi_part, rover_part], dim=-1), was_numpy)
+    return _out(sensors_from(pairs(rp, pp), pairs(rp, rp), pv, delta_min, radius, rover_radius), was_numpy)
 
 
-def _quadrant_sums(at: Tensor, objs: Tensor, values: Tensor, delta_min: float,
-                   radius: float | None, exclude_self: bool) -> Tensor:
-    """sum over objects in each quadrant of value / delta, ``[..., N, 4]``."""
-    diff = objs.unsqueeze(-3) - at.unsqueeze(-2)  # [..., N, M, 2]
-    d2 = (diff * diff).sum(-1)
-    contrib = values / d2.clamp(min=delta_min * delta_min)
-    if radius is not None:
-        contrib = torch.where(d2 <= radius * radius, contrib, torch.zeros_like(contrib))
-    if exclude_self:
-        n = at.shape[-2]
-        contrib = contrib * (1 - torch.eye(n, dtype=contrib.dtype, device=contrib.device))
-    q = quadrant(diff[..., 0], diff[..., 1])
-    out = torch.zeros(*contrib.shape[:-1], 4, dtype=contrib.dtype, device=contrib.device)
-    return out.scatter_add_(-1, q, contrib)
+def sensors_from(poi_pairs, rover_pairs, poi_values: Tensor, delta_min: float,
+                 radius: float | None, rover_radius: float | None) -> Tensor:
+    """:func:`sensors` from precomputed :func:`pairs` (POI values ``[..., P]``)."""
+    values = poi_values.movedim(-1, 0).unsqueeze(-1)
+    poi_part = quadrant_sums(*poi_pairs, values, delta_min, radius, exclude_self=False)
+    rover_part = quadrant_sums(*rover_pairs, 1.0, delta_min, rover_radius, exclude_self=True)
+    return torch.cat([poi_part, rover_part], dim=-1)
 
 
-def _poi_terms(rover_pos: Tensor, poi_pos: Tensor, poi_values: Tensor, delta_min: float,
-               radius: float | None, need_second: bool):
-    """Per POI: V_j / (nearest bounded distance), its rover, and V_j / second nearest.
+def poi_terms(d2: Tensor, poi_values: Tensor, delta_min: float, radius: float | None, need_second: bool):
+    """Per POI: V_j / nearest bounded distance, that rover's index, V_j / second nearest.
 
-    Returns ``best [..., P]``, ``nearest [..., P]`` (rover index) and
-    ``second [..., P]`` (0 where there is no second rover or it is out of range).
+    ``d2``: rover-to-POI squared distances ``[P, ..., N]`` (from :func:`pairs`);
+    ``poi_values``: ``[..., P]``. Returns ``best``, ``nearest`` and ``second``, each
+    ``[..., P]`` (the last two None unless ``need_second``); ``second`` is 0 where no
+    second rover is in range.
     """
-    d2, bounded = bounded_sq_dist(poi_pos, rover_pos, delta_min)  # [..., P, N]
+    bounded = d2.clamp(min=delta_min * delta_min)
     if radius is not None:
-        bounded = torch.where(d2 <= radius * radius, bounded, torch.full_like(bounded, float("inf")))
-    k = 2 if (need_second and rover_pos.shape[-2] > 1) else 1
-    vals, idx = torch.topk(bounded, k, dim=-1, largest=False)
-    best = poi_values / vals[..., 0]
-    second = poi_values / vals[..., 1] if k == 2 else torch.zeros_like(best)
-    return best, idx[..., 0], second
+        bounded = bounded.masked_fill(d2 > radius * radius, float("inf"))
+    bounded = bounded.movedim(0, -1)  # [..., N, P]: reductions over N vectorise over P
+    if not need_second:
+        return poi_values / bounded.amin(-2), None, None
+    first, nearest = bounded.min(-2)
+    best = poi_values / first
+    if bounded.shape[-2] == 1:
+        return best, nearest, torch.zeros_like(best)
+    second = bounded.scatter(-2, nearest.unsqueeze(-2), float("inf")).amin(-2)
+    return best, nearest, poi_values / second
+
+
+def difference_from_terms(best: Tensor, nearest: Tensor, second: Tensor, n_rovers: int) -> Tensor:
+    """D_i from :func:`poi_terms`: a POI's nearest rover is worth V/nearest - V/second."""
+    d = torch.zeros(*best.shape[:-1], n_rovers, dtype=best.dtype, device=best.device)
+    return d.scatter_add_(-1, nearest, best - second)
 
 
 def step_reward(rover_pos, poi_pos, poi_values, delta_min: float = 1.0, radius: float | None = None):
     """G_t: ``rover_pos [..., N, 2]`` -> ``[...]`` (Eq. 10's inner sum)."""
     was_numpy, (rp, pp, pv) = _torch(rover_pos, poi_pos, poi_values)
-    best, _, _ = _poi_terms(rp, pp, pv, delta_min, radius, need_second=False)
+    best, _, _ = poi_terms(pairs(rp, pp)[2], pv, delta_min, radius, need_second=False)
     return _out(best.sum(-1), was_numpy)
 
 
@@ -123,28 +158,21 @@ def step_difference(rover_pos, poi_pos, poi_values, delta_min: float = 1.0, radi
     Only a POI's nearest rover changes G_t when removed, by V/nearest - V/second.
     """
     was_numpy, (rp, pp, pv) = _torch(rover_pos, poi_pos, poi_values)
-    best, nearest, second = _poi_terms(rp, pp, pv, delta_min, radius, need_second=True)
-    gain = best - second
-    d = torch.zeros(*rp.shape[:-1], dtype=gain.dtype, device=gain.device)
-    return _out(d.scatter_add_(-1, nearest, gain), was_numpy)
-
-
-def _broadcast_pois(trajectory: Tensor, poi_pos: Tensor, poi_values: Tensor):
-    """POIs ``[..., P, 2]`` against a trajectory ``[..., T, N, 2]``: add the T axis."""
-    return poi_pos.unsqueeze(-3), poi_values.unsqueeze(-2)
+    terms = poi_terms(pairs(rp, pp)[2], pv, delta_min, radius, need_second=True)
+    return _out(difference_from_terms(*terms, rp.shape[-2]), was_numpy)
 
 
 def global_reward(trajectory, poi_pos, poi_values, delta_min: float = 1.0,
                   radius: float | None = None, aggregate: str = "sum"):
     """G of an episode, ``trajectory [..., T, N, 2]`` -> ``[...]`` (Eq. 10).
 
+    ``poi_pos [..., P, 2]`` and ``poi_values [..., P]`` are shared by the T steps.
     ``aggregate="sum"`` sums G_t over steps; ``"max"`` takes, per POI, its best
     observation over the episode.
     """
     was_numpy, (tr, pp, pv) = _torch(trajectory, poi_pos, poi_values)
-    pp, pv = _broadcast_pois(tr, pp, pv)
-    best, _, _ = _poi_terms(tr, pp, pv, delta_min, radius, need_second=False)  # [..., T, P]
-    g = best.sum((-1, -2)) if aggregate == "sum" else best.amax(-2).sum(-1)
+    best, _, _ = poi_terms(pairs(tr, pp.unsqueeze(-3))[2], pv.unsqueeze(-2), delta_min, radius, False)
+    g = best.sum((-1, -2)) if aggregate == "sum" else best.amax(-2).sum(-1)  # best: [..., T, P]
     return _out(g, was_numpy)
 
 
@@ -155,17 +183,15 @@ def difference_rewards(trajectory, poi_pos, poi_values, delta_min: float = 1.0,
     One batched pass: per POI and step, the nearest and second-nearest rover.
     """
     was_numpy, (tr, pp, pv) = _torch(trajectory, poi_pos, poi_values)
-    pp, pv = _broadcast_pois(tr, pp, pv)
-    best, nearest, second = _poi_terms(tr, pp, pv, delta_min, radius, need_second=True)
+    d2 = pairs(tr, pp.unsqueeze(-3))[2]
+    best, nearest, second = poi_terms(d2, pv.unsqueeze(-2), delta_min, radius, need_second=True)
     n = tr.shape[-2]
     if aggregate == "sum":
-        gain = (best - second)  # [..., T, P]
-        d = torch.zeros(*gain.shape[:-1], n, dtype=gain.dtype, device=gain.device)
-        return _out(d.scatter_add_(-1, nearest, gain).sum(-2), was_numpy)
+        return _out(difference_from_terms(best, nearest, second, n).sum(-2), was_numpy)
     # max over t per POI: without rover i, each (t, j) is worth `second` where i is
     # the nearest and `best` elsewhere; take the max over t of that, per rover.
-    is_near = torch.nn.functional.one_hot(nearest, n).to(best.dtype)  # [..., T, P, N]
-    without = torch.where(is_near.bool(), second.unsqueeze(-1), best.unsqueeze(-1))
+    is_near = torch.nn.functional.one_hot(nearest, n).bool()  # [..., T, P, N]
+    without = torch.where(is_near, second.unsqueeze(-1), best.unsqueeze(-1))
     g_without = without.amax(-3).sum(-2)  # [..., N]
     g = best.amax(-2).sum(-1)
     return _out(g.unsqueeze(-1) - g_without, was_numpy)
@@ -224,21 +250,29 @@ class RoverDomain:
             action = action.clamp(-lim, lim)
         return (pos + action).clamp(0.0, self.cfg.world_size)
 
-    def observe(self, pos: Tensor, pois) -> Tensor:
-        poi_pos, poi_val = pois
-        return sensors(pos, poi_pos.unsqueeze(1), poi_val.unsqueeze(1), self.cfg.delta_min,
-                       self.cfg.sensor_radius)
+    def poi_pairs(self, pos: Tensor, pois):
+        """Rover-to-POI offsets and distances at ``pos [R, B, N, 2]`` (see :func:`pairs`)."""
+        return pairs(pos, pois[0].unsqueeze(1))
 
-    def evaluate(self, pos: Tensor, pois, actions=None, states=None):
+    def observe(self, pos: Tensor, pois, poi_pairs=None) -> Tensor:
+        """Sensors ``[R, B, N, 8]``; pass ``poi_pairs`` to reuse this step's distances."""
+        poi_pairs = self.poi_pairs(pos, pois) if poi_pairs is None else poi_pairs
+        r = self.cfg.sensor_radius
+        return sensors_from(poi_pairs, pairs(pos, pos), pois[1].unsqueeze(1), self.cfg.delta_min, r, r)
+
+    def evaluate(self, pos: Tensor, pois, actions=None, states=None, poi_pairs=None):
+        """G_t of every team at ``pos``, as a StepOutcome the rewards read."""
         from .outcome import StepOutcome
 
-        poi_pos, poi_val = pois
-        G = step_reward(pos, poi_pos.unsqueeze(1), poi_val.unsqueeze(1), self.cfg.delta_min, self.cfg.radius)
-        return StepOutcome(actions=actions, G=G, info=(pos, pois), states=states)
+        poi_pairs = self.poi_pairs(pos, pois) if poi_pairs is None else poi_pairs
+        best, _, _ = poi_terms(poi_pairs[2], pois[1].unsqueeze(1), self.cfg.delta_min, self.cfg.radius, False)
+        return StepOutcome(actions=actions, G=best.sum(-1), info=(pos, pois, poi_pairs), states=states)
 
     def difference(self, outcome) -> Tensor:
-        pos, (poi_pos, poi_val) = outcome.info
-        return step_difference(pos, poi_pos.unsqueeze(1), poi_val.unsqueeze(1), self.cfg.delta_min, self.cfg.radius)
+        """Analytic D_i,t of every rover, ``[R, B, N]``."""
+        pos, pois, poi_pairs = outcome.info
+        terms = poi_terms(poi_pairs[2], pois[1].unsqueeze(1), self.cfg.delta_min, self.cfg.radius, True)
+        return difference_from_terms(*terms, pos.shape[-2])
 
     def episode_global(self, trajectory: Tensor, pois) -> Tensor:
         """G of whole episodes, ``[R, B, T, N, 2]`` -> ``[R, B]`` (the domain's aggregate)."""

@@ -110,11 +110,14 @@ class CCEALearner:
         fitness = torch.zeros(pos.shape[:-1], device=self.device, dtype=self.dtype) if train else None
         G_sum = torch.zeros(pos.shape[:-2], device=self.device, dtype=self.dtype)
         trajectory, d_err = [], []
-        for _ in range(dom.cfg.steps):
-            states = dom.observe(pos, self.pois)
+        states = dom.observe(pos, self.pois)
+        for t in range(dom.cfg.steps):
             new_pos = dom.move(pos, self.act(team, states))
-            outcome = dom.evaluate(new_pos, self.pois, actions=new_pos - pos, states=states)
+            poi_pairs = dom.poi_pairs(new_pos, self.pois)  # shared by G_t and the next sensors
+            outcome = dom.evaluate(new_pos, self.pois, actions=new_pos - pos, states=states, poi_pairs=poi_pairs)
             pos = new_pos
+            if t + 1 < dom.cfg.steps:
+                states = dom.observe(pos, self.pois, poi_pairs)
             G_sum += outcome.G
             if dom.cfg.aggregate == "max":
                 trajectory.append(pos)
