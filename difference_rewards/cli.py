@@ -60,7 +60,7 @@ def run_job(cfg: DictConfig):
             tracker.fail(traceback.format_exc())
         raise
     if tracker is not None:
-        tracker.finish(OmegaConf.to_yaml(job_cfg, resolve=True), result.state if typed.checkpoint else {})
+        tracker.finish(OmegaConf.to_yaml(job_cfg, resolve=True), result.state if typed.checkpoint else {}, result.spec)
     return float(result.final("G").mean())
 
 

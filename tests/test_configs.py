@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hydra.errors import ConfigCompositionException, HydraException
 from omegaconf.errors import OmegaConfBaseException
@@ -26,11 +27,24 @@ def test_every_option_file_has_a_schema_and_vice_versa():
         assert options(group) == sorted(SCHEMAS[group]), group
 
 
+def domain_for(group, option):
+    """A domain the option works with (learners and approximators name theirs)."""
+    from difference_rewards.approximators import APPROXIMATORS
+    from difference_rewards.learners import LEARNERS
+
+    registry = {"learner": LEARNERS, "approximator": APPROXIMATORS}.get(group)
+    return registry.get(option).domains[-1] if registry else "bar"
+
+
 @pytest.mark.parametrize("group", GROUPS + ["scale", "experiment"])
-def test_every_option_composes(group):
+def test_every_option_composes_and_validates(group):
     for option in options(group):
-        cfg = compose([f"{group}={option}"])
-        typed = to_config(cfg)
+        overrides = [f"{group}={option}"] if group == "domain" else [f"domain={domain_for(group, option)}", f"{group}={option}"]
+        if group == "experiment":
+            overrides = [f"experiment={option}"]
+        if option == "none":
+            overrides.append("reward=global")
+        typed = validate(to_config(compose(overrides)))
         if group in SCHEMAS:
             assert getattr(typed, group).name == option
 
@@ -132,3 +146,70 @@ def test_cli_refuses_bad_config_before_recording_anything(tmp_path):
     assert proc.returncode == 2
     assert "domain.n_agents: must be > 0" in proc.stderr
     assert not (tmp_path / "mlflow.db").exists()  # refused before the store was touched
+
+
+ROVER_COMBOS = list(
+    itertools.product(
+        ["global", "difference", "approx_difference"],
+        ["individual", "population"],
+        ["zero", "actual"],
+        ["sum", "max"],
+        ["norm", "axis"],
+    )
+)
+
+
+@pytest.mark.parametrize("reward,scope,cs,aggregate,clip", ROVER_COMBOS)
+def test_every_rover_combination_smoke_runs(reward, scope, cs, aggregate, clip):
+    cfg = compose(
+        [
+            "domain=rover",
+            f"reward={reward}",
+            "scale=smoke",
+            "domain.n_rovers=3",
+            "domain.n_pois=4",
+            "domain.steps=4",
+            "learner.generations=2",
+            "learner.population_size=2",
+            f"approximator.scope={scope}",
+            f"approximator.counterfactual_state={cs}",
+            f"domain.aggregate={aggregate}",
+            f"domain.move_clip={clip}",
+            "domain.radius=4.0",
+        ]
+    )
+    result = Experiment(cfg).run()
+    assert result.steps == [1, 2]
+    assert ("approx_mse" in result.curve) == (reward == "approx_difference")
+    assert all(np.isfinite(v).all() for v in result.curve["G"])
+
+
+@pytest.mark.parametrize(
+    "overrides,field",
+    [
+        (["domain=rover", "domain.n_rovers=0"], "domain.n_rovers"),
+        (["domain=rover", "domain.n_pois=-1"], "domain.n_pois"),
+        (["domain=rover", "domain.world_size=0.5"], "domain.world_size"),
+        (["domain=rover", "domain.start_box=30"], "domain.start_box"),
+        (["domain=rover", "domain.steps=0"], "domain.steps"),
+        (["domain=rover", "learner.population_size=0"], "learner.population_size"),
+        (["domain=rover", "learner.generations=0"], "learner.generations"),
+        (["domain=rover", "learner.epsilon=-0.1"], "learner.epsilon"),
+        (["domain=rover", "learner.mutation_count=500"], "learner.mutation_count"),
+        (["domain=rover", "approximator.lr=0"], "approximator.lr"),
+        (["domain=rover", "approximator=table"], "approximator"),
+        (["domain=rover", "approximator=none"], "approximator"),
+        (["domain=rover", "device=cuda:7"], "device"),
+        (["approximator=mlp"], "approximator"),
+    ],
+)
+def test_bad_rover_values_are_refused_naming_the_field(overrides, field):
+    with pytest.raises(ConfigError) as err:
+        validate(to_config(compose(overrides)))
+    assert err.value.field == field
+
+
+def test_a_learner_from_another_domain_is_refused_naming_it():
+    with pytest.raises((ConfigError, HydraException, OmegaConfBaseException)) as err:
+        validate(to_config(compose(["learner=ccea"])))
+    assert "learner" in str(err.value)

@@ -88,3 +88,39 @@ def test_batched_trials_log_one_curve_per_seed(tmp_path, store):
         assert len(client.get_metric_history(run.info.run_id, f"G/seed_{s}")) == 6
     mean = np.mean([client.get_metric_history(run.info.run_id, f"G/seed_{s}")[-1].value for s in (4, 5, 6)])
     assert run.data.metrics["G"] == pytest.approx(mean)
+
+
+@pytest.mark.slow
+def test_rover_smoke_multirun_logs_every_reward_and_checkpoints(tmp_path, store):
+    dr_train(
+        [
+            "-m",
+            "domain=rover",
+            "reward=global,difference,approx_difference",
+            "scale=smoke",
+            "learner.checkpoint_every=2",
+            f"tracking.uri={store}",
+            "tracking.experiment=rover-smoke",
+            f"hydra.sweep.dir={tmp_path / 'sweep'}",
+        ],
+        tmp_path,
+    )
+    client = MlflowClient(store)
+    exp = client.get_experiment_by_name("rover-smoke")
+    runs = [r for r in client.search_runs([exp.experiment_id]) if r.data.tags.get("kind") != "sweep"]
+    assert sorted(r.data.tags["reward"] for r in runs) == ["approx_difference", "difference", "global"]
+    for run in runs:
+        assert run.info.status == "FINISHED"
+        assert run.data.tags["learner"] == "ccea"
+        expected = {"G", "G_best_team", "fitness_mean"}
+        if run.data.tags["reward"] == "approx_difference":
+            expected |= {"approx_mse", "D_hat_error"}
+        assert set(run.data.metrics) == expected
+        assert len(client.get_metric_history(run.info.run_id, "G")) == 4  # 4 generations, log_every 1
+        arts = {a.path for a in client.list_artifacts(run.info.run_id)}
+        assert {"checkpoint.npz", "policy_spec.json", "config.yaml", "checkpoints"} <= arts
+        steps = {a.path for a in client.list_artifacts(run.info.run_id, "checkpoints")}
+        assert steps == {"checkpoints/step_0000002", "checkpoints/step_0000004"}
+        path = client.download_artifacts(run.info.run_id, "checkpoint.npz", str(tmp_path / run.info.run_id))
+        with np.load(path, allow_pickle=False) as ckpt:
+            assert ckpt["policy/champion"].shape == (1, 10, 178)

@@ -69,13 +69,13 @@ class RoverConfig(DomainConfig):
         checks.positive(f"{prefix}.start_box", self.start_box)
         checks.one_of(f"{prefix}.move_clip", self.move_clip, ("norm", "axis"))
         checks.one_of(f"{prefix}.aggregate", self.aggregate, ("sum", "max"))
-        if self.start_box > self.world_size:
-            raise ConfigError(f"{prefix}.start_box", f"must fit in the world ({self.world_size}), got {self.start_box}")
         if self.world_size <= self.delta_min:
             raise ConfigError(
                 f"{prefix}.world_size",
                 f"must exceed delta_min ({self.delta_min}) for POIs to be told apart, got {self.world_size}",
             )
+        if self.start_box > self.world_size:
+            raise ConfigError(f"{prefix}.start_box", f"must fit in the world ({self.world_size}), got {self.start_box}")
         if not 0 <= self.poi_value_low <= self.poi_value_high:
             raise ConfigError(
                 f"{prefix}.poi_value_low",

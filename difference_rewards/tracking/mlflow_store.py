@@ -7,6 +7,7 @@ and the learning curve (``curve.csv``).
 from __future__ import annotations
 
 import csv
+import json
 import os
 import subprocess
 import tempfile
@@ -65,6 +66,13 @@ def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, str]:
     return out
 
 
+def write_checkpoint(folder: Path, state: dict[str, np.ndarray], spec: dict) -> None:
+    """``checkpoint.npz`` (plain arrays, no pickles) and, if given, ``policy_spec.json``."""
+    np.savez(folder / "checkpoint.npz", **state)
+    if spec:
+        (folder / "policy_spec.json").write_text(json.dumps(spec, indent=2))
+
+
 class RunTracker:
     """Records one job as one MLflow run (a child of the sweep's parent run, if any)."""
 
@@ -112,12 +120,20 @@ class RunTracker:
             self._client.log_batch(self.run_id, metrics=self._buffer[i : i + 1000])
         self._buffer = []
 
-    def finish(self, config_yaml: str, state: dict[str, np.ndarray], status: str = "FINISHED") -> None:
+    def log_checkpoint(self, step: int, state: dict[str, np.ndarray], spec: dict) -> None:
+        """An intermediate checkpoint: ``checkpoints/step_<step>/checkpoint.npz`` (+ spec)."""
+        self.flush()
+        with tempfile.TemporaryDirectory() as tmp:
+            write_checkpoint(Path(tmp), state, spec)
+            self._client.log_artifacts(self.run_id, tmp, artifact_path=f"checkpoints/step_{step:07d}")
+
+    def finish(self, config_yaml: str, state: dict[str, np.ndarray], spec: dict | None = None,
+               status: str = "FINISHED") -> None:
         self.flush()
         with tempfile.TemporaryDirectory() as tmp:
             Path(tmp, "config.yaml").write_text(config_yaml)
             if state:
-                np.savez(Path(tmp, "checkpoint.npz"), **state)
+                write_checkpoint(Path(tmp), state, spec or {})
             with open(Path(tmp, "curve.csv"), "w", newline="") as f:
                 w = csv.DictWriter(f, fieldnames=["step", "seed", "metric", "value"])
                 w.writeheader()
