@@ -12,12 +12,15 @@ processes at once (this machine's 2 cores) to project the full Figure 2 experime
 from __future__ import annotations
 
 import argparse
-import multiprocessing as mp
 import os
 import platform
+import sys
 import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from benchlib import concurrent_total  # noqa: E402
 
 FIG2_AGENT_STEPS = 3 * 100 * 500_000 * 1000
 REWARDS = ("global", "difference", "approx_difference")
@@ -33,25 +36,6 @@ def rate(reward: str, trials: int, steps: int) -> float:
     t0 = time.perf_counter()
     exp.run()
     return trials * 1000 * steps / (time.perf_counter() - t0)
-
-
-def _worker(args, barrier, queue):
-    reward, trials, steps = args
-    rate(reward, trials, 200)  # warm up: imports, allocations, caches
-    barrier.wait()  # then time both processes over the same interval
-    queue.put(rate(reward, trials, steps))
-
-
-def concurrent_rate(reward: str, trials: int, steps: int, n_proc: int = 2) -> float:
-    ctx = mp.get_context("spawn")
-    q, barrier = ctx.Queue(), ctx.Barrier(n_proc)
-    procs = [ctx.Process(target=_worker, args=((reward, trials, steps), barrier, q)) for _ in range(n_proc)]
-    for p in procs:
-        p.start()
-    rates = [q.get() for _ in procs]
-    for p in procs:
-        p.join()
-    return sum(rates)
 
 
 def main() -> None:
@@ -75,7 +59,7 @@ def main() -> None:
     total_s = 0.0
     for reward in REWARDS:
         t = best[reward][1]
-        r2 = concurrent_rate(reward, t, args.steps)
+        r2 = concurrent_total(rate, (reward, t, 200), (reward, t, args.steps))
         share = FIG2_AGENT_STEPS / 3 / r2
         total_s += share
         print(f"| {reward} | {t} | {r2 / 1e6:.1f} | {share / 60:.1f} |", flush=True)

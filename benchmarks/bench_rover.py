@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
 import sys
 import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from benchlib import concurrent_total  # noqa: E402
 
 REWARDS = ("global", "difference", "approx_difference")
 SETTINGS = {10: dict(n_pois=10, world_size=25.0, generations=3000), 100: dict(n_pois=100, world_size=50.0, generations=5000)}
@@ -56,12 +58,15 @@ def rate(n_rovers: int, reward: str, trials: int, generations: int, device: str 
     return agent_steps / dt
 
 
-def peak_memory_mb(n_rovers: int, trials: int) -> float:
-    """Peak RSS of a child process running a paper-size job for a few generations."""
+def peak_memory_mb(n_rovers: int, trials: int, generations: int = 3) -> float:
+    """Peak RSS (VmHWM) of a fresh process running a paper-size job for a few generations."""
     code = (
-        "import resource,sys; sys.path.insert(0, %r); from bench_rover import rate; "
-        "rate(%d, 'approx_difference', %d, 20); "
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)" % (os.path.dirname(__file__), n_rovers, trials)
+        "import sys; sys.path.insert(0, %r)\n"
+        "from bench_rover import build\n"
+        "from difference_rewards import Experiment\n"
+        "Experiment(build(%d, 'approx_difference', %d, %d, 'cpu')).run()\n"
+        "print([l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1])"
+        % (os.path.dirname(os.path.abspath(__file__)), n_rovers, trials, generations)
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return int(out.stdout.strip().splitlines()[-1]) / 1024
@@ -84,19 +89,28 @@ def main() -> None:
         for reward in REWARDS:
             for t in batches:
                 r = rate(n, reward, t, args.generations, args.device)
-                best[(n, reward)] = max(best.get((n, reward), 0.0), r)
+                best[(n, reward)] = max(best.get((n, reward), (0.0, 1)), (r, t))
                 print(f"| {n} | {reward} | {t} | {r:,.0f} |", flush=True)
+    print("\n| rovers | reward | trials batched | 2 processes together (agent-steps/s) |")
+    print("|---|---|---|---|")
+    both = {}
+    for n in rovers:
+        for reward in REWARDS:
+            t = best[(n, reward)][1]
+            both[(n, reward)] = concurrent_total(rate, (n, reward, t, 2, args.device), (n, reward, t, args.generations, args.device))
+            print(f"| {n} | {reward} | {t} | {both[(n, reward)]:,.0f} |", flush=True)
     print()
     for n in rovers:
         s = SETTINGS[n]
         per_reward = 150 * s["generations"] * 2 * 25 * 25 * n
-        hours = sum(per_reward / (2 * best[(n, r)]) for r in REWARDS) / 3600
+        hours = sum(per_reward / both[(n, r)] for r in REWARDS) / 3600
         fig = 3 if n == 10 else 4
         print(f"Projected Figure {fig} (3 rewards x 150 trials x {s['generations']} generations, {n} rovers) "
-              f"on 2 cores at the best single-core rates x 2: {hours:.1f} h")
+              f"on 2 cores, from the 2-process rates: {hours:.1f} h")
     if args.device == "cpu":
         for n in rovers:
-            print(f"Peak RSS, {n} rovers, D_hat, 1 trial: {peak_memory_mb(n, 1):.0f} MB")
+            for t in sorted({1, max(batches)}):
+                print(f"Peak RSS, {n} rovers, D_hat, {t} trial(s) batched: {peak_memory_mb(n, t):.0f} MB")
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ def run_job(cfg: DictConfig):
     from .experiment import Experiment
     from .tracking.callbacks import read_sweep_info
     from .tracking.mlflow_store import RunTracker, flatten, git_commit
+    from .tracking.preflight import check_store
 
     hc = HydraConfig.get()
     multirun = hc.mode == RunMode.MULTIRUN
@@ -33,6 +34,7 @@ def run_job(cfg: DictConfig):
     job_cfg = _job_config(cfg)
     tracker = None
     if typed.tracking.enabled:
+        check_store(typed.tracking.uri)
         choices = {g: str(hc.runtime.choices.get(g)) for g in GROUPS}
         parent = None
         if multirun:
@@ -65,9 +67,11 @@ def run_job(cfg: DictConfig):
 
 
 def _task(cfg: DictConfig):
+    from .tracking.preflight import TrackingStoreError
+
     try:
         return run_job(cfg)
-    except ConfigError as e:
+    except (ConfigError, TrackingStoreError) as e:
         if HydraConfig.get().mode == RunMode.MULTIRUN:
             raise
         print(f"error: {e}", file=sys.stderr)

@@ -151,9 +151,8 @@ def layers_sgd_step(layers: Layers, x: Tensor, target: Tensor, lr: float, shared
     pred = err + target
     dh = err.unsqueeze(-1) * w2 * (1 - h * h)
     e = err.unsqueeze(-1)
-    if shared_dim is None:
-        for i in range(x.shape[-1]):
-            layers.W1[i].addcmul_(x[..., i : i + 1], dh, value=-lr)
+    if shared_dim is None:  # one fused pass over all of W1: x_i * dh for every input i
+        layers.W1.addcmul_(x.movedim(-1, 0).unsqueeze(-1), dh.unsqueeze(0), value=-lr)
         layers.b1.add_(dh, alpha=-lr)
         layers.W2[0].addcmul_(e, h, value=-lr)
         layers.b2.add_(e, alpha=-lr)

@@ -213,3 +213,29 @@ def test_a_learner_from_another_domain_is_refused_naming_it():
     with pytest.raises((ConfigError, HydraException, OmegaConfBaseException)) as err:
         validate(to_config(compose(["learner=ccea"])))
     assert "learner" in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "uri,needle",
+    [
+        ("sqlite:////nonexistent-folder/x/mlflow.db", "does not exist"),
+        ("http://127.0.0.1:9/", "no answer"),
+    ],
+)
+def test_unreachable_tracking_store_fails_fast(tmp_path, uri, needle):
+    env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "difference_rewards", f"tracking.uri={uri}"],
+        cwd=tmp_path, capture_output=True, text=True, env=env, timeout=120,
+    )
+    assert proc.returncode == 2
+    assert "tracking store" in proc.stderr and needle in proc.stderr
+
+
+def test_a_file_that_is_not_a_database_is_refused(tmp_path):
+    from difference_rewards.tracking.preflight import TrackingStoreError, check_store
+
+    (tmp_path / "notes.db").write_text("my notes")
+    with pytest.raises(TrackingStoreError, match="not a sqlite database"):
+        check_store(f"sqlite:///{tmp_path / 'notes.db'}")
+    assert (tmp_path / "notes.db").read_text() == "my notes"  # untouched

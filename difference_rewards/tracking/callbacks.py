@@ -27,8 +27,10 @@ class MlflowSweepCallback(Callback):
         if not config.tracking.enabled:
             return
         from .mlflow_store import client, ensure_experiment, git_commit
+        from .preflight import check_store
 
         uri, name = config.tracking.uri, config.tracking.experiment
+        check_store(uri)  # before any job starts
         exp_id = ensure_experiment(uri, name)
         overrides = list(config.hydra.overrides.task)
         parent = client(uri).create_run(
