@@ -79,8 +79,20 @@ def _task(cfg: DictConfig):
 
 
 def main() -> None:
+    """dr-train. A sweep runs every job even when some fail; it then names the failed
+    jobs and exits non-zero."""
+    from .tracking.callbacks import ACTIVE_SWEEPS, summarize_sweep
+
     register_configs()
-    hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")(_task)()
+    code = 0
+    try:
+        hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")(_task)()
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else 1
+    failed = [f for sweep in ACTIVE_SWEEPS for f in summarize_sweep(sweep)]
+    if failed and not code:
+        code = 1
+    sys.exit(code)
 
 
 if __name__ == "__main__":

@@ -61,7 +61,11 @@ class Experiment:
         domain, approximator, reward, learner = self.build()
         result = Result(seeds=self.seeds)
 
+        fault = _injected_fault(self.cfg.seed)
+
         def on_log(step: int, metrics: dict[str, np.ndarray]) -> None:
+            if fault and step >= fault[1]:
+                _inject(fault[0], step)
             result.steps.append(step)
             for name, values in metrics.items():
                 result.curve.setdefault(name, []).append(np.asarray(values, dtype=np.float64))
@@ -89,3 +93,31 @@ class Experiment:
 
 def _numpy(x):
     return x.detach().cpu().numpy() if hasattr(x, "detach") else x
+
+
+FAULT_ENV = "DR_INJECT_FAULT"
+
+
+def _injected_fault(seed: int):
+    """Fault injection for resilience tests: ``DR_INJECT_FAULT=raise@200`` (or
+    ``kill@200``) makes a job raise (or SIGKILL itself) at its first logged step >= 200;
+    ``DR_FAULT_SEEDS=1,3`` limits it to the jobs of those seeds."""
+    import os
+
+    spec = os.environ.get(FAULT_ENV, "")
+    seeds = os.environ.get("DR_FAULT_SEEDS")  # optionally only jobs of these seeds
+    if not spec or (seeds and str(seed) not in seeds.split(",")):
+        return None
+    kind, _, at = spec.partition("@")
+    if kind not in ("raise", "kill") or not at.isdigit():
+        raise ValueError(f"{FAULT_ENV} must look like raise@<step> or kill@<step>, got {spec!r}")
+    return kind, int(at)
+
+
+def _inject(kind: str, step: int) -> None:
+    import os
+    import signal
+
+    if kind == "kill":
+        os.kill(os.getpid(), signal.SIGKILL)
+    raise RuntimeError(f"fault injected by {FAULT_ENV} at step {step}")

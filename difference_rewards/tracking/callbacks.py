@@ -8,6 +8,7 @@ for the jobs (and for the analysis, which finds a sweep's runs there).
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,8 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
 SWEEP_FILE = "mlflow_sweep.json"
+JOBS_DIR = "jobs"  # one record per finished job: <num>.json with its status
+ACTIVE_SWEEPS: list[str] = []  # sweep dirs started in this process (for the summary)
 
 
 def read_sweep_info(sweep_dir: str) -> dict[str, Any] | None:
@@ -40,6 +43,12 @@ class MlflowSweepCallback(Callback):
         )
         sweep_dir = Path(str(config.hydra.sweep.dir))
         sweep_dir.mkdir(parents=True, exist_ok=True)
+        jobs = sweep_dir / JOBS_DIR
+        if jobs.exists():  # records of an earlier launch of this sweep dir
+            for old in jobs.glob("*.json"):
+                old.unlink()
+        jobs.mkdir(exist_ok=True)
+        ACTIVE_SWEEPS.append(str(sweep_dir))
         info = {
             "tracking_uri": uri,
             "experiment": name,
@@ -49,10 +58,41 @@ class MlflowSweepCallback(Callback):
         }
         (sweep_dir / SWEEP_FILE).write_text(json.dumps(info, indent=2))
 
-    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
-        info = read_sweep_info(str(config.hydra.sweep.dir))
-        if not info:
+    def on_job_end(self, config: DictConfig, job_return: Any, **kwargs: Any) -> None:
+        """In the worker: record how the job ended, for the sweep's summary."""
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.core.utils import JobStatus
+        from hydra.types import RunMode
+
+        hc = HydraConfig.get()
+        if hc.mode != RunMode.MULTIRUN:
             return
+        jobs = Path(str(hc.sweep.dir)) / JOBS_DIR
+        jobs.mkdir(parents=True, exist_ok=True)
+        failed = job_return.status == JobStatus.FAILED
+        record = {
+            "num": hc.job.num,
+            "overrides": list(hc.overrides.task),
+            "status": "FAILED" if failed else "COMPLETED",
+            "error": repr(job_return._return_value) if failed else None,
+        }
+        (jobs / f"{hc.job.num}.json").write_text(json.dumps(record))
+
+
+def summarize_sweep(sweep_dir: str) -> list[dict]:
+    """Print which jobs of a sweep failed, close its parent run; return the failures."""
+    jobs = sorted(
+        (json.loads(p.read_text()) for p in (Path(sweep_dir) / JOBS_DIR).glob("*.json")),
+        key=lambda r: r["num"],
+    )
+    failed = [j for j in jobs if j["status"] == "FAILED"]
+    info = read_sweep_info(sweep_dir)
+    if info:
         from .mlflow_store import client
 
-        client(info["tracking_uri"]).set_terminated(info["parent_run_id"], "FINISHED")
+        client(info["tracking_uri"]).set_terminated(info["parent_run_id"], "FAILED" if failed else "FINISHED")
+    if failed:
+        lines = [f"{len(failed)} of {len(jobs)} jobs failed (sweep {sweep_dir}):"]
+        lines += [f"  #{j['num']} {' '.join(j['overrides'])}: {j['error']}" for j in failed]
+        print("\n".join(lines), file=sys.stderr)
+    return failed

@@ -146,6 +146,7 @@ class RunTracker:
             return
         try:
             self.flush()
-            self._client.set_tag(self.run_id, "error", message[:5000])
+            self._client.set_tag(self.run_id, "error", message[-5000:])
+            self._client.log_text(self.run_id, message, "error.txt")  # the full traceback
         finally:
             self._client.set_terminated(self.run_id, "FAILED")
