@@ -25,8 +25,9 @@ def run_job(cfg: DictConfig):
     """Run one Hydra job: validate, open its MLflow run, run the experiment."""
     from .experiment import Experiment
     from .tracking.callbacks import read_sweep_info
-    from .tracking.mlflow_store import RunTracker, flatten, git_commit
+    from .tracking.mlflow_store import RunTracker, client, ensure_experiment, flatten, git_commit
     from .tracking.preflight import check_store
+    from .tracking.resume import config_digest, finished_run, process_tags
 
     hc = HydraConfig.get()
     multirun = hc.mode == RunMode.MULTIRUN
@@ -40,9 +41,19 @@ def run_job(cfg: DictConfig):
         if multirun:
             info = read_sweep_info(str(hc.sweep.dir))
             parent = info["parent_run_id"] if info else None
+        container = OmegaConf.to_container(job_cfg, resolve=True)
+        digest = config_digest(container)
+        store = client(typed.tracking.uri)
+        exp_id = ensure_experiment(typed.tracking.uri, typed.tracking.experiment)
+        done = finished_run(store, exp_id, digest)
+        if done is not None and not typed.force:
+            print(f"skipping: this job already finished as run {done.info.run_id} (force=true reruns it)")
+            return done.data.metrics.get("G")
         commit = git_commit()
         tags = {
             **choices,
+            **process_tags(),
+            "config_digest": digest,
             "seed": str(typed.seed),
             "seeds": ",".join(str(typed.seed + j) for j in range(typed.trials)),
             "trials": str(typed.trials),
@@ -54,7 +65,7 @@ def run_job(cfg: DictConfig):
         }
         name = typed.tracking.run_name or f"{choices['domain']}-{choices['reward']}-seed{typed.seed}"
         tracker = RunTracker(typed.tracking.uri, typed.tracking.experiment, name, typed.tracking.flush_every)
-        tracker.start(flatten(OmegaConf.to_container(job_cfg, resolve=True)), tags, parent)
+        tracker.start(flatten(container), tags, parent)
     try:
         result = Experiment(typed, in_worker=multirun, tracker=tracker).run()
     except BaseException:

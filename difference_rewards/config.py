@@ -57,6 +57,8 @@ class Config:
     non-negative integer is a seed, 0 included. ``trials``: statistical trials run
     batched inside this job (a tensor axis), each its own independent stream.
     ``log_every``: steps (or generations) between logged metric points.
+    ``force``: a job whose resolved config already has a FINISHED run is skipped
+    (so re-running a sweep runs only what is missing); ``force=true`` reruns it.
     """
 
     domain: DomainConfig = field(default_factory=BarConfig)
@@ -71,6 +73,8 @@ class Config:
     log_every: int = 1000
     checkpoint: bool = True
     progress: str = "auto"
+    # Rerun even when a FINISHED run with the same resolved config exists.
+    force: bool = False
     # Free-form labels a sweep or pinned experiment adds (logged as tags).
     labels: dict[str, Any] = field(default_factory=dict)
 

@@ -52,3 +52,58 @@ def test_a_failing_job_is_marked_failed_and_the_sweep_goes_on(tmp_path, store):
         assert "Traceback" in text and "fault injected" in text
     for r in by_status["FINISHED"]:
         assert len(client.get_metric_history(r.info.run_id, "G")) == 6
+
+
+def sweep_args(store, tmp_path, experiment):
+    return [
+        "-m",
+        "reward=global,difference",
+        "seed=0,1",
+        "scale=smoke",
+        f"tracking.uri={store}",
+        f"tracking.experiment={experiment}",
+        f"hydra.sweep.dir={tmp_path / 'sweep'}",
+    ]
+
+
+def children(store, experiment):
+    client = MlflowClient(store)
+    exp = client.get_experiment_by_name(experiment)
+    return [r for r in client.search_runs([exp.experiment_id]) if r.data.tags.get("kind") != "sweep"]
+
+
+@pytest.mark.slow
+def test_rerunning_a_sweep_skips_finished_jobs_and_force_reruns(tmp_path, store):
+    assert dr_train(sweep_args(store, tmp_path, "resume"), tmp_path).returncode == 0
+    first = children(store, "resume")
+    assert len(first) == 4
+    again = dr_train(sweep_args(store, tmp_path, "resume"), tmp_path)
+    assert again.returncode == 0 and again.stdout.count("skipping") == 4
+    assert len(children(store, "resume")) == 4  # no duplicates
+    forced = dr_train(sweep_args(store, tmp_path, "resume") + ["force=true"], tmp_path)
+    assert forced.returncode == 0
+    assert len(children(store, "resume")) == 8
+
+
+@pytest.mark.slow
+def test_failed_and_killed_jobs_are_rerun_and_nothing_is_duplicated(tmp_path, store):
+    # fault 1: the seed=1 jobs raise; fault 2: a lone job SIGKILLs itself
+    failed = dr_train(sweep_args(store, tmp_path, "heal"), tmp_path, DR_INJECT_FAULT="raise@100", DR_FAULT_SEEDS="1")
+    assert failed.returncode != 0
+    killed = dr_train(
+        ["reward=global", "seed=7", "scale=smoke", f"tracking.uri={store}", "tracking.experiment=heal"],
+        tmp_path, DR_INJECT_FAULT="kill@100",
+    )
+    assert killed.returncode == -9
+    runs = children(store, "heal")
+    assert sorted(r.info.status for r in runs) == ["FAILED", "FAILED", "FINISHED", "FINISHED", "RUNNING"]
+    healed = dr_train(sweep_args(store, tmp_path, "heal"), tmp_path)
+    assert healed.returncode == 0
+    assert healed.stdout.count("skipping") == 2  # the two that had finished
+    again = dr_train(["reward=global", "seed=7", "scale=smoke", f"tracking.uri={store}", "tracking.experiment=heal"], tmp_path)
+    assert again.returncode == 0
+    runs = children(store, "heal")
+    status = sorted(r.info.status for r in runs)
+    assert status == ["FAILED", "FAILED", "FINISHED", "FINISHED", "FINISHED", "FINISHED", "FINISHED", "KILLED"]
+    finished = [(r.data.tags["reward"], r.data.tags["seed"]) for r in runs if r.info.status == "FINISHED"]
+    assert sorted(finished) == sorted({("global", "0"), ("global", "1"), ("difference", "0"), ("difference", "1"), ("global", "7")})

@@ -35,6 +35,12 @@ class MlflowSweepCallback(Callback):
         uri, name = config.tracking.uri, config.tracking.experiment
         check_store(uri)  # before any job starts
         exp_id = ensure_experiment(uri, name)
+        from .resume import mark_dead_runs
+
+        store = client(uri)
+        killed = mark_dead_runs(store, store.search_runs([exp_id], filter_string="attributes.status = 'RUNNING'"))
+        if killed:
+            print(f"marked {killed} run(s) KILLED: their processes are gone", file=sys.stderr)
         overrides = list(config.hydra.overrides.task)
         parent = client(uri).create_run(
             exp_id,

@@ -1,0 +1,60 @@
+"""Resuming sweeps: which runs already hold a job's result, and which died.
+
+A job is identified by the digest of its resolved config (everything that decides
+its result: domain, reward, learner, approximator, seed, trials, scale, ...; not
+where it is recorded nor how progress shows). Re-running a sweep skips each job whose
+digest already has a FINISHED run; runs left RUNNING by a process that no longer
+exists (killed with SIGKILL, say) are marked KILLED.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import socket
+
+# Top-level keys that do not change a job's result.
+NOT_IN_DIGEST = ("tracking", "progress", "labels", "force")
+
+
+def config_digest(container: dict) -> str:
+    """sha256 of the result-deciding part of a resolved job config (a plain dict)."""
+    kept = {k: v for k, v in container.items() if k not in NOT_IN_DIGEST}
+    return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def process_tags() -> dict[str, str]:
+    """Who runs a run: lets a later start tell a live run from a dead one."""
+    return {"host": socket.gethostname(), "pid": str(os.getpid())}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def mark_dead_runs(client, runs) -> int:
+    """Mark KILLED every RUNNING run of this host whose process is gone; return the count."""
+    host, n = socket.gethostname(), 0
+    for run in runs:
+        tags = run.data.tags
+        if run.info.status != "RUNNING" or tags.get("host") != host or not tags.get("pid", "").isdigit():
+            continue
+        if not _alive(int(tags["pid"])):
+            client.set_tag(run.info.run_id, "killed_detected", "process gone at next start")
+            client.set_terminated(run.info.run_id, "KILLED")
+            n += 1
+    return n
+
+
+def finished_run(client, experiment_id: str, digest: str):
+    """A FINISHED run with this config digest, after marking dead runs of it KILLED."""
+    runs = client.search_runs([experiment_id], filter_string=f"tags.config_digest = '{digest}'")
+    mark_dead_runs(client, runs)
+    done = [r for r in runs if r.info.status == "FINISHED"]
+    return done[0] if done else None
