@@ -27,12 +27,20 @@ def run_job(cfg: DictConfig):
     from .tracking.callbacks import read_sweep_info
     from .tracking.mlflow_store import RunTracker, client, ensure_experiment, flatten, git_commit
     from .tracking.preflight import check_store
+    from .checkpoints import load_state
     from .tracking.resume import config_digest, finished_run, process_tags
 
     hc = HydraConfig.get()
     multirun = hc.mode == RunMode.MULTIRUN
     typed = validate(to_config(cfg))  # before any compute or any record
     job_cfg = _job_config(cfg)
+    digest = config_digest(typed)
+    state_path = None
+    resume_meta = None
+    if getattr(typed.learner, "checkpoint_every", 0):
+        state_path = Path(typed.state_dir) / f"{digest}.npz"
+        if state_path.exists():  # refuses a corrupt or foreign checkpoint right here
+            resume_meta = load_state(state_path, digest)[1]
     tracker = None
     if typed.tracking.enabled:
         check_store(typed.tracking.uri)
@@ -42,7 +50,6 @@ def run_job(cfg: DictConfig):
             info = read_sweep_info(str(hc.sweep.dir))
             parent = info["parent_run_id"] if info else None
         container = OmegaConf.to_container(job_cfg, resolve=True)
-        digest = config_digest(container)
         store = client(typed.tracking.uri)
         exp_id = ensure_experiment(typed.tracking.uri, typed.tracking.experiment)
         done = finished_run(store, exp_id, digest)
@@ -64,25 +71,47 @@ def run_job(cfg: DictConfig):
             **{f"label.{k}": str(v) for k, v in typed.labels.items()},
         }
         name = typed.tracking.run_name or f"{choices['domain']}-{choices['reward']}-seed{typed.seed}"
-        tracker = RunTracker(typed.tracking.uri, typed.tracking.experiment, name, typed.tracking.flush_every)
-        tracker.start(flatten(container), tags, parent)
+        # with checkpoints, metrics reach MLflow only with each checkpoint, so a
+        # resumed run never logs a point twice
+        flush_every = 10**9 if state_path is not None else typed.tracking.flush_every
+        tracker = RunTracker(typed.tracking.uri, typed.tracking.experiment, name, flush_every)
+        old_run = _resumable_run(store, resume_meta)
+        if old_run is not None:
+            print(f"resuming run {old_run} from its checkpoint at step {resume_meta['step']}")
+            tracker.reopen(old_run, resume_meta["rows"], process_tags())
+        else:
+            tracker.start(flatten(container), tags, parent)
     try:
-        result = Experiment(typed, in_worker=multirun, tracker=tracker).run()
+        result = Experiment(typed, in_worker=multirun, tracker=tracker, state_path=state_path).run()
     except BaseException:
         if tracker is not None:
             tracker.fail(traceback.format_exc())
         raise
     if tracker is not None:
         tracker.finish(OmegaConf.to_yaml(job_cfg, resolve=True), result.state if typed.checkpoint else {}, result.spec)
+    if state_path is not None:
+        state_path.unlink(missing_ok=True)  # finished: a rerun is skipped by its digest
     return float(result.final("G").mean())
 
 
+def _resumable_run(store, meta) -> str | None:
+    """The interrupted MLflow run a checkpoint belongs to, if it can be continued."""
+    if not meta or not meta.get("run_id"):
+        return None
+    try:
+        run = store.get_run(meta["run_id"])
+    except Exception:  # deleted, or another store
+        return None
+    return run.info.run_id if run.info.status != "FINISHED" else None
+
+
 def _task(cfg: DictConfig):
+    from .checkpoints import CheckpointError
     from .tracking.preflight import TrackingStoreError
 
     try:
         return run_job(cfg)
-    except (ConfigError, TrackingStoreError) as e:
+    except (ConfigError, TrackingStoreError, CheckpointError) as e:
         if HydraConfig.get().mode == RunMode.MULTIRUN:
             raise
         print(f"error: {e}", file=sys.stderr)

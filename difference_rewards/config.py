@@ -75,6 +75,8 @@ class Config:
     progress: str = "auto"
     # Rerun even when a FINISHED run with the same resolved config exists.
     force: bool = False
+    # Where running jobs keep full-state checkpoints (<state_dir>/<config digest>.npz).
+    state_dir: str = ".dr-state"
     # Free-form labels a sweep or pinned experiment adds (logged as tags).
     labels: dict[str, Any] = field(default_factory=dict)
 
@@ -123,6 +125,12 @@ def validate(cfg: Config) -> Config:
     checks.positive("trials", cfg.trials)
     checks.positive("log_every", cfg.log_every)
     checks.one_of("progress", cfg.progress, ("auto", "on", "off"))
+    every = getattr(cfg.learner, "checkpoint_every", 0)
+    if every and every % cfg.log_every:
+        raise ConfigError(
+            "learner.checkpoint_every",
+            f"must be a multiple of log_every ({cfg.log_every}) so checkpoints fall on logged steps, got {every}",
+        )
 
     domain_cls = DOMAINS.get(cfg.domain.name)
     learner_cls = LEARNERS.get(cfg.learner.name)

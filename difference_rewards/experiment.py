@@ -12,6 +12,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from .approximators import APPROXIMATORS
+from .checkpoints import check_shapes, load_state, save_state
 from .config import Config, to_config, validate
 from .domains import DOMAINS
 from .learners import LEARNERS
@@ -28,6 +29,7 @@ class Result:
     curve: dict[str, list[np.ndarray]] = field(default_factory=dict)
     state: dict[str, np.ndarray] = field(default_factory=dict)
     spec: dict = field(default_factory=dict)
+    resumed_from: int | None = None  # the checkpoint step a resumed run continued from
 
     def final(self, name: str) -> np.ndarray:
         return self.curve[name][-1]
@@ -39,10 +41,16 @@ class Result:
 class Experiment:
     """One job: ``cfg.trials`` batched trials of one domain/reward/learner setting."""
 
-    def __init__(self, cfg: Config | DictConfig, tracker=None, in_worker: bool = False):
+    def __init__(self, cfg: Config | DictConfig, tracker=None, in_worker: bool = False, state_path=None):
+        """``state_path``: where this job keeps its full-state checkpoint (every
+        ``learner.checkpoint_every``); if one is there, the run continues from it."""
+        from .tracking.resume import config_digest
+
         self.cfg = validate(to_config(cfg))
         self.tracker = tracker
         self.in_worker = in_worker
+        self.state_path = state_path
+        self.digest = config_digest(self.cfg)
         self.seeds = [self.cfg.seed + j for j in range(self.cfg.trials)]
 
     def build(self):
@@ -72,9 +80,22 @@ class Experiment:
             if self.tracker is not None:
                 self.tracker.log_step(step, metrics, self.seeds)
 
+        if self.state_path is not None and self.state_path.exists():
+            self._resume(learner, approximator, result)
+
         def on_checkpoint(step: int, state: dict) -> None:
-            if self.tracker is not None:
+            if self.tracker is not None and self.spec:  # the champion, for export
                 self.tracker.log_checkpoint(step, state, self.spec)
+            if self.state_path is not None:
+                if self.tracker is not None:
+                    self.tracker.flush()  # MLflow holds exactly the points up to here
+                meta = {
+                    "config_digest": self.digest,
+                    "step": step,
+                    "run_id": getattr(self.tracker, "run_id", None),
+                    "rows": getattr(self.tracker, "rows", []),
+                }
+                save_state(self.state_path, self._full_state(learner, approximator), meta)
 
         if learner.backend == "torch" and self.in_worker:
             import torch
@@ -89,6 +110,22 @@ class Experiment:
             result.state.update({k: _numpy(v) for k, v in approximator.state_dict().items()})
         result.spec = self.spec
         return result
+
+
+    @staticmethod
+    def _full_state(learner, approximator) -> dict[str, np.ndarray]:
+        state = dict(learner.full_state())
+        if approximator is not None:
+            state.update({k: _numpy(v) for k, v in approximator.state_dict().items()})
+        return state
+
+    def _resume(self, learner, approximator, result) -> None:
+        state, meta = load_state(self.state_path, self.digest)
+        check_shapes(self.state_path, state, self._full_state(learner, approximator))
+        learner.load_full_state(state)
+        if approximator is not None:
+            approximator.load_state_dict(state)
+        result.resumed_from = int(meta["step"])
 
 
 def _numpy(x):

@@ -102,3 +102,6 @@ class MLPApproximator:
 
     def state_dict(self) -> dict[str, torch.Tensor]:
         return {"approximator/params": self.params}
+
+    def load_state_dict(self, state) -> None:
+        self.params = torch.as_tensor(state["approximator/params"], device=self.device, dtype=self.dtype)

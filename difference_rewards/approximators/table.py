@@ -42,3 +42,6 @@ class TableApproximator:
 
     def state_dict(self) -> dict[str, np.ndarray]:
         return {"approximator/G_hat": self.G_hat}
+
+    def load_state_dict(self, state) -> None:
+        self.G_hat[...] = state["approximator/G_hat"]

@@ -192,7 +192,7 @@ class CCEALearner:
                     progress.update(done)
                 done = 0
             every = self.cfg.checkpoint_every
-            if on_checkpoint is not None and every and self.generation % every == 0:
+            if on_checkpoint is not None and every and self.generation % every == 0 and self.generation < generations:
                 on_checkpoint(self.generation, self.state_dict())
 
     def state_dict(self) -> dict[str, np.ndarray]:
@@ -204,6 +204,20 @@ class CCEALearner:
             "learner/generation": np.array(self.generation),
         }
         return state
+
+    def full_state(self) -> dict[str, np.ndarray]:
+        """Everything a restarted job needs to continue exactly: populations, champion,
+        POIs, the generation and every trial's RNG state (approximators save their own)."""
+        return {**self.state_dict(), "learner/rng_states": np.stack([g.get_state().numpy() for g in self.gens])}
+
+    def load_full_state(self, state: dict[str, np.ndarray]) -> None:
+        put = lambda a: torch.as_tensor(a, device=self.device, dtype=self.dtype)  # noqa: E731
+        self.pop = put(state["policy/population"])
+        self.champion = put(state["policy/champion"])
+        self.pois = (put(state["domain/poi_pos"]), put(state["domain/poi_val"]))
+        self.generation = int(state["learner/generation"])
+        for g, st in zip(self.gens, state["learner/rng_states"]):
+            g.set_state(torch.as_tensor(st, dtype=torch.uint8))
 
     def policy_spec(self) -> dict:
         """How to run ``policy/champion`` outside this package (for export/deploy)."""

@@ -36,6 +36,7 @@ class ValueTableConfig(LearnerConfig):
     epsilon: float = 0.05
     temperature: float = 0.1
     tie_break: float = 1e-6
+    checkpoint_every: int = 0  # steps between full-state checkpoints; 0: none
 
     def validate(self, prefix: str = "learner") -> None:
         checks.positive(f"{prefix}.steps", self.steps)
@@ -45,6 +46,7 @@ class ValueTableConfig(LearnerConfig):
         checks.probability(f"{prefix}.epsilon", self.epsilon)
         checks.positive(f"{prefix}.temperature", self.temperature)
         checks.non_negative(f"{prefix}.tie_break", self.tie_break)
+        checks.non_negative(f"{prefix}.checkpoint_every", self.checkpoint_every)
 
 
 @dataclass

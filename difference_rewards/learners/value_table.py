@@ -18,6 +18,7 @@ N entries updated each step have their keys rewritten.
 """
 from __future__ import annotations
 
+import json
 from typing import Callable
 
 import numpy as np
@@ -122,7 +123,7 @@ class ValueTableLearner:
         greedy action now; ``D_hat_error`` is mean |D_hat_i - D_i| at this step.
         """
         T = self.V.shape[0]
-        window = np.zeros(T)
+        window = np.zeros(T)  # checkpoints fall on logged steps, where this is empty
         count = 0
         while self.step < steps:
             outcome, r = self.train_step()
@@ -137,9 +138,28 @@ class ValueTableLearner:
                     progress.update(count)
                 window[:] = 0
                 count = 0
+                every = self.cfg.checkpoint_every
+                if on_checkpoint is not None and every and self.step % every == 0 and self.step < steps:
+                    on_checkpoint(self.step, self.state_dict())
 
     def state_dict(self) -> dict[str, np.ndarray]:
         return {"learner/V": self.V, "learner/step": np.array(self.step)}
+
+    def full_state(self) -> dict[str, np.ndarray]:
+        """Everything a restarted job needs to continue exactly: tables, step, every
+        trial's RNG state and the block of uniforms already drawn."""
+        states = [rng.bit_generator.state for rng in self.rngs]
+        return {
+            **self.state_dict(),
+            "learner/u_block": self._u,
+            "learner/rng_states": np.array(json.dumps(states)),
+        }
+
+    def load_full_state(self, state: dict[str, np.ndarray]) -> None:
+        self.load_values(state["learner/V"], int(state["learner/step"]))
+        self._u[...] = state["learner/u_block"]
+        for rng, st in zip(self.rngs, json.loads(str(state["learner/rng_states"]))):
+            rng.bit_generator.state = st
 
     def load_values(self, V: np.ndarray, step: int | None = None) -> None:
         """Replace the value tables (and rebuild the greedy keys from them)."""

@@ -80,7 +80,7 @@ class RunTracker:
         self.uri, self.experiment, self.run_name = uri, experiment, run_name
         self.flush_every = flush_every
         self._buffer: list = []
-        self._rows: list[dict[str, Any]] = []
+        self.rows: list[dict[str, Any]] = []  # the learning curve, also saved as curve.csv
         self.run_id: str | None = None
 
     def start(self, params: dict[str, str], tags: dict[str, str], parent_run_id: str | None = None) -> str:
@@ -98,6 +98,16 @@ class RunTracker:
             self._client.log_batch(self.run_id, params=items[i : i + 100])
         return self.run_id
 
+    def reopen(self, run_id: str, rows: list[dict[str, Any]], tags: dict[str, str]) -> str:
+        """Continue an interrupted run (resumed from its checkpoint) instead of a new one."""
+        self._client = client(self.uri)
+        self.run_id = run_id
+        self.rows = list(rows)
+        for k, v in tags.items():
+            self._client.set_tag(run_id, k, v)
+        self._client.update_run(run_id, status="RUNNING")
+        return run_id
+
     def log_step(self, step: int, metrics: dict[str, np.ndarray], seeds: list[int]) -> None:
         """Per-trial arrays -> ``name`` (mean over the job's trials) and, with several
         trials, ``name/seed_<s>`` for each."""
@@ -111,7 +121,7 @@ class RunTracker:
                 for s, v in zip(seeds, values):
                     self._buffer.append(Metric(f"{name}/seed_{s}", float(v), ts, step))
             for s, v in zip(seeds, values):
-                self._rows.append({"step": step, "seed": s, "metric": name, "value": float(v)})
+                self.rows.append({"step": step, "seed": s, "metric": name, "value": float(v)})
         if len(self._buffer) >= self.flush_every:
             self.flush()
 
@@ -137,7 +147,7 @@ class RunTracker:
             with open(Path(tmp, "curve.csv"), "w", newline="") as f:
                 w = csv.DictWriter(f, fieldnames=["step", "seed", "metric", "value"])
                 w.writeheader()
-                w.writerows(self._rows)
+                w.writerows(self.rows)
             self._client.log_artifacts(self.run_id, tmp)
         self._client.set_terminated(self.run_id, status)
 

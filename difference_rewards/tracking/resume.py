@@ -14,11 +14,14 @@ import os
 import socket
 
 # Top-level keys that do not change a job's result.
-NOT_IN_DIGEST = ("tracking", "progress", "labels", "force")
+NOT_IN_DIGEST = ("tracking", "progress", "labels", "force", "state_dir")
 
 
-def config_digest(container: dict) -> str:
-    """sha256 of the result-deciding part of a resolved job config (a plain dict)."""
+def config_digest(cfg) -> str:
+    """sha256 of the result-deciding part of a job's config (a typed Config)."""
+    from omegaconf import OmegaConf
+
+    container = OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True)
     kept = {k: v for k, v in container.items() if k not in NOT_IN_DIGEST}
     return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()[:16]
 

@@ -1,0 +1,129 @@
+"""A job killed mid-run continues from its last checkpoint to the same result."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from mlflow.tracking import MlflowClient
+
+from difference_rewards import Config, Experiment
+from difference_rewards.approximators.configs import MLPApproximatorConfig
+from difference_rewards.checkpoints import CheckpointError
+from difference_rewards.domains.configs import BarConfig, RoverConfig
+from difference_rewards.learners.configs import CCEAConfig, ValueTableConfig
+
+
+def bar_cfg():
+    return Config(
+        domain=BarConfig(n_agents=120, n_nights=6, capacity=4.0),
+        learner=ValueTableConfig(steps=400, checkpoint_every=100),
+        trials=2, log_every=50, progress="off",
+    )
+
+
+def rover_cfg():
+    return Config(
+        domain=RoverConfig(n_rovers=4, n_pois=5, world_size=10.0, steps=5),
+        learner=CCEAConfig(generations=8, population_size=3, checkpoint_every=2),
+        approximator=MLPApproximatorConfig(), trials=2, log_every=1, progress="off",
+    )
+
+
+@pytest.mark.parametrize("make", [bar_cfg, rover_cfg], ids=["bar", "rover"])
+def test_interrupted_then_resumed_equals_uninterrupted(make, tmp_path, monkeypatch):
+    whole = Experiment(make()).run()
+    path = tmp_path / "state.npz"
+    last = whole.steps[-1]
+    monkeypatch.setenv("DR_INJECT_FAULT", f"raise@{whole.steps[len(whole.steps) // 2 + 1]}")
+    with pytest.raises(RuntimeError, match="fault injected"):
+        Experiment(make(), state_path=path).run()
+    assert path.exists()
+    monkeypatch.delenv("DR_INJECT_FAULT")
+    resumed = Experiment(make(), state_path=path).run()
+    assert 0 < resumed.resumed_from < last
+    assert resumed.steps[-1] == last and resumed.steps[0] > resumed.resumed_from
+    n = len(resumed.steps)
+    for k in whole.curve:
+        np.testing.assert_array_equal(resumed.as_arrays()[k], whole.as_arrays()[k][-n:])
+    for k in whole.state:
+        np.testing.assert_array_equal(resumed.state[k], whole.state[k])
+
+
+@pytest.mark.parametrize("content,needle", [(b"not a zip", "corrupt or truncated"), (None, "truncated")])
+def test_corrupt_or_truncated_checkpoints_are_refused(tmp_path, monkeypatch, content, needle):
+    path = tmp_path / "state.npz"
+    monkeypatch.setenv("DR_INJECT_FAULT", "raise@300")
+    with pytest.raises(RuntimeError):
+        Experiment(bar_cfg(), state_path=path).run()
+    monkeypatch.delenv("DR_INJECT_FAULT")
+    data = path.read_bytes()
+    path.write_bytes(content if content is not None else data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match=needle):
+        Experiment(bar_cfg(), state_path=path).run()
+
+
+def test_foreign_checkpoints_are_refused(tmp_path, monkeypatch):
+    path = tmp_path / "state.npz"
+    np.savez(path, weights=np.zeros(3))  # someone else's npz
+    with pytest.raises(CheckpointError, match="not a difference-rewards checkpoint"):
+        Experiment(bar_cfg(), state_path=path).run()
+    monkeypatch.setenv("DR_INJECT_FAULT", "raise@300")
+    with pytest.raises(RuntimeError):
+        Experiment(bar_cfg(), state_path=path.with_name("b.npz")).run()
+    monkeypatch.delenv("DR_INJECT_FAULT")
+    other = bar_cfg()
+    other.seed = 9  # another job's checkpoint
+    with pytest.raises(CheckpointError, match="made for config"):
+        Experiment(other, state_path=path.with_name("b.npz")).run()
+
+
+ENV = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "CI": "true"}
+
+
+def dr_train(args, cwd, **env):
+    return subprocess.run([sys.executable, "-m", "difference_rewards", *args], cwd=cwd,
+                          capture_output=True, text=True, env={**ENV, **env}, timeout=600)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("domain_args", [["scale=smoke", "learner.checkpoint_every=100"],
+                                         ["domain=rover", "scale=smoke", "learner.generations=6", "learner.checkpoint_every=2"]],
+                         ids=["bar", "rover"])
+def test_sigkilled_job_resumes_into_the_same_mlflow_run(tmp_path, domain_args):
+    killed_store = f"sqlite:///{tmp_path / 'k.db'}"
+    clean_store = f"sqlite:///{tmp_path / 'c.db'}"
+    kill_at = "200" if "domain=rover" not in domain_args else "4"
+    first = dr_train([*domain_args, f"tracking.uri={killed_store}"], tmp_path, DR_INJECT_FAULT=f"kill@{kill_at}")
+    assert first.returncode == -9
+    second = dr_train([*domain_args, f"tracking.uri={killed_store}"], tmp_path)
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert "resuming run" in second.stdout
+    assert dr_train([*domain_args, f"tracking.uri={clean_store}"], tmp_path).returncode == 0
+
+    def runs(store):
+        c = MlflowClient(store)
+        return c, c.search_runs([c.get_experiment_by_name("difference-rewards").experiment_id])
+
+    ck, killed_runs = runs(killed_store)
+    cc, clean_runs = runs(clean_store)
+    assert len(killed_runs) == 1 and killed_runs[0].info.status == "FINISHED"
+    for name in clean_runs[0].data.metrics:
+        a = [(m.step, m.value) for m in ck.get_metric_history(killed_runs[0].info.run_id, name)]
+        b = [(m.step, m.value) for m in cc.get_metric_history(clean_runs[0].info.run_id, name)]
+        assert sorted(a) == sorted(b), name  # same points, none twice
+    assert not list((tmp_path / ".dr-state").glob("*.npz"))  # removed once finished
+
+
+@pytest.mark.slow
+def test_cli_refuses_a_corrupt_checkpoint_and_records_nothing(tmp_path, store):
+    args = ["scale=smoke", "learner.checkpoint_every=100", f"tracking.uri={store}"]
+    assert dr_train(args, tmp_path, DR_INJECT_FAULT="kill@200").returncode == -9
+    (state,) = (tmp_path / ".dr-state").glob("*.npz")
+    state.write_bytes(b"\x00" * 100)
+    proc = dr_train(args, tmp_path)
+    assert proc.returncode == 2 and "refused: corrupt" in proc.stderr
+    c = MlflowClient(store)
+    (run,) = c.search_runs([c.get_experiment_by_name("difference-rewards").experiment_id])
+    assert run.info.status == "RUNNING"  # untouched: still the killed run, nothing new
+    assert state.read_bytes() == b"\x00" * 100
