@@ -33,7 +33,7 @@ def test_a_failing_job_is_marked_failed_and_the_sweep_goes_on(tmp_path, store):
         DR_FAULT_SEEDS="1",
     )
     assert proc.returncode != 0
-    assert "2 of 4 jobs failed" in proc.stderr
+    assert "2 of 4 jobs failed or did not finish" in proc.stderr
     assert proc.stderr.count("seed=1") >= 2
     client = MlflowClient(store)
     exp = client.get_experiment_by_name("faults")
@@ -107,3 +107,46 @@ def test_failed_and_killed_jobs_are_rerun_and_nothing_is_duplicated(tmp_path, st
     assert status == ["FAILED", "FAILED", "FINISHED", "FINISHED", "FINISHED", "FINISHED", "FINISHED", "KILLED"]
     finished = [(r.data.tags["reward"], r.data.tags["seed"]) for r in runs if r.info.status == "FINISHED"]
     assert sorted(finished) == sorted({("global", "0"), ("global", "1"), ("difference", "0"), ("difference", "1"), ("global", "7")})
+
+
+@pytest.mark.slow
+def test_a_killed_worker_loses_nothing_and_the_rerun_completes_the_sweep(tmp_path, store):
+    """SIGKILL of a joblib worker mid-sweep: loky aborts the sweep; a rerun heals it."""
+    args = sweep_args(store, tmp_path, "killed-worker")
+    broken = dr_train(args, tmp_path, DR_INJECT_FAULT="kill@100", DR_FAULT_SEEDS="1")
+    assert broken.returncode != 0
+    assert "did not finish" in broken.stderr
+    before = {r.info.run_id: r for r in children(store, "killed-worker")}
+    finished_before = {k for k, r in before.items() if r.info.status == "FINISHED"}
+    healed = dr_train(args, tmp_path)
+    assert healed.returncode == 0, healed.stderr[-2000:]
+    runs = children(store, "killed-worker")
+    finished = [r for r in runs if r.info.status == "FINISHED"]
+    assert sorted((r.data.tags["reward"], r.data.tags["seed"]) for r in finished) == [
+        ("difference", "0"), ("difference", "1"), ("global", "0"), ("global", "1")]
+    assert finished_before <= {r.info.run_id for r in finished}  # kept, not redone
+    for r in runs:
+        assert r.info.status in ("FINISHED", "KILLED")  # the dead ones are marked, none left RUNNING
+        if r.info.status == "FINISHED":
+            assert len(MlflowClient(store).get_metric_history(r.info.run_id, "G")) == 6
+
+
+@pytest.mark.slow
+def test_two_workers_on_one_sqlite_store_lose_no_metric_points(tmp_path, store):
+    proc = dr_train(
+        [
+            "-m", "reward=global,difference,approx_difference", "seed=0,1", "scale=smoke",
+            "log_every=1", "tracking.flush_every=7", f"tracking.uri={store}",
+            "tracking.experiment=concurrency", f"hydra.sweep.dir={tmp_path / 'sweep'}",
+        ],
+        tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    client = MlflowClient(store)
+    total = 0
+    for r in children(store, "concurrency"):
+        for name in r.data.metrics:
+            points = client.get_metric_history(r.info.run_id, name)
+            assert sorted(p.step for p in points) == list(range(1, 301)), name
+            total += len(points)
+    assert total == 300 * (2 * 2 + 2 * 2 + 2 * 3)  # G, G_greedy (+ D_hat_error) per job

@@ -56,6 +56,7 @@ class MlflowSweepCallback(Callback):
         jobs.mkdir(exist_ok=True)
         ACTIVE_SWEEPS.append(str(sweep_dir))
         info = {
+            "jobs": _expected_jobs(overrides),
             "tracking_uri": uri,
             "experiment": name,
             "experiment_id": exp_id,
@@ -85,20 +86,36 @@ class MlflowSweepCallback(Callback):
         (jobs / f"{hc.job.num}.json").write_text(json.dumps(record))
 
 
+def _expected_jobs(overrides: list[str]) -> list[list[str]]:
+    """The jobs a sweep's overrides expand to, as Hydra's basic sweeper orders them."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parsed = OverridesParser.create().parse_overrides(overrides)
+    return [job for batch in BasicSweeper.split_arguments(parsed, None) for job in batch]
+
+
 def summarize_sweep(sweep_dir: str) -> list[dict]:
-    """Print which jobs of a sweep failed, close its parent run; return the failures."""
-    jobs = sorted(
-        (json.loads(p.read_text()) for p in (Path(sweep_dir) / JOBS_DIR).glob("*.json")),
-        key=lambda r: r["num"],
-    )
-    failed = [j for j in jobs if j["status"] == "FAILED"]
-    info = read_sweep_info(sweep_dir)
-    if info:
+    """Print which jobs of a sweep failed or never finished (a killed worker stops the
+    rest of its batch), close its parent run; return those jobs."""
+    records = {
+        r["num"]: r for r in (json.loads(p.read_text()) for p in (Path(sweep_dir) / JOBS_DIR).glob("*.json"))
+    }
+    info = read_sweep_info(sweep_dir) or {}
+    expected = info.get("jobs") or [records[n]["overrides"] for n in sorted(records)]
+    bad = []
+    for num, overrides in enumerate(expected):
+        rec = records.get(num, {"num": num, "overrides": overrides, "status": "NOT FINISHED",
+                                "error": "the job did not finish (its worker died, or the sweep stopped)"})
+        if rec["status"] != "COMPLETED":
+            bad.append(rec)
+    if info.get("parent_run_id"):
         from .mlflow_store import client
 
-        client(info["tracking_uri"]).set_terminated(info["parent_run_id"], "FAILED" if failed else "FINISHED")
-    if failed:
-        lines = [f"{len(failed)} of {len(jobs)} jobs failed (sweep {sweep_dir}):"]
-        lines += [f"  #{j['num']} {' '.join(j['overrides'])}: {j['error']}" for j in failed]
+        client(info["tracking_uri"]).set_terminated(info["parent_run_id"], "FAILED" if bad else "FINISHED")
+    if bad:
+        lines = [f"{len(bad)} of {len(expected)} jobs failed or did not finish (sweep {sweep_dir}):"]
+        lines += [f"  #{j['num']} {' '.join(j['overrides'])}: {j['status']}: {j['error']}" for j in bad]
+        lines.append("Run the same command again to run just these (finished jobs are skipped).")
         print("\n".join(lines), file=sys.stderr)
-    return failed
+    return bad
