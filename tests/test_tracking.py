@@ -120,7 +120,7 @@ def test_rover_smoke_multirun_logs_every_reward_and_checkpoints(tmp_path, store)
         arts = {a.path for a in client.list_artifacts(run.info.run_id)}
         assert {"checkpoint.npz", "policy_spec.json", "config.yaml", "checkpoints"} <= arts
         steps = {a.path for a in client.list_artifacts(run.info.run_id, "checkpoints")}
-        assert steps == {"checkpoints/step_0000002", "checkpoints/step_0000004"}
+        assert steps == {"checkpoints/step_0000002"}  # the end's is checkpoint.npz itself
         path = client.download_artifacts(run.info.run_id, "checkpoint.npz", str(tmp_path / run.info.run_id))
         with np.load(path, allow_pickle=False) as ckpt:
             assert ckpt["policy/champion"].shape == (1, 10, 178)
