@@ -48,21 +48,23 @@ def quadrant(dx: Tensor, dy: Tensor) -> Tensor:
     return sum(q * m for q, m in enumerate(masks)).round().long()
 
 
-def quadrant_masks(dx: Tensor, dy: Tensor) -> list[Tensor]:
-    """Four 0/1 float masks, one per quadrant, from the signs of dx and dy.
+def half_planes(dx: Tensor, dy: Tensor) -> tuple[Tensor, Tensor]:
+    """0/1 float masks of the upper half (q0 or q1) and the right half (q0 or q3).
 
-    Pure arithmetic on purpose: torch's CPU comparisons cost about 5x a multiply.
+    With sx, sy the signs of dx, dy: upper = [2 sy + sx >= 0], right = [2 sx - sy >= 0],
+    which puts each axis and the zero vector in the quadrant the angle convention
+    gives. Pure arithmetic on purpose: torch's CPU comparisons cost about 5x a multiply.
     """
     sx, sy = torch.sign(dx), torch.sign(dy)
-    px, py = sx.clamp(min=0), sy.clamp(min=0)  # dx > 0, dy > 0
-    nx, ny = px - sx, py - sy  # dx < 0, dy < 0
-    origin = (1 - sx.abs()) * (1 - sy.abs())
-    return [
-        px * (1 - ny) + origin,  # dx > 0 and dy >= 0, or the zero vector
-        (1 - px) * py,  # dx <= 0 and dy > 0
-        nx * (1 - py),  # dx < 0 and dy <= 0
-        (1 - nx) * ny,  # dx >= 0 and dy < 0
-    ]
+    upper = torch.add(sx, sy, alpha=2).add_(1).clamp_(0, 1)
+    right = torch.add(sy, sx, alpha=-2).neg_().add_(1).clamp_(0, 1)
+    return upper, right
+
+
+def quadrant_masks(dx: Tensor, dy: Tensor) -> list[Tensor]:
+    """Four 0/1 float masks, one per quadrant (q0 = upper right, counter-clockwise)."""
+    upper, right = half_planes(dx, dy)
+    return [upper * right, upper * (1 - right), (1 - upper) * (1 - right), (1 - upper) * right]
 
 
 def pairs(at: Tensor, objs: Tensor) -> tuple[Tensor, Tensor, Tensor]:
@@ -92,7 +94,14 @@ def quadrant_sums(dx: Tensor, dy: Tensor, d2: Tensor, values, delta_min: float,
         m = d2.shape[0]
         eye = torch.eye(m, dtype=contrib.dtype, device=contrib.device)
         contrib = contrib * (1 - eye).reshape(m, *([1] * (d2.dim() - 2)), m)
-    return torch.stack([(contrib * q).sum(0) for q in quadrant_masks(dx, dy)], dim=-1)
+    upper, right = half_planes(dx, dy)
+    # split the contributions exactly (each mask is 0 or 1, so x - x*m is x or 0)
+    c_up = contrib * upper
+    c_down = contrib - c_up
+    c_q0 = c_up * right
+    c_q3 = c_down * right
+    parts = (c_q0, c_up - c_q0, c_down - c_q3, c_q3)
+    return torch.stack([p.sum(0) for p in parts], dim=-1)
 
 
 def sensors(rover_pos, poi_pos, poi_values, delta_min: float = 1.0, radius: float | None = None,
