@@ -27,3 +27,15 @@ def compose(overrides=()):
 def store(tmp_path):
     """A fresh sqlite MLflow store URI."""
     return f"sqlite:///{tmp_path / 'mlflow.db'}"
+
+
+def dr_train(args, cwd, **env):
+    """Run ``python -m difference_rewards ARGS`` in ``cwd``, as a user would."""
+    import subprocess
+    import sys
+
+    full = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "CI": "true", **env}
+    return subprocess.run(
+        [sys.executable, "-m", "difference_rewards", *args],
+        cwd=cwd, capture_output=True, text=True, env=full, timeout=600,
+    )

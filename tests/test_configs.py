@@ -1,16 +1,12 @@
 """Every config option composes and runs; bad configs are refused, naming the field."""
 import itertools
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hydra.errors import ConfigCompositionException, HydraException
 from omegaconf.errors import OmegaConfBaseException
 
-from conftest import CONF_DIR, compose
+from conftest import CONF_DIR, compose, dr_train
 from difference_rewards import Experiment
 from difference_rewards.config import SCHEMAS, to_config, validate
 from difference_rewards.errors import ConfigError
@@ -138,11 +134,7 @@ def test_reward_the_domain_cannot_supply_is_refused(monkeypatch):
 
 
 def test_cli_refuses_bad_config_before_recording_anything(tmp_path):
-    env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
-    proc = subprocess.run(
-        [sys.executable, "-m", "difference_rewards", "domain.n_agents=0"],
-        cwd=tmp_path, capture_output=True, text=True, env=env, timeout=120,
-    )
+    proc = dr_train(["domain.n_agents=0"], tmp_path)
     assert proc.returncode == 2
     assert "domain.n_agents: must be > 0" in proc.stderr
     assert not (tmp_path / "mlflow.db").exists()  # refused before the store was touched
@@ -223,11 +215,7 @@ def test_a_learner_from_another_domain_is_refused_naming_it():
     ],
 )
 def test_unreachable_tracking_store_fails_fast(tmp_path, uri, needle):
-    env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"}
-    proc = subprocess.run(
-        [sys.executable, "-m", "difference_rewards", f"tracking.uri={uri}"],
-        cwd=tmp_path, capture_output=True, text=True, env=env, timeout=120,
-    )
+    proc = dr_train([f"tracking.uri={uri}"], tmp_path)
     assert proc.returncode == 2
     assert "tracking store" in proc.stderr and needle in proc.stderr
 

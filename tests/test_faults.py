@@ -1,18 +1,8 @@
 """Fault injection: a failing job is isolated, recorded and reported."""
-import os
-import subprocess
-import sys
-
 import pytest
 from mlflow.tracking import MlflowClient
 
-
-def dr_train(args, cwd, **env):
-    full = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "CI": "true", **env}
-    return subprocess.run(
-        [sys.executable, "-m", "difference_rewards", *args],
-        cwd=cwd, capture_output=True, text=True, env=full, timeout=600,
-    )
+from conftest import dr_train
 
 
 @pytest.mark.slow

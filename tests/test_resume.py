@@ -1,12 +1,9 @@
 """A job killed mid-run continues from its last checkpoint to the same result."""
-import os
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 from mlflow.tracking import MlflowClient
 
+from conftest import dr_train
 from difference_rewards import Config, Experiment
 from difference_rewards.approximators.configs import MLPApproximatorConfig
 from difference_rewards.checkpoints import CheckpointError
@@ -76,14 +73,6 @@ def test_foreign_checkpoints_are_refused(tmp_path, monkeypatch):
     other.seed = 9  # another job's checkpoint
     with pytest.raises(CheckpointError, match="made for config"):
         Experiment(other, state_path=path.with_name("b.npz")).run()
-
-
-ENV = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "CI": "true"}
-
-
-def dr_train(args, cwd, **env):
-    return subprocess.run([sys.executable, "-m", "difference_rewards", *args], cwd=cwd,
-                          capture_output=True, text=True, env={**ENV, **env}, timeout=600)
 
 
 @pytest.mark.slow

@@ -1,21 +1,12 @@
 """dr-train writes what a researcher needs into a real MLflow sqlite store."""
-import io
-import os
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 from mlflow.tracking import MlflowClient
 
-ENV = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "CI": "true"}
-
+from conftest import dr_train as run_cli
 
 def dr_train(args, cwd):
-    proc = subprocess.run(
-        [sys.executable, "-m", "difference_rewards", *args],
-        cwd=cwd, capture_output=True, text=True, env=ENV, timeout=600,
-    )
+    proc = run_cli(args, cwd)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return proc
 
