@@ -11,9 +11,10 @@ defaults:
   - reward: approx_difference
   - tracking: sqlite
   - scale: quick
-  # the scale's sizes for the chosen domain: conf/preset/<domain>_<scale>.yaml
-  - preset@_global_: ${domain}_${scale}
   - experiment: null
+  # the scale's budget for the chosen domain, conf/preset/<domain>_<scale>.yaml, last:
+  # `experiment=rover100_paper scale=quick` runs that setting on the quick budget
+  - preset@_global_: ${domain}_${scale}
   - override hydra/launcher: joblib
   - _self_
 

@@ -1,6 +1,6 @@
 # @package _global_
-# Paper Sec. 5.2: population 25, 25 steps, 3000 generations (5.3: 5000 for 100 rovers).
+# Paper Sec. 5.2: population 25, 25 steps; the generations (3000, or 5000 for 100
+# rovers, Sec. 5.3) come from the learner or the pinned experiment.
 learner:
-  generations: 3000
   population_size: 25
 log_every: 10

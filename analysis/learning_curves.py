@@ -1,0 +1,54 @@
+# %% [markdown]
+# # Learning curves of one paper experiment
+#
+# Reads the runs of sweep `sweep` at `scale` (MLflow experiment `<sweep>-<scale>`),
+# plots the mean G per reward with a +-1 SEM band (the paper's error bars), and
+# tabulates converged performance, the paper's ratios with 95% bootstrap intervals,
+# and the steps (or generations) to 90% of the final value.
+# `dr-figures <sweep> --scale <scale>` executes this notebook headless.
+
+# %% tags=["parameters"]
+sweep = "figure3"
+scale = "smoke"
+tracking_uri = "sqlite:///mlflow.db"
+out_dir = "analysis/out"
+
+# %%
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import seaborn as sns
+import yaml
+
+from difference_rewards import analysis
+from difference_rewards.sweeps import SWEEPS_DIR, experiment_name
+
+spec = yaml.safe_load((SWEEPS_DIR / f"{sweep}.yaml").read_text())
+name = experiment_name(sweep, scale)
+out = Path(out_dir) / name
+out.mkdir(parents=True, exist_ok=True)
+curves = analysis.load_curves(tracking_uri, name)
+print(f"{name}: {curves.groupby('reward')['seed'].nunique().to_dict()} trials per reward "
+      f"(the paper ran {spec['paper_trials']})")
+
+# %%
+sns.set_theme(style="whitegrid", context="paper")
+fig, ax = plt.subplots(figsize=(5, 3.4))
+analysis.plot_curves(curves, ax, xlabel=spec["x"].capitalize() + "s")
+ax.set_title(f"{spec['experiment']} ({scale} scale)")
+fig.tight_layout()
+for ext in ("png", "pdf"):
+    fig.savefig(out / f"{name}.{ext}", dpi=150)
+
+# %%
+tables = analysis.summary(curves)
+tables["per_reward"].to_csv(out / f"{name}-converged.csv", index=False)
+tables["ratios"].to_csv(out / f"{name}-ratios.csv", index=False)
+with open(out / f"{name}-table.md", "w") as f:
+    f.write(analysis.markdown_table(tables["per_reward"]) + "\n")
+    f.write(analysis.markdown_table(tables["ratios"]))
+print(tables["per_reward"].to_string(index=False))
+print(tables["ratios"].to_string(index=False))

@@ -1,0 +1,46 @@
+"""``dr-figures``: execute an analysis notebook headless for one sweep.
+
+    dr-figures figure3 --scale quick        # -> analysis/out/figure3-quick/*.png, .pdf, tables
+
+The notebook (``analysis/learning_curves.py``, jupytext percent format) gets its
+parameters in a cell injected after its ``parameters`` cell, runs in a real Jupyter
+kernel through nbclient, and is saved executed beside its outputs.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NOTEBOOK = Path(__file__).resolve().parents[1] / "analysis" / "learning_curves.py"
+
+
+def run_notebook(sweep: str, scale: str, tracking_uri: str, out_dir: str, timeout: int = 600) -> Path:
+    import jupytext
+    import nbformat
+    from nbclient import NotebookClient
+
+    nb = jupytext.read(NOTEBOOK)
+    params = f"sweep = {sweep!r}\nscale = {scale!r}\ntracking_uri = {tracking_uri!r}\nout_dir = {out_dir!r}\n"
+    at = next(i for i, c in enumerate(nb.cells) if "parameters" in c.metadata.get("tags", []))
+    nb.cells.insert(at + 1, nbformat.v4.new_code_cell(params, metadata={"tags": ["injected-parameters"]}))
+    NotebookClient(nb, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": "."}}).execute()
+    out = Path(out_dir) / f"{sweep}-{scale}"
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{sweep}-{scale}.ipynb"
+    nbformat.write(nb, path)
+    return path
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="dr-figures", description=__doc__.splitlines()[0])
+    ap.add_argument("sweep")
+    ap.add_argument("--scale", default="quick", choices=["smoke", "quick", "paper"])
+    ap.add_argument("--tracking-uri", default="sqlite:///mlflow.db")
+    ap.add_argument("--out", default="analysis/out")
+    args = ap.parse_args(argv)
+    path = run_notebook(args.sweep, args.scale, args.tracking_uri, args.out)
+    print(f"executed {path}; figures and tables in {path.parent}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,74 @@
+"""``dr-sweep``: launch one of the paper's experiments as a multirun.
+
+A sweep spec, ``sweeps/<name>.yaml``, names the pinned experiment, the rewards, and
+per scale the number of statistical trials and how many run batched in one job. The
+sweep fills MLflow experiment ``<name>-<scale>`` (the analysis finds it by that name;
+the sweep folder's ``mlflow_sweep.json`` records it too).
+
+    dr-sweep figure3 --scale quick          # prints, then runs, the dr-train command
+    dr-sweep figure2 --scale paper --dry-run
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+SWEEPS_DIR = Path(__file__).resolve().parents[1] / "sweeps"
+
+
+def load_spec(name: str) -> dict:
+    path = SWEEPS_DIR / f"{name}.yaml"
+    if not path.exists():
+        known = sorted(p.stem for p in SWEEPS_DIR.glob("*.yaml"))
+        raise SystemExit(f"error: no sweep {name!r}; known: {known}")
+    return yaml.safe_load(path.read_text())
+
+
+def experiment_name(name: str, scale: str) -> str:
+    return f"{name}-{scale}"
+
+
+def dr_train_args(name: str, scale: str, extra: list[str] = (), trials: int | None = None) -> list[str]:
+    """The multirun arguments of sweep ``name`` at ``scale`` (``trials`` overrides the
+    spec's number of trials per reward, e.g. paper sizes with fewer trials)."""
+    spec = load_spec(name)
+    if scale not in spec["scales"]:
+        raise SystemExit(f"error: sweep {name!r} has no scale {scale!r}; known: {list(spec['scales'])}")
+    s = spec["scales"][scale]
+    n = trials or s["trials"]
+    per_job = min(s["trials_per_job"], n)
+    seeds = [str(j * per_job) for j in range(math.ceil(n / per_job))]
+    return [
+        "-m",
+        f"experiment={spec['experiment']}",
+        f"scale={scale}",
+        f"reward={','.join(spec['rewards'])}",
+        f"seed={','.join(seeds)}",
+        f"trials={per_job}",
+        f"tracking.experiment={experiment_name(name, scale)}",
+        f"hydra.sweep.dir=multirun/{experiment_name(name, scale)}",
+        *extra,
+    ]
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="dr-sweep", description=__doc__.splitlines()[0])
+    ap.add_argument("name", help="figure2, figure3, figure4 (a file in sweeps/)")
+    ap.add_argument("--scale", default="quick", choices=["smoke", "quick", "paper"])
+    ap.add_argument("--trials", type=int, help="trials per reward instead of the spec's")
+    ap.add_argument("--dry-run", action="store_true", help="print the command only")
+    ap.add_argument("overrides", nargs="*", help="extra dr-train overrides, e.g. tracking.uri=...")
+    args = ap.parse_args(argv)
+    cmd = [sys.executable, "-m", "difference_rewards", *dr_train_args(args.name, args.scale, args.overrides, args.trials)]
+    print("dr-train " + " ".join(cmd[3:]), flush=True)
+    if not args.dry_run:
+        sys.exit(subprocess.call(cmd))
+
+
+if __name__ == "__main__":
+    main()

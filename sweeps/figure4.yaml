@@ -1,0 +1,9 @@
+# Paper Figure 4: 100 rovers, 100 POIs, 50x50, 5000 generations (Sec. 5.3).
+experiment: rover100_paper
+rewards: [global, difference, approx_difference]
+paper_trials: 150
+x: generation
+scales:
+  smoke: {trials: 2, trials_per_job: 1}
+  quick: {trials: 4, trials_per_job: 2}
+  paper: {trials: 150, trials_per_job: 1}

@@ -1,0 +1,86 @@
+"""Aggregation math on hand-made data; every paper sweep and its notebook at smoke scale."""
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from conftest import dr_train
+from difference_rewards import analysis
+from difference_rewards.sweeps import dr_train_args
+
+
+def frame(rows):
+    return pd.DataFrame(rows, columns=["reward", "seed", "step", "value"])
+
+
+def test_mean_and_standard_error():
+    curves = frame([("global", 0, 1, 1.0), ("global", 1, 1, 3.0), ("global", 2, 1, 5.0), ("difference", 0, 1, 2.0)])
+    s = analysis.mean_sem(curves).set_index("reward")
+    assert s.loc["global", "mean"] == 3.0
+    assert s.loc["global", "sem"] == pytest.approx(2.0 / math.sqrt(3))  # sigma = 2
+    assert s.loc["global", "n"] == 3
+    assert math.isnan(s.loc["difference", "sem"])  # one trial: no error bar, not zero
+
+
+def test_converged_takes_the_tail_of_each_trial():
+    rows = [("global", 0, step, float(step)) for step in range(1, 21)]
+    conv = analysis.converged(frame(rows), tail=0.1)
+    assert conv["value"].iloc[0] == pytest.approx((19 + 20) / 2)
+
+
+def test_bootstrap_ratio_and_its_interval():
+    rng = np.random.default_rng(1)
+    num, den = rng.normal(8, 1, 200), rng.normal(10, 1, 200)
+    ratio, lo, hi = analysis.bootstrap_ratio(num, den)
+    assert ratio == pytest.approx(num.mean() / den.mean())
+    assert lo < ratio < hi and hi - lo < 0.05 and lo < 0.8 < hi
+    assert all(math.isnan(x) for x in analysis.bootstrap_ratio(np.array([]), den))
+
+
+def test_learning_speed_is_the_first_step_at_90_percent():
+    mean = pd.DataFrame({"step": [10, 20, 30, 40], "mean": [1.0, 5.0, 9.0, 10.0]})
+    assert analysis.learning_speed(mean, final=10.0) == 30
+    assert math.isnan(analysis.learning_speed(mean, final=20.0))
+
+
+def test_summary_reports_trial_counts_and_never_averages_an_empty_set():
+    curves = frame([("global", s, t, 1.0 + t) for s in range(3) for t in (1, 2)] +
+                   [("difference", s, t, 2.0 + 2 * t) for s in range(2) for t in (1, 2)])
+    out = analysis.summary(curves)
+    per = out["per_reward"].set_index("reward")
+    assert per.loc["G", "trials"] == 3 and per.loc["D", "trials"] == 2 and per.loc["D_hat", "trials"] == 0
+    assert math.isnan(per.loc["D_hat", "converged"])
+    ratios = out["ratios"].set_index("ratio")
+    assert ratios.loc["D/G", "value"] == pytest.approx(6.0 / 3.0)
+    assert math.isnan(ratios.loc["D_hat/D", "value"]) and ratios.loc["D_hat/D", "trials"] == "0/2"
+
+
+def test_sweep_commands_cover_rewards_times_trials():
+    args = dr_train_args("figure3", "quick")
+    assert "reward=global,difference,approx_difference" in args and "seed=0,10" in args and "trials=10" in args
+    assert "tracking.experiment=figure3-quick" in args
+    assert "seed=0,25,50,75" in dr_train_args("figure2", "paper")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sweep", ["figure2", "figure3", "figure4"])
+def test_smoke_sweep_and_its_notebook(sweep, tmp_path, store):
+    from difference_rewards.figures import run_notebook
+
+    proc = dr_train([*dr_train_args(sweep, "smoke"), f"tracking.uri={store}",
+                     f"hydra.sweep.dir={tmp_path / 'sweep'}"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    nb = run_notebook(sweep, "smoke", store, str(tmp_path / "out"))
+    out = nb.parent
+    name = f"{sweep}-smoke"
+    assert (out / f"{name}.png").stat().st_size > 1000 and (out / f"{name}.pdf").exists()
+    per = pd.read_csv(out / f"{name}-converged.csv")
+    assert list(per["reward"]) == ["G", "D", "D_hat"] and list(per["trials"]) == [2, 2, 2]
+    ratios = pd.read_csv(out / f"{name}-ratios.csv")
+    assert list(ratios["ratio"]) == ["D_hat/D", "D/G", "D_hat/G"] and ratios["value"].notna().all()
+    import nbformat
+
+    executed = nbformat.read(nb, as_version=4)
+    text = "".join(o.get("text", "") for c in executed.cells if c.cell_type == "code" for o in c.get("outputs", []))
+    assert "{'approx_difference': 2, 'difference': 2, 'global': 2} trials per reward" in text
