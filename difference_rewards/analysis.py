@@ -141,3 +141,27 @@ def markdown_table(df: pd.DataFrame, digits: int = 3) -> str:
     lines = ["| " + " | ".join(df.columns) + " |", "|" + "---|" * len(df.columns)]
     lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in df.itertuples(index=False)]
     return "\n".join(lines) + "\n"
+
+
+def converged_by(tracking_uri: str, experiment: str, params: list[str], metric: str = "G",
+                 tail: float = 0.1) -> pd.DataFrame:
+    """Converged ``metric`` per trial of every FINISHED run, with the run's ``params``
+    as columns: for comparing readings (options) side by side."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri)
+    exp = client.get_experiment_by_name(experiment)
+    rows = []
+    for run in client.search_runs([exp.experiment_id], "attributes.status = 'FINISHED'") if exp else []:
+        tags = run.data.tags
+        if tags.get("kind") == "sweep" or "seeds" not in tags:
+            continue
+        seeds = [int(s) for s in tags["seeds"].split(",")]
+        for seed in seeds:
+            key = metric if len(seeds) == 1 else f"{metric}/seed_{seed}"
+            hist = sorted(client.get_metric_history(run.info.run_id, key), key=lambda m: m.step)
+            k = max(1, int(round(len(hist) * tail)))
+            row = {p: run.data.params.get(p) for p in params}
+            row.update(reward=tags["reward"], seed=seed, value=float(np.mean([m.value for m in hist[-k:]])))
+            rows.append(row)
+    return pd.DataFrame(rows)

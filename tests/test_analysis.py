@@ -84,3 +84,14 @@ def test_smoke_sweep_and_its_notebook(sweep, tmp_path, store):
     executed = nbformat.read(nb, as_version=4)
     text = "".join(o.get("text", "") for c in executed.cells if c.cell_type == "code" for o in c.get("outputs", []))
     assert "{'approx_difference': 2, 'difference': 2, 'global': 2} trials per reward" in text
+
+
+@pytest.mark.slow
+def test_converged_by_reads_each_trial_with_its_options(tmp_path, store):
+    proc = dr_train(["-m", "scale=smoke", "reward=global", "learner.epsilon=0.05,0.2", "trials=2",
+                     f"tracking.uri={store}", "tracking.experiment=readings", f"hydra.sweep.dir={tmp_path / 's'}"],
+                    tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    df = analysis.converged_by(store, "readings", ["learner.epsilon"])
+    assert sorted(df["learner.epsilon"]) == ["0.05", "0.05", "0.2", "0.2"]
+    assert sorted(df["seed"]) == [0, 0, 1, 1] and df["value"].notna().all()
