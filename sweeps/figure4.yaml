@@ -5,5 +5,5 @@ paper_trials: 150
 x: generation
 scales:
   smoke: {trials: 2, trials_per_job: 1}
-  quick: {trials: 4, trials_per_job: 2}
+  quick: {trials: 2, trials_per_job: 1}
   paper: {trials: 150, trials_per_job: 1}
