@@ -26,8 +26,8 @@ def run_job(cfg: DictConfig):
     from .experiment import Experiment
     from .tracking.callbacks import read_sweep_info
     from .tracking.mlflow_store import RunTracker, client, ensure_experiment, flatten, git_commit
-    from .tracking.preflight import check_store
     from .checkpoints import load_state
+    from .tracking.preflight import check_store
     from .tracking.resume import config_digest, finished_run, process_tags
 
     hc = HydraConfig.get()
@@ -80,6 +80,9 @@ def run_job(cfg: DictConfig):
             print(f"resuming run {old_run} from its checkpoint at step {resume_meta['step']}")
             tracker.reopen(old_run, resume_meta["rows"], process_tags())
         else:
+            if resume_meta is not None:  # its run is gone: start over, keep the file aside
+                state_path.replace(state_path.with_name(state_path.name + ".orphaned"))
+                print(f"checkpoint {state_path} has no run to continue; starting over")
             tracker.start(flatten(container), tags, parent)
     try:
         result = Experiment(typed, in_worker=multirun, tracker=tracker, state_path=state_path).run()
