@@ -21,6 +21,7 @@ from .approximators.configs import (
 from .domains.configs import BarConfig, DomainConfig, RoverConfig
 from .errors import ConfigError
 from .learners.configs import CCEAConfig, LearnerConfig, ValueTableConfig
+from .measures.configs import MeasureConfig
 from .rewards.configs import (
     ApproxDifferenceRewardConfig,
     DifferenceRewardConfig,
@@ -66,6 +67,8 @@ class Config:
     learner: LearnerConfig = field(default_factory=ValueTableConfig)
     approximator: ApproximatorConfig = field(default_factory=TableApproximatorConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    # factoredness / learnability after training (measure.samples > 0), dr-factoredness
+    measure: MeasureConfig = field(default_factory=MeasureConfig)
     scale: str = "quick"
     seed: int = 0
     trials: int = 1
@@ -108,6 +111,33 @@ def to_config(cfg: DictConfig | Config) -> Config:
     return obj
 
 
+def from_yaml(text: str) -> Config:
+    """A typed Config from a run's ``config.yaml`` (each group by its option's schema)."""
+    raw = OmegaConf.create(text)
+    root = OmegaConf.structured(Config)
+    for group, options in SCHEMAS.items():
+        name = raw.get(group, {}).get("name") if group in raw else None
+        if name not in options:
+            raise ConfigError(group, f"config.yaml names option {name!r}; known: {sorted(options)}")
+        root[group] = OmegaConf.structured(options[name])
+    return OmegaConf.to_object(OmegaConf.merge(root, raw))
+
+
+def compose(overrides=()) -> DictConfig:
+    """Compose ``conf/config.yaml`` with ``overrides``, as dr-train would, running nothing."""
+    from pathlib import Path
+
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    conf = Path(__file__).resolve().parents[1] / "conf"
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        return hydra_compose(config_name="config", overrides=list(overrides))
+
+
 def validate(cfg: Config) -> Config:
     """Check every value and the groups' consistency; raise ConfigError naming the field."""
     from .approximators import APPROXIMATORS
@@ -120,6 +150,7 @@ def validate(cfg: Config) -> Config:
         if node.name not in known or not isinstance(node, known[node.name]):
             raise ConfigError(f"{group}", f"unknown option {node.name!r}; known: {sorted(known)}")
         node.validate(group)
+    cfg.measure.validate("measure")
     checks.one_of("scale", cfg.scale, SCALES)
     checks.non_negative("seed", cfg.seed)
     checks.positive("trials", cfg.trials)

@@ -30,6 +30,7 @@ class Result:
     state: dict[str, np.ndarray] = field(default_factory=dict)
     spec: dict = field(default_factory=dict)
     resumed_from: int | None = None  # the checkpoint step a resumed run continued from
+    measured: dict[str, np.ndarray] = field(default_factory=dict)  # factoredness etc., if measured
 
     def final(self, name: str) -> np.ndarray:
         return self.curve[name][-1]
@@ -109,6 +110,13 @@ class Experiment:
         if approximator is not None:
             result.state.update({k: _numpy(v) for k, v in approximator.state_dict().items()})
         result.spec = self.spec
+        if self.cfg.measure.samples > 0:  # factoredness / learnability of what was trained
+            from .measures.run import measure
+
+            m = measure(self.cfg, result.state, in_worker=self.in_worker)
+            result.measured = m.metrics(self.cfg.reward.name)
+            if self.tracker is not None and result.steps:
+                self.tracker.log_step(result.steps[-1], result.measured, self.seeds)
         return result
 
 

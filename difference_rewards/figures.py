@@ -2,8 +2,8 @@
 
     dr-figures figure3 --scale quick        # -> analysis/out/figure3-quick/*.png, .pdf, tables
 
-The notebook (``analysis/learning_curves.py``, jupytext percent format) gets its
-parameters in a cell injected after its ``parameters`` cell, runs in a real Jupyter
+The notebook (``analysis/learning_curves.py``, or the one a sweep spec names as
+``notebook``; jupytext percent format) gets its parameters in a cell injected after its ``parameters`` cell, runs in a real Jupyter
 kernel through nbclient, and is saved executed beside its outputs.
 """
 from __future__ import annotations
@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-NOTEBOOK = Path(__file__).resolve().parents[1] / "analysis" / "learning_curves.py"
+ANALYSIS = Path(__file__).resolve().parents[1] / "analysis"
+NOTEBOOK = ANALYSIS / "learning_curves.py"
 
 
 def run_notebook(sweep: str, scale: str, tracking_uri: str, out_dir: str, timeout: int = 600) -> Path:
@@ -19,7 +20,10 @@ def run_notebook(sweep: str, scale: str, tracking_uri: str, out_dir: str, timeou
     import nbformat
     from nbclient import NotebookClient
 
-    nb = jupytext.read(NOTEBOOK)
+    from .sweeps import load_spec
+
+    notebook = load_spec(sweep).get("notebook")
+    nb = jupytext.read(ANALYSIS / f"{notebook}.py" if notebook else NOTEBOOK)
     params = f"sweep = {sweep!r}\nscale = {scale!r}\ntracking_uri = {tracking_uri!r}\nout_dir = {out_dir!r}\n"
     at = next(i for i, c in enumerate(nb.cells) if "parameters" in c.metadata.get("tags", []))
     nb.cells.insert(at + 1, nbformat.v4.new_code_cell(params, metadata={"tags": ["injected-parameters"]}))

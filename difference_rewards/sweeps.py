@@ -33,9 +33,14 @@ def experiment_name(name: str, scale: str) -> str:
     return f"{name}-{scale}"
 
 
-def dr_train_args(name: str, scale: str, extra: list[str] = (), trials: int | None = None) -> list[str]:
-    """The multirun arguments of sweep ``name`` at ``scale`` (``trials`` overrides the
-    spec's number of trials per reward, e.g. paper sizes with fewer trials)."""
+def dr_train_args(name: str, scale: str, extra: list[str] = (), trials: int | None = None) -> list[list[str]]:
+    """The multiruns of sweep ``name`` at ``scale``, each a dr-train argument list
+    (``trials`` overrides the spec's number of trials per setting, e.g. paper sizes
+    with fewer trials).
+
+    A spec names one ``experiment`` and its ``rewards`` (one multirun), or several
+    ``experiments`` and ``multiruns``, lists of overrides each swept over all of
+    them; ``overrides`` (and the scale's) apply to every job."""
     spec = load_spec(name)
     if scale not in spec["scales"]:
         raise SystemExit(f"error: sweep {name!r} has no scale {scale!r}; known: {list(spec['scales'])}")
@@ -43,31 +48,38 @@ def dr_train_args(name: str, scale: str, extra: list[str] = (), trials: int | No
     n = trials or s["trials"]
     per_job = min(s["trials_per_job"], n)
     seeds = [str(j * per_job) for j in range(math.ceil(n / per_job))]
-    return [
-        "-m",
-        f"experiment={spec['experiment']}",
+    experiments = spec.get("experiments") or [spec["experiment"]]
+    multiruns = spec.get("multiruns") or [[f"reward={','.join(spec['rewards'])}"]]
+    common = [
+        f"experiment={','.join(experiments)}",
         f"scale={scale}",
-        f"reward={','.join(spec['rewards'])}",
         f"seed={','.join(seeds)}",
         f"trials={per_job}",
         f"tracking.experiment={experiment_name(name, scale)}",
-        f"hydra.sweep.dir=multirun/{experiment_name(name, scale)}",
-        *extra,
+        *spec.get("overrides", []),
+        *s.get("overrides", []),
     ]
+    out = []
+    for k, overrides in enumerate(multiruns):
+        folder = experiment_name(name, scale) + (f"/{k}" if len(multiruns) > 1 else "")
+        out.append(["-m", *common, *overrides, f"hydra.sweep.dir=multirun/{folder}", *extra])
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="dr-sweep", description=__doc__.splitlines()[0])
-    ap.add_argument("name", help="figure2, figure3, figure4 (a file in sweeps/)")
+    ap.add_argument("name", help="figure2, figure3, figure4, factoredness (a file in sweeps/)")
     ap.add_argument("--scale", default="quick", choices=["smoke", "quick", "paper"])
     ap.add_argument("--trials", type=int, help="trials per reward instead of the spec's")
     ap.add_argument("--dry-run", action="store_true", help="print the command only")
     ap.add_argument("overrides", nargs="*", help="extra dr-train overrides, e.g. tracking.uri=...")
-    args = ap.parse_args(argv)
-    cmd = [sys.executable, "-m", "difference_rewards", *dr_train_args(args.name, args.scale, args.overrides, args.trials)]
-    print("dr-train " + " ".join(cmd[3:]), flush=True)
-    if not args.dry_run:
-        sys.exit(subprocess.call(cmd))
+    args = ap.parse_intermixed_args(argv)  # overrides may follow --scale
+    code = 0
+    for multirun in dr_train_args(args.name, args.scale, args.overrides, args.trials):
+        print("dr-train " + " ".join(multirun), flush=True)
+        if not args.dry_run:  # every multirun runs, even after one fails; resume skips done jobs
+            code = subprocess.call([sys.executable, "-m", "difference_rewards", *multirun]) or code
+    sys.exit(code)
 
 
 if __name__ == "__main__":

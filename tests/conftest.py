@@ -11,16 +11,9 @@ CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 
 def compose(overrides=()):
     """Compose conf/config.yaml as dr-train would, without running anything."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
+    from difference_rewards.config import compose as compose_config
 
-    from difference_rewards.config import register_configs
-
-    register_configs()
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return hydra_compose(config_name="config", overrides=list(overrides))
+    return compose_config(overrides)
 
 
 @pytest.fixture

@@ -57,10 +57,21 @@ def test_summary_reports_trial_counts_and_never_averages_an_empty_set():
 
 
 def test_sweep_commands_cover_rewards_times_trials():
-    args = dr_train_args("figure3", "quick")
+    [args] = dr_train_args("figure3", "quick")
     assert "reward=global,difference,approx_difference" in args and "seed=0,10" in args and "trials=10" in args
     assert "tracking.experiment=figure3-quick" in args
-    assert "seed=0,25,50,75" in dr_train_args("figure2", "paper")
+    assert "seed=0,25,50,75" in dr_train_args("figure2", "paper")[0]
+
+
+def test_factoredness_sweep_runs_D_once_and_D_hat_per_capacity():
+    d, d_hat = dr_train_args("factoredness", "quick")
+    sizes = "experiment=study_rovers100,study_rovers50,study_rovers20,study_rovers10,study_rovers5"
+    for args in (d, d_hat):
+        assert sizes in args and "measure.samples=200000" in args and "learner.generations=250" in args
+        assert "tracking.experiment=factoredness-quick" in args
+    assert "approximator=none" in d and "reward=difference" in d
+    assert "reward=approx_difference" in d_hat and "approximator.hidden=4,32" in d_hat
+    assert d[-1] != d_hat[-1]  # separate sweep folders
 
 
 @pytest.mark.slow
@@ -68,7 +79,7 @@ def test_sweep_commands_cover_rewards_times_trials():
 def test_smoke_sweep_and_its_notebook(sweep, tmp_path, store):
     from difference_rewards.figures import run_notebook
 
-    proc = dr_train([*dr_train_args(sweep, "smoke"), f"tracking.uri={store}",
+    proc = dr_train([*dr_train_args(sweep, "smoke")[0], f"tracking.uri={store}",
                      f"hydra.sweep.dir={tmp_path / 'sweep'}"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     nb = run_notebook(sweep, "smoke", store, str(tmp_path / "out"))

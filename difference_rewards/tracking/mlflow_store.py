@@ -73,6 +73,29 @@ def write_checkpoint(folder: Path, state: dict[str, np.ndarray], spec: dict) -> 
         (folder / "policy_spec.json").write_text(json.dumps(spec, indent=2))
 
 
+def metric_entities(step: int, metrics: dict[str, np.ndarray], seeds: list[int]) -> list:
+    """MLflow Metrics for per-trial arrays: ``name`` (the mean over trials) and, with
+    several trials, ``name/seed_<s>``."""
+    from mlflow.entities import Metric
+
+    ts = int(time.time() * 1000)
+    out = []
+    for name, values in metrics.items():
+        values = np.asarray(values, dtype=np.float64).reshape(-1)
+        out.append(Metric(name, float(values.mean()), ts, step))
+        if len(seeds) > 1:
+            out.extend(Metric(f"{name}/seed_{s}", float(v), ts, step) for s, v in zip(seeds, values))
+    return out
+
+
+def log_metrics(uri: str, run_id: str, step: int, metrics: dict[str, np.ndarray], seeds: list[int]) -> None:
+    """Add per-trial metrics to an existing run (its status is left as it is)."""
+    c = client(uri)
+    items = metric_entities(step, metrics, seeds)
+    for i in range(0, len(items), 1000):
+        c.log_batch(run_id, metrics=items[i : i + 1000])
+
+
 class RunTracker:
     """Records one job as one MLflow run (a child of the sweep's parent run, if any)."""
 
@@ -111,16 +134,9 @@ class RunTracker:
     def log_step(self, step: int, metrics: dict[str, np.ndarray], seeds: list[int]) -> None:
         """Per-trial arrays -> ``name`` (mean over the job's trials) and, with several
         trials, ``name/seed_<s>`` for each."""
-        from mlflow.entities import Metric
-
-        ts = int(time.time() * 1000)
+        self._buffer.extend(metric_entities(step, metrics, seeds))
         for name, values in metrics.items():
-            values = np.asarray(values, dtype=np.float64).reshape(-1)
-            self._buffer.append(Metric(name, float(values.mean()), ts, step))
-            if len(seeds) > 1:
-                for s, v in zip(seeds, values):
-                    self._buffer.append(Metric(f"{name}/seed_{s}", float(v), ts, step))
-            for s, v in zip(seeds, values):
+            for s, v in zip(seeds, np.asarray(values, dtype=np.float64).reshape(-1)):
                 self.rows.append({"step": step, "seed": s, "metric": name, "value": float(v)})
         if len(self._buffer) >= self.flush_every:
             self.flush()

@@ -1,0 +1,151 @@
+"""``dr-factoredness``: factoredness and learnability of a trained run or a fresh setting.
+
+    dr-factoredness --run <run id>                 # a run's checkpoint; logs to that run
+    dr-factoredness --experiment rover-study-quick # every finished run of an experiment
+    dr-factoredness domain=rover reward=approx_difference   # a fresh (untrained) setting
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+
+os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="dr-factoredness", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--run", help="MLflow run id whose checkpoint to measure")
+    src.add_argument("--experiment", help="measure every FINISHED run of this MLflow experiment")
+    p.add_argument("--uri", default="sqlite:///mlflow.db", help="MLflow tracking URI (default: %(default)s)")
+    p.add_argument("--samples", type=int, default=1_000_000, help="random states per trial (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=None, help="sampling seed (default: the run's seed)")
+    p.add_argument("--reading", choices=("delta", "literal"), default="delta",
+                   help="which reading the headline `factoredness` uses (paper-notes row 17)")
+    p.add_argument("--pois", choices=("random", "trial"), default="random",
+                   help="redraw POIs per sample (Sec. 5.4) or keep the trained trial's")
+    p.add_argument("--skip-measured", action="store_true", help="with --experiment: skip runs that have `factoredness`")
+    p.add_argument("--no-log", action="store_true", help="print only; do not log to the run")
+    p.add_argument("--json", type=Path, help="also write the results to this JSON file")
+    p.add_argument("overrides", nargs="*", help="Hydra overrides for a fresh setting (no --run/--experiment)")
+    return p
+
+
+def _apply(cfg, args):
+    cfg.measure.samples = args.samples
+    cfg.measure.reading, cfg.measure.pois = args.reading, args.pois
+    if args.seed is not None:
+        cfg.measure.seed = args.seed
+    cfg.measure.validate("measure")
+    return cfg
+
+
+def run_state(uri: str, run_id: str):
+    """The typed config, checkpoint arrays and last logged step of a run."""
+    from ..checkpoints import CheckpointError
+    from ..config import from_yaml, validate
+    from ..tracking.mlflow_store import client
+
+    c = client(uri)
+    try:
+        run = c.get_run(run_id)
+    except Exception as e:
+        raise CheckpointError(f"no run {run_id!r} in the store {uri}") from e
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            cfg_path = c.download_artifacts(run_id, "config.yaml", tmp)
+            ckpt_path = c.download_artifacts(run_id, "checkpoint.npz", tmp)
+        except Exception as e:
+            raise CheckpointError(f"run {run_id} has no config.yaml/checkpoint.npz to measure ({e})") from e
+        cfg = validate(from_yaml(Path(cfg_path).read_text()))
+        try:
+            with np.load(ckpt_path, allow_pickle=False) as z:
+                state = {k: z[k] for k in z.files}
+        except Exception as e:
+            raise CheckpointError(f"run {run_id}: checkpoint.npz is not a readable checkpoint ({e})") from e
+    history = c.get_metric_history(run_id, "G")
+    step = max((m.step for m in history), default=0)
+    return cfg, state, step, run
+
+
+def measure_run(uri: str, run_id: str, args, log: bool = True):
+    from ..tracking.mlflow_store import client, log_metrics
+    from .run import measure
+
+    cfg, state, step, _ = run_state(uri, run_id)
+    _apply(cfg, args)
+    m = measure(cfg, state)
+    metrics = m.metrics(cfg.reward.name)
+    if log:
+        seeds = [cfg.seed + j for j in range(cfg.trials)]
+        log_metrics(uri, run_id, step, metrics, seeds)
+        c = client(uri)
+        for k in ("samples", "reading", "pois"):
+            c.set_tag(run_id, f"factoredness.{k}", str(getattr(cfg.measure, k)))
+        c.set_tag(run_id, "factoredness.seed", str(cfg.measure.seed if cfg.measure.seed is not None else cfg.seed))
+    return cfg, m, metrics
+
+
+def _summary(m, metrics) -> dict:
+    return {"samples_per_trial": m.samples, **{k: np.asarray(v).tolist() for k, v in metrics.items()}}
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    from ..checkpoints import CheckpointError
+
+    out = {}
+    try:
+        if args.run or args.experiment:
+            if args.overrides:
+                raise ConfigError("overrides", "give Hydra overrides only for a fresh setting, not with --run/--experiment")
+            ids = [args.run] if args.run else _experiment_runs(args.uri, args.experiment, args.skip_measured)
+            for run_id in ids:
+                cfg, m, metrics = measure_run(args.uri, run_id, args, log=not args.no_log)
+                print(f"run {run_id} ({cfg.domain.name}, {cfg.reward.name}):\n{m.table()}\n")
+                out[run_id] = _summary(m, metrics)
+        else:
+            from ..config import compose, to_config, validate
+            from ..experiment import Experiment, _numpy
+            from .run import measure
+
+            cfg = _apply(validate(to_config(compose(args.overrides))), args)
+            _, approximator, _, learner = Experiment(cfg).build()
+            state = dict(learner.state_dict())
+            if approximator is not None:
+                state.update({k: _numpy(v) for k, v in approximator.state_dict().items()})
+            m = measure(cfg, state)
+            metrics = m.metrics(cfg.reward.name)
+            print(f"fresh {cfg.domain.name}, {cfg.reward.name}:\n{m.table()}")
+            out["fresh"] = _summary(m, metrics)
+    except (ConfigError, CheckpointError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=2))
+    return 0
+
+
+def _experiment_runs(uri: str, name: str, skip_measured: bool) -> list[str]:
+    from ..tracking.mlflow_store import client
+
+    c = client(uri)
+    exp = c.get_experiment_by_name(name)
+    if exp is None:
+        raise ConfigError("--experiment", f"no MLflow experiment named {name!r} in {uri}")
+    runs = c.search_runs([exp.experiment_id], "attributes.status = 'FINISHED'", max_results=10_000)
+    runs = [r for r in runs if "mlflow.parentRunId" in r.data.tags or "config_digest" in r.data.tags]
+    return [r.info.run_id for r in runs if not (skip_measured and "factoredness" in r.data.metrics)]
+
+
+if __name__ == "__main__":
+    sys.exit(main())

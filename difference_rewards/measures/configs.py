@@ -1,0 +1,36 @@
+"""Typed config of the factoredness/learnability measurement (``measure.*``)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+from .. import checks
+
+READINGS = ("delta", "literal")
+
+
+@dataclass
+class MeasureConfig:
+    """How ``dr-factoredness`` (and, with ``samples > 0``, every finished job) measures.
+
+    ``samples``: random states per trial; 0 leaves a training job unmeasured.
+    ``seed``: the sampling stream (``None``: the job's seed); independent of training.
+    ``reading`` (paper-notes row 17): ``delta`` counts sign(delta G) == sign(delta r);
+    ``literal`` counts sign(delta G) == sign(r after the move), the paper's wording.
+    ``pois``: ``random`` redraws POIs uniformly per sample (Sec. 5.4); ``trial`` keeps
+    the trained trial's POIs. ``chunk``: samples evaluated at once (memory bound).
+    """
+
+    samples: int = 0
+    seed: Optional[int] = None
+    reading: str = "delta"
+    pois: str = "random"
+    chunk: int = 50_000
+
+    def validate(self, prefix: str = "measure") -> None:
+        checks.non_negative(f"{prefix}.samples", self.samples)
+        checks.positive(f"{prefix}.chunk", self.chunk)
+        checks.one_of(f"{prefix}.reading", self.reading, READINGS)
+        checks.one_of(f"{prefix}.pois", self.pois, ("random", "trial"))
+        if self.seed is not None:
+            checks.non_negative(f"{prefix}.seed", self.seed)

@@ -1,0 +1,58 @@
+"""Measure a job's setting, trained (from its checkpoint state) or fresh.
+
+A new domain adds its sampler to :data:`SAMPLERS`.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from ..config import Config
+from ..progress import progress_bar
+from .bar import measure_bar
+from .core import Measurement
+from .rover import Approximation, measure_rover
+
+
+def _bar(cfg: Config, domain, state, seeds, n, bar):
+    G_hat = state.get("approximator/G_hat") if state else None
+    a = cfg.approximator
+    return measure_bar(domain, n, seeds, G_hat, getattr(a, "counterfactual", "default"),
+                       getattr(a, "default_action", 0), cfg.measure.chunk, progress=bar)
+
+
+def _rover(cfg: Config, domain, state, seeds, n, bar):
+    put = lambda k: torch.as_tensor(state[k], device=domain.device, dtype=domain.dtype)  # noqa: E731
+    approx = None
+    if state and "approximator/params" in state:
+        approx = Approximation(put("approximator/params"), cfg.approximator.hidden,
+                               cfg.approximator.counterfactual_state)
+    pois = None
+    if cfg.measure.pois == "trial":
+        if not state or "domain/poi_pos" not in state:
+            raise ValueError("measure.pois=trial needs a trained run's POIs (domain/poi_pos in its checkpoint)")
+        pois = (put("domain/poi_pos"), put("domain/poi_val"))
+    return measure_rover(domain, n, seeds, approx, pois, cfg.measure.chunk, progress=bar)
+
+
+SAMPLERS = {"bar": _bar, "rover": _rover}
+
+
+def measure(cfg: Config, state: dict[str, np.ndarray] | None, samples: int | None = None,
+            in_worker: bool = False) -> Measurement:
+    """Factoredness and learnability of ``cfg``'s rewards, per trial.
+
+    ``state``: the arrays of a checkpoint (trained approximators, POIs), or the
+    fresh components' state; ``samples`` overrides ``cfg.measure.samples``.
+    """
+    from ..domains import DOMAINS
+
+    n = samples if samples is not None else cfg.measure.samples
+    seeds = [(cfg.measure.seed if cfg.measure.seed is not None else cfg.seed) + j for j in range(cfg.trials)]
+    for key in ("approximator/params", "approximator/G_hat", "domain/poi_pos"):
+        if state and key in state and len(state[key]) != len(seeds):
+            raise ValueError(f"checkpoint array {key} holds {len(state[key])} trials, the config {len(seeds)}")
+    domain = DOMAINS.get(cfg.domain.name).from_config(cfg.domain, device=cfg.device)
+    with progress_bar(n, "sampling", cfg.progress, in_worker) as bar:
+        tally = SAMPLERS[cfg.domain.name](cfg, domain, state, seeds, n, bar)
+    return tally.result(cfg.measure.reading)
