@@ -6,7 +6,8 @@ experiments: [study_rovers100, study_rovers50, study_rovers20, study_rovers10, s
 multiruns:
   - [reward=difference, approximator=none]
   - [reward=approx_difference, "approximator.hidden=4,32"]
-overrides: [measure.samples=200000]
+# domain=rover up front: the learner becomes ccea before learner.* overrides apply
+overrides: [domain=rover, measure.samples=200000]
 x: generation
 notebook: factoredness_study
 scales:

@@ -106,3 +106,22 @@ def test_converged_by_reads_each_trial_with_its_options(tmp_path, store):
     df = analysis.converged_by(store, "readings", ["learner.epsilon"])
     assert sorted(df["learner.epsilon"]) == ["0.05", "0.05", "0.2", "0.2"]
     assert sorted(df["seed"]) == [0, 0, 1, 1] and df["value"].notna().all()
+
+
+@pytest.mark.slow
+def test_factoredness_smoke_study_and_its_notebook(tmp_path, store):
+    from difference_rewards.figures import run_notebook
+
+    for multirun in dr_train_args("factoredness", "smoke"):
+        proc = dr_train([*multirun[:-1], f"tracking.uri={store}", f"hydra.sweep.dir={tmp_path / multirun[-1][-1]}"],
+                        tmp_path)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    nb = run_notebook("factoredness", "smoke", store, str(tmp_path / "out"))
+    out = nb.parent
+    assert (out / "factoredness-smoke.png").stat().st_size > 1000
+    pts = pd.read_csv(out / "factoredness-smoke-points.csv")
+    assert sorted(pts["size"].unique()) == [5, 10, 20, 50, 100] and sorted(pts["hidden"].unique()) == [4, 32]
+    assert (pts["trials"] == 2).all() and (pts["D_trials"] == 2).all()
+    assert pts["ratio"].notna().all() and pts["factoredness"].between(0, 1).all()
+    corr = pd.read_csv(out / "factoredness-smoke-correlations.csv")
+    assert list(corr["correlation"]) == ["pearson", "spearman"] and (corr["points"] == 10).all()

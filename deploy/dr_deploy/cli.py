@@ -1,0 +1,123 @@
+"""``dr-deploy``: promote a checkpoint, export it as an ONNX bundle, push it to robots.
+
+    dr-deploy promote --experiment figure3-paper --metric G --reason "best of 150 trials"
+    dr-deploy history
+    dr-deploy export --out bundles/v3                 # the version behind @hardware
+    dr-deploy push bundles/v3 --robots robot1,robot2,robot3 --timeout 60
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="dr-deploy", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--uri", default="sqlite:///mlflow.db", help="MLflow tracking URI (default: %(default)s)")
+    ap.add_argument("--name", default="rover-policy", help="registered model name (default: %(default)s)")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    pr = sub.add_parser("promote", help="register a run's champion and point an alias at it")
+    src = pr.add_mutually_exclusive_group(required=True)
+    src.add_argument("--run", help="run id")
+    src.add_argument("--experiment", help="pick the best run of this MLflow experiment")
+    pr.add_argument("--metric", default="G")
+    pr.add_argument("--mode", choices=("max", "min"), default="max")
+    pr.add_argument("--filter", default="", help="MLflow search filter, e.g. \"tags.reward = 'approx_difference'\"")
+    pr.add_argument("--alias", default="hardware")
+    pr.add_argument("--reason", default="", help="why (recorded on the model version)")
+
+    sub.add_parser("history", help="list the model's versions, aliases and promotion tags")
+
+    ex = sub.add_parser("export", help="write an ONNX bundle of the policy behind an alias (or a run)")
+    ex.add_argument("--out", type=Path, required=True)
+    ex.add_argument("--alias", default="hardware")
+    ex.add_argument("--run", help="export this run instead of the alias")
+    ex.add_argument("--trial", type=int, help="which trial's champion team (default: the best)")
+    ex.add_argument("--metres-per-unit", type=float, default=1.0, help="world unit -> metres (default: %(default)s)")
+    ex.add_argument("--samples", type=int, default=10_000, help="observations in the parity check")
+    ex.add_argument("--tolerance", type=float, default=1e-5)
+
+    pu = sub.add_parser("push", help="deliver a bundle to robots over ROS 2 and wait for their answers")
+    pu.add_argument("bundle", type=Path)
+    pu.add_argument("--robots", required=True, help="comma-separated robot namespaces")
+    pu.add_argument("--timeout", type=float, default=30.0, help="seconds to wait for every robot")
+    pu.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", 0)))
+    pu.add_argument("--loopback", action="store_true", help="keep DDS on 127.0.0.1 (tests, one-machine demos)")
+    return ap
+
+
+def main(argv=None) -> int:
+    from dr_robot.bundle import BundleError
+
+    from .registry import DeployError
+
+    args = _parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except (DeployError, BundleError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def _promote(args) -> int:
+    from .registry import promote
+
+    v = promote(args.uri, args.name, args.alias, args.run, args.experiment, args.metric, args.mode, args.filter,
+                args.reason)
+    print(f"{args.name} version {v.version} (run {v.run_id}) is now @{args.alias}")
+    return 0
+
+
+def _history(args) -> int:
+    from .registry import history
+
+    for v, aliases in history(args.uri, args.name):
+        t = v.tags
+        print(f"v{v.version} run {v.run_id} aliases {aliases} promoted {t.get('promoted_at')} by "
+              f"{t.get('promoted_by')}: {t.get('reason')}")
+    return 0
+
+
+def _export(args) -> int:
+    from .export import export
+
+    m = export(args.uri, args.out, args.name, None if args.run else args.alias, args.run, args.trial,
+               args.metres_per_unit, args.samples, args.tolerance)
+    print(f"bundle {args.out}: {len(m['policies'])} rover policies from run {m['model']['run_id']} "
+          f"(version {m['model']['version']}); parity max |error| {m['parity']['max_abs_err']:.2g} "
+          f"on {m['parity']['samples']} observations")
+    return 0
+
+
+def _push(args) -> int:
+    from .dds import use_loopback
+    from .push import push
+
+    if args.loopback:
+        use_loopback()
+    robots = [r.strip() for r in args.robots.split(",") if r.strip()]
+    answers = push(args.bundle, robots, args.timeout, args.domain_id,
+                   on_status=lambda s: print(f"{s.robot}: {s.state} {s.reason}".rstrip(), flush=True))
+    failed = [r for r, s in answers.items() if s is None or s.state != "accepted"]
+    for r in failed:
+        s = answers[r]
+        print(f"{r}: {'no answer within %gs' % args.timeout if s is None else 'rejected: ' + s.reason}",
+              file=sys.stderr)
+    if failed:
+        print(f"error: not accepted by {', '.join(failed)}", file=sys.stderr)
+        return 1
+    print(f"accepted by all {len(robots)} robots")
+    return 0
+
+
+COMMANDS = {"promote": _promote, "history": _history, "export": _export, "push": _push}
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,178 @@
+"""Export a promoted rover policy as a bundle: one ONNX model per rover + manifest.
+
+Each rover of the champion team evolved its own network; its ONNX model computes
+``tanh(tanh(x W1 + b1) W2 + b2) * move_limit`` (the simulator's action, world units,
+world frame). The export fails unless onnxruntime agrees with the simulator's own
+policy function within ``tolerance`` on ``samples`` sensor vectors drawn from random
+scenes of the trained world. Nothing is left behind on failure: the bundle is
+written to a temporary folder and renamed into place.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import shutil
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from dr_robot.bundle import FORMAT, MANIFEST, SENSOR_LAYOUT, sha256
+
+from .registry import DeployError, resolve
+
+
+def load_policy(uri: str, run_id: str) -> dict:
+    """A run's policy spec, champion networks ``[trials, rovers, params]``, config and
+    per-trial final G."""
+    from mlflow.tracking import MlflowClient
+
+    from difference_rewards.config import from_yaml
+
+    c = MlflowClient(tracking_uri=uri)
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            paths = {a: c.download_artifacts(run_id, a, tmp) for a in ("checkpoint.npz", "policy_spec.json", "config.yaml")}
+        except Exception as e:
+            raise DeployError(f"run {run_id} has no policy artifacts to export ({e})") from e
+        spec = json.loads(Path(paths["policy_spec.json"]).read_text())
+        with np.load(paths["checkpoint.npz"], allow_pickle=False) as z:
+            champion = z["policy/champion"]
+        cfg = from_yaml(Path(paths["config.yaml"]).read_text())
+    run = c.get_run(run_id)
+    seeds = [cfg.seed + j for j in range(cfg.trials)]
+    m = run.data.metrics
+    G = [m.get(f"G/seed_{s}", m.get("G")) if len(seeds) > 1 else m.get("G") for s in seeds]
+    return {"spec": spec, "champion": champion, "cfg": cfg, "G": G, "run": run}
+
+
+def policy_module(flat: np.ndarray, spec: dict):
+    """A torch module computing the spec's policy from one flat parameter vector."""
+    import torch
+
+    from difference_rewards.nets import MLPShape
+
+    shape = MLPShape(len(spec["observation"]), (spec["n_params"] - 2) // (len(spec["observation"]) + 3), 2)
+    if shape.n_params != spec["n_params"]:
+        raise DeployError(f"policy spec n_params {spec['n_params']} does not fit an 8-H-2 network")
+    W1, b1, W2, b2 = shape.split(torch.as_tensor(flat, dtype=torch.float32))
+
+    class Policy(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.hidden, self.out = torch.nn.Linear(shape.n_in, shape.hidden), torch.nn.Linear(shape.hidden, 2)
+            with torch.no_grad():
+                self.hidden.weight.copy_(W1.T)
+                self.hidden.bias.copy_(b1)
+                self.out.weight.copy_(W2.T)
+                self.out.bias.copy_(b2)
+            self.register_buffer("limit", torch.tensor(float(spec["move_limit"])))
+
+        def forward(self, sensors):
+            return torch.tanh(self.out(torch.tanh(self.hidden(sensors)))) * self.limit
+
+    return Policy().eval(), shape
+
+
+def to_onnx(module) -> bytes:
+    import logging
+
+    import torch
+
+    # the exporter logs one line per torchvision op it cannot find; we export no vision ops
+    logging.getLogger("torch.onnx._internal.exporter._registration").setLevel(logging.ERROR)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prog = torch.onnx.export(module, (torch.zeros(1, 8),), None, dynamo=True, input_names=["sensors"],
+                                 output_names=["displacement"], dynamic_shapes=({0: torch.export.Dim("batch")},),
+                                 verbose=False)
+    return prog.model_proto.SerializeToString()
+
+
+def sample_observations(cfg, n: int, seed: int = 0) -> np.ndarray:
+    """Sensor vectors of random scenes of the trained world (the simulator's function)."""
+    from difference_rewards.domains.rover import sensors
+
+    d = cfg.domain
+    rng = np.random.default_rng(seed)
+    scenes = -(-n // d.n_rovers)
+    pos = rng.random((scenes, d.n_rovers, 2)) * d.world_size
+    poi = rng.random((scenes, d.n_pois, 2)) * d.world_size
+    val = d.poi_value_low + (d.poi_value_high - d.poi_value_low) * rng.random((scenes, d.n_pois))
+    s = sensors(pos, poi, val, d.delta_min, d.sensor_radius)
+    return s.reshape(-1, 8)[:n].astype(np.float32)
+
+
+def parity(model: bytes, flat: np.ndarray, spec: dict, obs: np.ndarray) -> float:
+    """Max |onnxruntime - simulator policy| over ``obs``."""
+    import onnxruntime as ort
+    import torch
+
+    from difference_rewards.nets import MLPShape, forward
+
+    shape = MLPShape(8, (spec["n_params"] - 2) // 11, 2)
+    ref = forward(shape, torch.as_tensor(flat, dtype=torch.float32), torch.as_tensor(obs), out_tanh=True)
+    ref = (ref * spec["move_limit"]).numpy()
+    got = ort.InferenceSession(model, providers=["CPUExecutionProvider"]).run(None, {"sensors": obs})[0]
+    return float(np.abs(got - ref).max())
+
+
+def export(uri: str, out: Path, name: str = "rover-policy", alias: str | None = "hardware", run_id: str | None = None,
+           trial: int | None = None, metres_per_unit: float = 1.0, samples: int = 10_000,
+           tolerance: float = 1e-5) -> dict:
+    """Write the bundle folder ``out``; return its manifest."""
+    out = Path(out)
+    if out.exists():
+        raise DeployError(f"{out} exists; export to a new folder (bundles are immutable)")
+    rid, version = resolve(uri, name, alias, run_id)
+    p = load_policy(uri, rid)
+    spec, champion, cfg = p["spec"], p["champion"], p["cfg"]
+    if spec.get("observation") != SENSOR_LAYOUT:
+        raise DeployError(f"the run's observation layout {spec.get('observation')} is not {SENSOR_LAYOUT}")
+    if trial is None:  # the trial whose champion team scored best
+        trial = int(np.nanargmax(np.asarray(p["G"], dtype=float))) if p["G"][0] is not None else 0
+    if not 0 <= trial < champion.shape[0]:
+        raise DeployError(f"trial {trial} out of range: the run has {champion.shape[0]}")
+    obs = sample_observations(cfg, samples)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent if out.parent.exists() else None))
+    try:
+        files, policies, worst = {}, [], 0.0
+        for r in range(champion.shape[1]):
+            module, _ = policy_module(champion[trial, r], spec)
+            model = to_onnx(module)
+            err = parity(model, champion[trial, r], spec, obs)
+            if not err <= tolerance:
+                raise DeployError(f"parity check failed for rover {r}: max |onnxruntime - torch| = {err:.3g} "
+                                  f"> {tolerance:g} on {len(obs)} observations")
+            worst = max(worst, err)
+            fname = f"rover_{r}.onnx"
+            (tmp / fname).write_bytes(model)
+            files[fname] = sha256(model)
+            policies.append({"rover": r, "file": fname, "parity_max_abs_err": err})
+        dom = cfg.domain
+        manifest = {
+            "format": FORMAT,
+            "created_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "model": {"name": name if version else None, "version": version.version if version else None,
+                      "alias": alias if version else None, "run_id": rid},
+            "config_digest": p["run"].data.tags.get("config_digest", ""),
+            "trial": trial, "seed": cfg.seed + trial,
+            "observation": {"layout": SENSOR_LAYOUT, "definition": spec["observation_definition"],
+                            "delta_min": dom.delta_min, "sensor_radius": dom.sensor_radius,
+                            "units": "world units (positions in metres / metres_per_unit)"},
+            "action": {"names": ["dx", "dy"], "frame": "world", "units": "world units per step",
+                       "move_limit": spec["move_limit"], "move_clip": spec["move_clip"],
+                       "metres_per_unit": metres_per_unit, "world_size": dom.world_size,
+                       "arena_metres": dom.world_size * metres_per_unit},
+            "policies": policies,
+            "parity": {"samples": len(obs), "max_abs_err": worst, "tolerance": tolerance},
+            "files": files,
+        }
+        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True))
+        tmp.chmod(0o755)
+        tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return manifest

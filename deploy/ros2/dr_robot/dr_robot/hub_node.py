@@ -1,0 +1,60 @@
+"""rclpy node: the quadrant-sensor hub (paper Sec. 6's central hub).
+
+Subscribes every robot's ``odom`` and the POIs/people (``/dr_pois``, map frame);
+publishes each robot's 8 sensor values on ``/<robot>/quadrant_sensors`` at ``rate``
+Hz. The values come from :class:`~dr_robot.hub.QuadrantHub`, i.e. from the
+simulator's own sensor function.
+"""
+from __future__ import annotations
+
+from . import topics
+from .hub import QuadrantHub
+from .policy import yaw_from_quaternion
+
+
+def main(args=None) -> None:
+    import rclpy
+    from geometry_msgs.msg import PoseArray
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from std_msgs.msg import Float32MultiArray
+
+    class HubNode(Node):
+        def __init__(self):
+            super().__init__("dr_quadrant_hub")
+            p = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
+            robots = list(p("robots", ["robot1"]))
+            radius = p("sensor_radius", 0.0)
+            self.hub = QuadrantHub(robots, p("metres_per_unit", 1.0), p("delta_min", 1.0), radius or None)
+            self.pubs = {r: self.create_publisher(Float32MultiArray, topics.scoped(r, topics.SENSORS), 10)
+                         for r in robots}
+            for r in robots:
+                self.create_subscription(Odometry, topics.scoped(r, topics.ODOM),
+                                         lambda msg, r=r: self.on_odom(r, msg), 10)
+            self.create_subscription(PoseArray, topics.POIS, self.on_pois, 10)
+            self.create_timer(1.0 / p("rate", 2.0), self.tick)
+
+        def on_odom(self, robot, msg):
+            q, t = msg.pose.pose.orientation, msg.pose.pose.position
+            self.hub.update_pose(robot, t.x, t.y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
+
+        def on_pois(self, msg):
+            self.hub.set_pois([(p.position.x, p.position.y) for p in msg.poses])
+
+        def tick(self):
+            if not self.hub.ready():
+                return
+            for robot, values in self.hub.sensors().items():
+                self.pubs[robot].publish(Float32MultiArray(data=[float(v) for v in values]))
+
+    rclpy.init(args=args)
+    node = HubNode()
+    try:
+        rclpy.spin(node)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,84 @@
+"""rclpy node: run the active bundle's policy and send each step to Nav2.
+
+Subscribes ``quadrant_sensors`` (from the hub) and ``odom``; for each sensor vector
+sends a ``NavigateToPose`` goal in ``base_frame`` (a new one replaces the last);
+takes bundles on ``dr_policy/bundle`` and answers on ``dr_policy/status``. All the
+decisions are in :class:`~dr_robot.bundle.PolicySlot` and
+:class:`~dr_robot.policy.GoalPlanner`; this file only moves messages.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from . import topics
+from .bundle import PolicySlot
+from .policy import GoalPlanner, OnnxPolicy, quaternion_from_yaw, yaw_from_quaternion
+
+
+def latched_qos():
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def main(args=None) -> None:
+    import rclpy
+    from nav2_msgs.action import NavigateToPose
+    from nav_msgs.msg import Odometry
+    from rclpy.action import ActionClient
+    from rclpy.node import Node
+    from std_msgs.msg import Float32MultiArray, String, UInt8MultiArray
+
+    class PolicyNode(Node):
+        def __init__(self):
+            super().__init__("dr_policy")
+            p = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
+            self.robot = p("robot", self.get_namespace().strip("/") or "robot")
+            self.base_frame = p("base_frame", "base_link")
+            self.max_step = p("max_step", 0.0)  # metres; 0: the bundle's move limit
+            store = p("bundle_dir", "")
+            self.slot = PolicySlot(self.robot, p("rover_index", 0), OnnxPolicy, store=Path(store) if store else None)
+            self.pose = None
+            self.status = self.create_publisher(String, topics.STATUS, latched_qos())
+            self.create_subscription(UInt8MultiArray, topics.BUNDLE, self.on_bundle, latched_qos())
+            self.create_subscription(Odometry, topics.ODOM, self.on_odom, 10)
+            self.create_subscription(Float32MultiArray, topics.SENSORS, self.on_sensors, 10)
+            self.nav = ActionClient(self, NavigateToPose, topics.NAVIGATE)
+
+        def on_bundle(self, msg):
+            status = self.slot.offer(bytes(msg.data))
+            self.get_logger().info(f"bundle {status.bundle_id[:12]}: {status.state} {status.reason}")
+            self.status.publish(String(data=status.to_json()))
+
+        def on_odom(self, msg):
+            q, t = msg.pose.pose.orientation, msg.pose.pose.position
+            self.pose = (t.x, t.y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
+
+        def on_sensors(self, msg):
+            policy, manifest = self.slot.active()
+            if policy is None or self.pose is None:
+                return
+            action = manifest["action"]
+            step = self.max_step or action["move_limit"] * action["metres_per_unit"]
+            planner = GoalPlanner(action["metres_per_unit"], step, action.get("arena_metres"))
+            bx, by, yaw = planner.goal(policy.displacement(list(msg.data)), *self.pose)
+            goal = NavigateToPose.Goal()
+            goal.pose.header.frame_id = self.base_frame
+            goal.pose.header.stamp = self.get_clock().now().to_msg()
+            goal.pose.pose.position.x, goal.pose.pose.position.y = bx, by
+            o = goal.pose.pose.orientation
+            o.x, o.y, o.z, o.w = quaternion_from_yaw(yaw)
+            self.nav.send_goal_async(goal)
+
+    rclpy.init(args=args)
+    node = PolicyNode()
+    try:
+        rclpy.spin(node)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    main()
