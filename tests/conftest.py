@@ -32,3 +32,19 @@ def dr_train(args, cwd, **env):
         [sys.executable, "-m", "difference_rewards", *args],
         cwd=cwd, capture_output=True, text=True, env=full, timeout=600,
     )
+
+
+@pytest.fixture(scope="session")
+def trained_bundle(tmp_path_factory):
+    """An exported bundle of a tiny trained 3-rover run (for the DDS push tests)."""
+    root = tmp_path_factory.mktemp("bundle")
+    uri = f"sqlite:///{root / 'mlflow.db'}"
+    proc = dr_train(["domain=rover", "reward=global", "scale=smoke", "domain.n_rovers=3", "domain.n_pois=4",
+                     f"tracking.uri={uri}", "tracking.experiment=b"], root)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    from dr_deploy.export import export
+    from dr_deploy.registry import promote
+
+    promote(uri, experiment="b", reason="push test")
+    export(uri, root / "bundle")
+    return root / "bundle"
