@@ -15,14 +15,12 @@ defaults:
   # the scale's budget for the chosen domain, conf/preset/<domain>_<scale>.yaml, last:
   # `experiment=rover100_paper scale=quick` runs that setting on the quick budget
   - preset@_global_: ${domain}_${scale}
-  - override hydra/launcher: joblib
+  - override hydra/launcher: cores   # joblib, 2 jobs; conf/hydra/launcher/ has slurm too
   - _self_
 
 hydra:
   job:
     chdir: false
-  launcher:
-    n_jobs: 2
   callbacks:
     mlflow:
       _target_: difference_rewards.tracking.callbacks.MlflowSweepCallback

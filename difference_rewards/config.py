@@ -28,7 +28,7 @@ from .rewards.configs import (
     GlobalRewardConfig,
     RewardConfig,
 )
-from .tracking.configs import TrackingConfig
+from .tracking.configs import ServerTrackingConfig, TrackingConfig
 
 SCALES = ("smoke", "quick", "paper")
 
@@ -46,7 +46,7 @@ SCHEMAS: dict[str, dict[str, type]] = {
         "table": TableApproximatorConfig,
         "mlp": MLPApproximatorConfig,
     },
-    "tracking": {"sqlite": TrackingConfig},
+    "tracking": {"sqlite": TrackingConfig, "server": ServerTrackingConfig},
 }
 
 

@@ -25,3 +25,23 @@ class TrackingConfig:
 
     def validate(self, prefix: str = "tracking") -> None:
         checks.positive(f"{prefix}.flush_every", self.flush_every)
+
+
+@dataclass
+class ServerTrackingConfig(TrackingConfig):
+    """A shared MLflow tracking server (``dr-tracking-server``, or the lab's own).
+
+    ``uri`` defaults to ``$MLFLOW_TRACKING_URI``, else http://127.0.0.1:5000; a server
+    behind basic auth takes ``MLFLOW_TRACKING_USERNAME`` / ``MLFLOW_TRACKING_PASSWORD``
+    from the environment. Artifacts go through the server (``--serve-artifacts``).
+    """
+
+    name: str = "server"
+    uri: str = "http://127.0.0.1:5000"
+
+    def validate(self, prefix: str = "tracking") -> None:
+        super().validate(prefix)
+        if not self.uri.startswith(("http://", "https://")):
+            from ..errors import ConfigError
+
+            raise ConfigError(f"{prefix}.uri", f"tracking=server needs an http(s) server URI, got {self.uri!r}")

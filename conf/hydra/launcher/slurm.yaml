@@ -1,0 +1,19 @@
+# SLURM through Hydra's submitit launcher: one array job per sweep, one task per job.
+# dr-train -m hydra/launcher=slurm hydra.launcher.partition=cpu tracking=server ...
+# Each job is one dr-train job (its trials batched inside); torch uses one thread per
+# job unless learner settings say otherwise, so 2 CPUs leave room for data loading.
+defaults:
+  - submitit_slurm
+  - _self_
+partition: null            # your cluster's partition (hydra.launcher.partition=...)
+timeout_min: 240           # per job; a Figure 4 job of 10 trials needs about 30 h at 100 rovers (README)
+cpus_per_task: 2
+gpus_per_node: 0           # with device=cuda: 1
+tasks_per_node: 1
+nodes: 1
+mem_gb: 8
+array_parallelism: 64      # jobs of one sweep running at once
+max_num_timeout: 3         # requeue a job that hit timeout_min; it resumes from its checkpoint
+submitit_folder: ${hydra.sweep.dir}/.submitit/%j
+setup: []                  # shell lines run before each job, e.g. ["source ~/venvs/dr/bin/activate"]
+additional_parameters: {}  # any other sbatch option, e.g. {account: mylab}

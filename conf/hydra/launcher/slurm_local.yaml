@@ -1,0 +1,13 @@
+# submitit's local executor: jobs run as separate processes on this machine, exactly
+# as they would on SLURM (pickled task, submitit folder, logs) - for rehearsing a
+# cluster sweep and for the tests. dr-train -m hydra/launcher=slurm_local ...
+defaults:
+  - submitit_local
+  - _self_
+timeout_min: 60
+cpus_per_task: 1
+gpus_per_node: 0
+tasks_per_node: 1
+nodes: 1
+mem_gb: 4
+submitit_folder: ${hydra.sweep.dir}/.submitit/%j

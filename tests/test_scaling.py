@@ -1,0 +1,172 @@
+"""Scaling out: a real PostgreSQL + mlflow server, and Hydra's submitit launchers."""
+import os
+import secrets
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mlflow.tracking import MlflowClient
+
+from conftest import compose, dr_train
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _ensure_postgres() -> None:
+    """PostgreSQL's server binaries, installed from Debian if missing (CI machines)."""
+    from difference_rewards.tracking.server import ServerError, _pg_bin
+
+    try:
+        _pg_bin("initdb")
+        return
+    except ServerError:
+        pass
+    if os.geteuid() != 0 or not shutil.which("apt-get"):
+        pytest.fail("PostgreSQL is not installed and cannot be installed here (needs root and apt-get)")
+    env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
+    for cmd in (["apt-get", "update", "-qq"], ["apt-get", "install", "-y", "-qq", "postgresql"]):
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def _server_cli(args, env):
+    return subprocess.run([sys.executable, "-m", "difference_rewards.tracking.server", *args], capture_output=True,
+                          text=True, env=env, timeout=300)
+
+
+@pytest.fixture
+def tracking_server():
+    _ensure_postgres()
+    import tempfile
+
+    # not under pytest's tmp_path: that is private to root, and PostgreSQL runs as `postgres`
+    base = Path(tempfile.mkdtemp(prefix="dr-tracking-"))
+    base.chmod(0o755)
+    folder = base / "server"
+    port, pg_port = _free_port(), _free_port()
+    env = {**os.environ, "DR_TRACKING_DB_PASSWORD": secrets.token_urlsafe(12), "DR_TRACKING_DB_USER": "dr_test"}
+    proc = _server_cli(["start", "--dir", str(folder), "--port", str(port), "--pg-port", str(pg_port)], env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    import json
+
+    pids = json.loads((folder / "pids.json").read_text())
+    yield {"uri": f"http://127.0.0.1:{port}", "folder": folder, "pids": pids, "env": env, "pg_port": pg_port}
+    if (folder / "pids.json").exists():
+        _server_cli(["stop", "--dir", str(folder)], env)
+    shutil.rmtree(base, ignore_errors=True)
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+        return True
+    except ProcessLookupError:
+        return False
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+def test_sweep_on_postgres_backed_mlflow_server(tracking_server, tmp_path):
+    uri = tracking_server["uri"]
+    proc = dr_train(["-m", "tracking=server", f"tracking.uri={uri}", "tracking.experiment=shared",
+                     "scale=smoke", "reward=global,difference,approx_difference", "seed=0,1",
+                     f"hydra.sweep.dir={tmp_path / 'sweep'}"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "Joblib.Parallel(n_jobs=2" in proc.stdout + proc.stderr
+    c = MlflowClient(uri)
+    runs = c.search_runs([c.get_experiment_by_name("shared").experiment_id])
+    jobs = [r for r in runs if r.data.tags.get("kind") != "sweep"]
+    assert len(jobs) == 6 and all(r.info.status == "FINISHED" for r in runs)
+    assert {(r.data.tags["reward"], r.data.tags["seed"]) for r in jobs} == {
+        (w, s) for w in ("global", "difference", "approx_difference") for s in ("0", "1")}
+    import csv
+    import io
+
+    points = 0
+    for r in jobs:
+        assert r.data.params["reward.name"] == r.data.tags["reward"] and r.data.params["seed"] == r.data.tags["seed"]
+        assert len(r.data.params) == len(jobs[0].data.params) > 20
+        # every metric point the job wrote (its curve.csv, served through the server) arrived
+        rows = list(csv.DictReader(io.StringIO(Path(c.download_artifacts(r.info.run_id, "curve.csv",
+                                                                          str(tmp_path))).read_text())))
+        for name in {row["metric"] for row in rows}:
+            history = c.get_metric_history(r.info.run_id, name)
+            expected = sorted((int(x["step"]), float(x["value"])) for x in rows if x["metric"] == name)
+            got = sorted((m.step, m.value) for m in history)
+            assert [s for s, _ in got] == [s for s, _ in expected]
+            assert [v for _, v in got] == pytest.approx([v for _, v in expected], rel=1e-12)
+            points += len(history)
+    # and it is PostgreSQL that holds them
+    from difference_rewards.tracking.server import _as_postgres, _pg_bin
+
+    q = _as_postgres([_pg_bin("psql"), "-h", str(tracking_server["folder"] / "pgsocket"), "-p",
+                      str(tracking_server["pg_port"]), "-U", "postgres", "-d", "mlflow", "-tAc",
+                      "SELECT count(*) FROM metrics"])
+    assert q.returncode == 0, q.stderr
+    assert int(q.stdout.strip()) == points
+    stop = _server_cli(["stop", "--dir", str(tracking_server["folder"])], tracking_server["env"])
+    assert stop.returncode == 0, stop.stderr
+    time.sleep(0.5)
+    assert not _alive(tracking_server["pids"]["mlflow"]) and not _alive(tracking_server["pids"]["postgres"])
+
+
+def test_server_start_needs_the_password_from_the_environment(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "DR_TRACKING_DB_PASSWORD"}
+    proc = _server_cli(["start", "--dir", str(tmp_path / "s")], env)
+    assert proc.returncode == 2 and "DR_TRACKING_DB_PASSWORD" in proc.stderr
+
+
+def test_tracking_server_option_refuses_a_non_http_uri_and_an_absent_server(tmp_path):
+    proc = dr_train(["tracking=server", "tracking.uri=sqlite:///x.db"], tmp_path)
+    assert proc.returncode == 2 and "tracking=server needs an http(s) server URI" in proc.stderr
+    proc = dr_train(["tracking=server", f"tracking.uri=http://127.0.0.1:{_free_port()}"], tmp_path)
+    assert proc.returncode == 2 and "no answer from" in proc.stderr
+    assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_slurm_launcher_options_compose():
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from difference_rewards.config import register_configs
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    conf = Path(__file__).resolve().parents[1] / "conf"
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        cfg = hydra_compose("config", ["hydra/launcher=slurm", "hydra.launcher.partition=gpu",
+                                       "hydra.launcher.gpus_per_node=1", "hydra.launcher.timeout_min=600"],
+                            return_hydra_config=True)
+    launcher = cfg.hydra.launcher
+    assert launcher._target_.endswith("SlurmLauncher")
+    assert (launcher.partition, launcher.gpus_per_node, launcher.timeout_min, launcher.cpus_per_task) == ("gpu", 1, 600, 2)
+    assert compose([]).tracking.name == "sqlite"  # the default stays the embedded store
+
+
+@pytest.mark.slow
+def test_submitit_local_executor_runs_a_sweep_and_resumes(tmp_path, store):
+    args = ["-m", "hydra/launcher=slurm_local", f"tracking.uri={store}", "tracking.experiment=local",
+            "scale=smoke", "reward=global,difference", f"hydra.sweep.dir={tmp_path / 'sweep'}"]
+    proc = dr_train(args, tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "Submitit 'local' sweep output dir" in proc.stdout + proc.stderr
+    c = MlflowClient(store)
+    exp = c.get_experiment_by_name("local").experiment_id
+    jobs = [r for r in c.search_runs([exp]) if r.data.tags.get("kind") != "sweep"]
+    assert len(jobs) == 2 and all(r.info.status == "FINISHED" for r in jobs)
+    assert len({r.data.tags["pid"] for r in jobs}) == 2  # separate processes, as on a cluster
+    assert all(len(c.get_metric_history(r.info.run_id, "G")) == 6 for r in jobs)
+    again = dr_train(args, tmp_path)
+    assert again.returncode == 0
+    logs = "".join(p.read_text() for p in (tmp_path / "sweep" / ".submitit").rglob("*_log.out"))
+    assert logs.count("skipping: this job already finished") == 2
+    assert len([r for r in c.search_runs([exp]) if r.data.tags.get("kind") != "sweep"]) == 2
