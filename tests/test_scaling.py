@@ -148,7 +148,7 @@ def test_slurm_launcher_options_compose():
                             return_hydra_config=True)
     launcher = cfg.hydra.launcher
     assert launcher._target_.endswith("SlurmLauncher")
-    assert (launcher.partition, launcher.gpus_per_node, launcher.timeout_min, launcher.cpus_per_task) == ("gpu", 1, 600, 2)
+    assert (launcher.partition, launcher.gpus_per_node, launcher.timeout_min, launcher.cpus_per_task) == ("gpu", 1, 600, 1)
     assert compose([]).tracking.name == "sqlite"  # the default stays the embedded store
 
 

@@ -1,13 +1,13 @@
 # SLURM through Hydra's submitit launcher: one array job per sweep, one task per job.
 # dr-train -m hydra/launcher=slurm hydra.launcher.partition=cpu tracking=server ...
-# Each job is one dr-train job (its trials batched inside); torch uses one thread per
-# job unless learner settings say otherwise, so 2 CPUs leave room for data loading.
+# Each job is one dr-train job (its trials batched inside); a job's torch runs on one
+# thread, so one CPU per task is what it uses.
 defaults:
   - submitit_slurm
   - _self_
 partition: null            # your cluster's partition (hydra.launcher.partition=...)
-timeout_min: 240           # per job; a Figure 4 job of 10 trials needs about 30 h at 100 rovers (README)
-cpus_per_task: 2
+timeout_min: 180           # per job; a paper Figure 4 job (1 trial, 100 rovers) needs about 1 h (README)
+cpus_per_task: 1
 gpus_per_node: 0           # with device=cuda: 1
 tasks_per_node: 1
 nodes: 1
