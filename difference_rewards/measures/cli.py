@@ -103,16 +103,27 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     from ..checkpoints import CheckpointError
 
-    out = {}
+    out, code = {}, 0
     try:
         if args.run or args.experiment:
             if args.overrides:
                 raise ConfigError("overrides", "give Hydra overrides only for a fresh setting, not with --run/--experiment")
             ids = [args.run] if args.run else _experiment_runs(args.uri, args.experiment, args.skip_measured)
+            failed = []
             for run_id in ids:
-                cfg, m, metrics = measure_run(args.uri, run_id, args, log=not args.no_log)
+                try:
+                    cfg, m, metrics = measure_run(args.uri, run_id, args, log=not args.no_log)
+                except CheckpointError as e:
+                    if args.run:
+                        raise
+                    failed.append(run_id)  # one unreadable run does not stop the others
+                    print(f"run {run_id}: skipped: {e}", file=sys.stderr)
+                    continue
                 print(f"run {run_id} ({cfg.domain.name}, {cfg.reward.name}):\n{m.table()}\n")
                 out[run_id] = _summary(m, metrics)
+            if failed:
+                print(f"error: {len(failed)} of {len(ids)} runs could not be measured", file=sys.stderr)
+                code = 1
         else:
             from ..config import compose, to_config, validate
             from ..experiment import Experiment, _numpy
@@ -132,7 +143,7 @@ def main(argv=None) -> int:
         return 2
     if args.json:
         args.json.write_text(json.dumps(out, indent=2))
-    return 0
+    return code
 
 
 def _experiment_runs(uri: str, name: str, skip_measured: bool) -> list[str]:
