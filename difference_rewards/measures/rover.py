@@ -33,6 +33,12 @@ def measure_generator(seed: int, device) -> torch.Generator:
     return torch.Generator(device=device).manual_seed(int(state & np.uint64(2**63 - 1)))
 
 
+def _sq(v):
+    """|v|^2 over a last axis of 2 (two multiplies: a size-2 reduction is slow in torch)."""
+    x, y = v[..., 0], v[..., 1]
+    return x * x + y * y
+
+
 def _bounded_value(d2, poi_val, delta_min: float, radius):
     """V / max(d2, delta_min^2), 0 beyond ``radius`` (d2 may be inf: no rover)."""
     v = poi_val / d2.clamp(min=delta_min * delta_min)
@@ -48,11 +54,11 @@ def nearest_other_value(dom: RoverDomain, pos, i, poi_pos, poi_val):
     centre = dom.cfg.world_size / 2
     r = (pos - centre).reshape(R * C, N, 2).float()
     p = (poi_pos - centre).reshape(R * C, M, 2).float()
-    rt = torch.cat([(r * r).sum(-1, keepdim=True), r], -1)
+    rt = torch.cat([_sq(r).unsqueeze(-1), r], -1)
     rt[torch.arange(R * C, device=pos.device), i.reshape(-1), 0] = float("inf")  # i is not "other"
     pt = torch.cat([torch.ones_like(p[..., :1]), -2 * p], -1)
     rt = rt.transpose(1, 2)
-    d2 = (p * p).sum(-1)  # [RC, M]
+    d2 = _sq(p)  # [RC, M]
     step = max(1, BLOCK_ELEMENTS // (M * N))
     for b in range(0, R * C, step):
         d2[b : b + step] += torch.bmm(pt[b : b + step], rt[b : b + step]).amin(-1)
@@ -62,7 +68,7 @@ def nearest_other_value(dom: RoverDomain, pos, i, poi_pos, poi_val):
 
 def own_value(dom: RoverDomain, at, poi_pos, poi_val):
     """c: per POI, V / delta of the rover at ``at [R, C, 1, 2]``: ``[R, C, M]``."""
-    d2 = ((poi_pos - at) ** 2).sum(-1)
+    d2 = _sq(poi_pos - at)
     return _bounded_value(d2, poi_val, dom.cfg.delta_min, dom.cfg.radius)
 
 
