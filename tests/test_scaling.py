@@ -112,6 +112,13 @@ def test_sweep_on_postgres_backed_mlflow_server(tracking_server, tmp_path):
                       "SELECT count(*) FROM metrics"])
     assert q.returncode == 0, q.stderr
     assert int(q.stdout.strip()) == points
+    # resume against the server: the same command again skips every finished job
+    again = dr_train(["-m", "tracking=server", f"tracking.uri={uri}", "tracking.experiment=shared",
+                      "scale=smoke", "reward=global,difference,approx_difference", "seed=0,1",
+                      f"hydra.sweep.dir={tmp_path / 'sweep2'}"], tmp_path)
+    assert again.returncode == 0 and (again.stdout + again.stderr).count("skipping: this job already finished") == 6
+    assert len([r for r in c.search_runs([c.get_experiment_by_name("shared").experiment_id])
+                if r.data.tags.get("kind") != "sweep"]) == 6
     stop = _server_cli(["stop", "--dir", str(tracking_server["folder"])], tracking_server["env"])
     assert stop.returncode == 0, stop.stderr
     time.sleep(0.5)
