@@ -150,3 +150,22 @@ def test_trained_run_logs_factoredness_and_dr_factoredness_remeasures(tmp_path, 
     bad = subprocess.run([*cmd[:4], "0123456789abcdef0123456789abcdef", *cmd[5:]], cwd=tmp_path,
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode != 0 and "0123456789abcdef" in bad.stderr
+
+
+def test_visited_states_follow_the_trained_team():
+    from difference_rewards.measures.rover import VisitedStates
+
+    dom = _rover(n_rovers=4, n_pois=3, world_size=20.0, steps=5)
+    g = torch.Generator().manual_seed(0)
+    champion = torch.randn(2, 4, 8 * 16 + 16 + 16 * 2 + 2, generator=g, dtype=torch.float64)
+    pois = (torch.rand(2, 3, 2, generator=g, dtype=torch.float64) * 20, torch.ones(2, 3, dtype=torch.float64))
+    visited = VisitedStates(dom, champion, pois)
+    pos = visited.draw(12, torch.Generator().manual_seed(1))  # 3 episodes of 5 steps, 12 kept
+    assert pos.shape == (2, 12, 4, 2)
+    first = pos[:, 0]  # after one step from the centre box: within box/2 + move limit of the centre
+    assert ((first - 10).abs() <= 1.0 + 1.0 + 1e-9).all()
+    steps = (pos[:, 1:5] - pos[:, 0:4]).norm(dim=-1)  # consecutive steps of one episode
+    assert (steps <= 1.0 + 1e-9).all()
+    m = measure_rover(dom, 3_000, [0, 1], trial_pois=pois, visited=visited).result("delta", prefix="visited/")
+    assert m.factoredness["D"].tolist() == [1.0, 1.0]
+    assert all(k.startswith("visited/") for k in m.metrics("difference"))

@@ -33,6 +33,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="which reading the headline `factoredness` uses (paper-notes row 17)")
     p.add_argument("--pois", choices=("random", "trial"), default="random",
                    help="redraw POIs per sample (Sec. 5.4) or keep the trained trial's")
+    p.add_argument("--states", choices=("uniform", "visited"), default="uniform",
+                   help="rovers uniform over the world (Sec. 5.4) or where the trained team goes")
     p.add_argument("--skip-measured", action="store_true", help="with --experiment: skip runs that have `factoredness`")
     p.add_argument("--no-log", action="store_true", help="print only; do not log to the run")
     p.add_argument("--json", type=Path, help="also write the results to this JSON file")
@@ -42,7 +44,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _apply(cfg, args):
     cfg.measure.samples = args.samples
-    cfg.measure.reading, cfg.measure.pois = args.reading, args.pois
+    cfg.measure.reading, cfg.measure.pois, cfg.measure.states = args.reading, args.pois, args.states
     if args.seed is not None:
         cfg.measure.seed = args.seed
     cfg.measure.validate("measure")
@@ -89,9 +91,10 @@ def measure_run(uri: str, run_id: str, args, log: bool = True):
         seeds = [cfg.seed + j for j in range(cfg.trials)]
         log_metrics(uri, run_id, step, metrics, seeds)
         c = client(uri)
-        for k in ("samples", "reading", "pois"):
-            c.set_tag(run_id, f"factoredness.{k}", str(getattr(cfg.measure, k)))
-        c.set_tag(run_id, "factoredness.seed", str(cfg.measure.seed if cfg.measure.seed is not None else cfg.seed))
+        pre = m.prefix.replace("/", ".")
+        for k in ("samples", "reading", "pois", "states"):
+            c.set_tag(run_id, f"{pre}factoredness.{k}", str(getattr(cfg.measure, k)))
+        c.set_tag(run_id, f"{pre}factoredness.seed", str(cfg.measure.seed if cfg.measure.seed is not None else cfg.seed))
     return cfg, m, metrics
 
 
@@ -108,7 +111,8 @@ def main(argv=None) -> int:
         if args.run or args.experiment:
             if args.overrides:
                 raise ConfigError("overrides", "give Hydra overrides only for a fresh setting, not with --run/--experiment")
-            ids = [args.run] if args.run else _experiment_runs(args.uri, args.experiment, args.skip_measured)
+            key = ("visited/" if args.states == "visited" else "") + "factoredness"
+            ids = [args.run] if args.run else _experiment_runs(args.uri, args.experiment, args.skip_measured and key)
             failed = []
             for run_id in ids:
                 try:
@@ -146,7 +150,8 @@ def main(argv=None) -> int:
     return code
 
 
-def _experiment_runs(uri: str, name: str, skip_measured: bool) -> list[str]:
+def _experiment_runs(uri: str, name: str, skip_measured) -> list[str]:
+    """FINISHED job runs of ``name``; without those that have metric ``skip_measured``."""
     from ..tracking.mlflow_store import client
 
     c = client(uri)
@@ -155,7 +160,7 @@ def _experiment_runs(uri: str, name: str, skip_measured: bool) -> list[str]:
         raise ConfigError("--experiment", f"no MLflow experiment named {name!r} in {uri}")
     runs = c.search_runs([exp.experiment_id], "attributes.status = 'FINISHED'", max_results=10_000)
     runs = [r for r in runs if "mlflow.parentRunId" in r.data.tags or "config_digest" in r.data.tags]
-    return [r.info.run_id for r in runs if not (skip_measured and "factoredness" in r.data.metrics)]
+    return [r.info.run_id for r in runs if not (skip_measured and skip_measured in r.data.metrics)]
 
 
 if __name__ == "__main__":

@@ -18,13 +18,18 @@ class MeasureConfig:
     ``reading`` (paper-notes row 17): ``delta`` counts sign(delta G) == sign(delta r);
     ``literal`` counts sign(delta G) == sign(r after the move), the paper's wording.
     ``pois``: ``random`` redraws POIs uniformly per sample (Sec. 5.4); ``trial`` keeps
-    the trained trial's POIs. ``chunk``: samples evaluated at once (memory bound).
+    the trained trial's POIs. ``states``: ``uniform`` draws the rovers uniformly over
+    the world (Sec. 5.4); ``visited`` takes the positions the trained champion team
+    passes through in episodes from the usual starts (rover runs; implies the trial's
+    POIs; metrics then carry a ``visited/`` prefix). ``chunk``: samples evaluated at
+    once (memory bound).
     """
 
     samples: int = 0
     seed: Optional[int] = None
     reading: str = "delta"
     pois: str = "random"
+    states: str = "uniform"
     chunk: int = 50_000
 
     def validate(self, prefix: str = "measure") -> None:
@@ -32,5 +37,6 @@ class MeasureConfig:
         checks.positive(f"{prefix}.chunk", self.chunk)
         checks.one_of(f"{prefix}.reading", self.reading, READINGS)
         checks.one_of(f"{prefix}.pois", self.pois, ("random", "trial"))
+        checks.one_of(f"{prefix}.states", self.states, ("uniform", "visited"))
         if self.seed is not None:
             checks.non_negative(f"{prefix}.seed", self.seed)

@@ -67,7 +67,7 @@ class Tally:
                 acc(self.own, name, np.abs(d_own).sum(-1))
                 acc(self.others, name, np.abs(_np(d_others)).sum(-1))
 
-    def result(self, reading: str) -> "Measurement":
+    def result(self, reading: str, prefix: str = "") -> "Measurement":
         with np.errstate(divide="ignore", invalid="ignore"):
             learn = {k: self.own[k] / self.others[k] for k in self.own}
             dec = self.decisive
@@ -78,6 +78,7 @@ class Tally:
                 factoredness={k: v / dec for k, v in self.agree.items()},
                 factoredness_literal={k: v / dec for k, v in self.agree_literal.items()},
                 learnability=learn,
+                prefix=prefix,
             )
 
 
@@ -91,6 +92,7 @@ class Measurement:
     factoredness: dict[str, np.ndarray]
     factoredness_literal: dict[str, np.ndarray]
     learnability: dict[str, np.ndarray]
+    prefix: str = ""  # "visited/" when the states came from the trained team's episodes
 
     def headline(self, reward: str) -> dict[str, np.ndarray]:
         """``factoredness`` and ``learnability`` of a run trained with ``reward``."""
@@ -107,10 +109,10 @@ class Measurement:
         """Everything, as MLflow metric names: the headline pair and
         ``factoredness/<fn>``, ``factoredness_literal/<fn>``, ``learnability/<fn>``."""
         out = {**self.headline(reward), "factoredness_ties": self.ties}
-        for prefix, table in (("factoredness", self.factoredness), ("factoredness_literal", self.factoredness_literal),
-                              ("learnability", self.learnability)):
-            out.update({f"{prefix}/{k}": v for k, v in table.items()})
-        return out
+        for name, table in (("factoredness", self.factoredness), ("factoredness_literal", self.factoredness_literal),
+                            ("learnability", self.learnability)):
+            out.update({f"{name}/{k}": v for k, v in table.items()})
+        return {self.prefix + k: v for k, v in out.items()}
 
     def table(self) -> str:
         """A plain-text table, one row per function (means over trials)."""

@@ -108,6 +108,36 @@ class Approximation:
         return forward(self.shape, flat, torch.cat([s, move], -1), out_tanh=False).squeeze(-1)
 
 
+class VisitedStates:
+    """Positions ``[R, C, N, 2]`` the champion team ``[R, N, P]`` passes through: fresh
+    episodes from the simulator's starts, in float32 as in training, every step kept.
+
+    Simulating a state costs a sensor pass over all rovers, O(N (N + P)), more than a
+    sample itself, so each visited state serves ``reuse`` samples (each its own rover
+    and moves): N // 10 by default, 1 for up to 19 rovers.
+    """
+
+    def __init__(self, dom: RoverDomain, champion: torch.Tensor, pois, hidden: int = 16, reuse: int | None = None):
+        self.dom, self.champion = dom, champion.to(dom.dtype)
+        self.pois = tuple(p.to(dom.dtype) for p in pois)
+        self.shape = MLPShape(dom.obs_dim, hidden, dom.act_dim)
+        self.reuse = reuse or max(1, dom.cfg.n_rovers // 10)
+
+    def draw(self, C: int, gen) -> torch.Tensor:
+        c, R, N = self.dom.cfg, self.champion.shape[0], self.champion.shape[1]
+        S = -(-C // self.reuse)
+        B = -(-S // c.steps)
+        box = torch.rand(R, B, N, 2, generator=gen, dtype=torch.float64).to(self.dom.dtype) - 0.5
+        pos = c.world_size / 2 + c.start_box * box
+        flat, out = self.champion[:, None], []
+        for _ in range(c.steps):
+            act = forward(self.shape, flat, self.dom.observe(pos, self.pois), out_tanh=True) * c.move_limit
+            pos = self.dom.move(pos, act)
+            out.append(pos)
+        states = torch.stack(out, 2).reshape(R, B * c.steps, N, 2)[:, :S].to(torch.float64)
+        return states.repeat_interleave(self.reuse, dim=1)[:, :C]
+
+
 def sample_terms(dom: RoverDomain, pos, i, new, pos_others, poi_pos, poi_val):
     """G and D_i before, after i's move to ``new`` and after the others' moves.
 
@@ -123,10 +153,12 @@ def sample_terms(dom: RoverDomain, pos, i, new, pos_others, poi_pos, poi_val):
 
 
 def measure_rover(dom: RoverDomain, n_samples: int, seeds: list[int], approx: Approximation | None = None,
-                  trial_pois=None, chunk: int = 50_000, tally: Tally | None = None, progress=None) -> Tally:
+                  trial_pois=None, chunk: int = 50_000, tally: Tally | None = None, progress=None,
+                  visited: VisitedStates | None = None) -> Tally:
     """Accumulate ``n_samples`` per trial into a :class:`Tally`.
 
     ``trial_pois``: ``(pos [R, M, 2], values [R, M])`` to keep, else POIs are drawn.
+    ``visited``: draw the rovers' positions from the trained team's episodes.
     One sampling stream per job, from its first seed (apart from training's), so
     the same (seeds, n_samples, chunk) give the same numbers.
     """
@@ -140,7 +172,7 @@ def measure_rover(dom: RoverDomain, n_samples: int, seeds: list[int], approx: Ap
     done = 0
     while done < n_samples:
         C = min(per_chunk, n_samples - done)
-        pos = rand(R, C, N, 2) * W
+        pos = rand(R, C, N, 2) * W if visited is None else visited.draw(C, gen)
         if trial_pois is None:
             poi_pos = rand(R, C, M, 2) * W
             poi_val = c.poi_value_low + (c.poi_value_high - c.poi_value_low) * rand(R, C, M)

@@ -11,7 +11,7 @@ from ..config import Config
 from ..progress import progress_bar
 from .bar import measure_bar
 from .core import Measurement
-from .rover import Approximation, measure_rover
+from .rover import Approximation, VisitedStates, measure_rover
 
 
 def _bar(cfg: Config, domain, state, seeds, n, bar):
@@ -27,12 +27,17 @@ def _rover(cfg: Config, domain, state, seeds, n, bar):
     if state and "approximator/params" in state:
         approx = Approximation(put("approximator/params"), cfg.approximator.hidden,
                                cfg.approximator.counterfactual_state)
-    pois = None
-    if cfg.measure.pois == "trial":
+    pois, visited = None, None
+    if cfg.measure.pois == "trial" or cfg.measure.states == "visited":
         if not state or "domain/poi_pos" not in state:
-            raise ValueError("measure.pois=trial needs a trained run's POIs (domain/poi_pos in its checkpoint)")
-        pois = (put("domain/poi_pos"), put("domain/poi_val"))
-    return measure_rover(domain, n, seeds, approx, pois, cfg.measure.chunk, progress=bar)
+            raise ValueError(f"measure.pois=trial / states=visited need a trained run's POIs (domain/poi_pos "
+                             f"in its checkpoint)")
+        pois = tuple(torch.as_tensor(state[k], dtype=torch.float64) for k in ("domain/poi_pos", "domain/poi_val"))
+    if cfg.measure.states == "visited":
+        if "policy/champion" not in state:
+            raise ValueError("measure.states=visited needs the run's champion team (policy/champion)")
+        visited = VisitedStates(domain, torch.as_tensor(state["policy/champion"]), pois, cfg.learner.hidden)
+    return measure_rover(domain, n, seeds, approx, pois, cfg.measure.chunk, progress=bar, visited=visited)
 
 
 SAMPLERS = {"bar": _bar, "rover": _rover}
@@ -55,4 +60,4 @@ def measure(cfg: Config, state: dict[str, np.ndarray] | None, samples: int | Non
     domain = DOMAINS.get(cfg.domain.name).from_config(cfg.domain, device=cfg.device)
     with progress_bar(n, "sampling", cfg.progress, in_worker) as bar:
         tally = SAMPLERS[cfg.domain.name](cfg, domain, state, seeds, n, bar)
-    return tally.result(cfg.measure.reading)
+    return tally.result(cfg.measure.reading, prefix="visited/" if cfg.measure.states == "visited" else "")
