@@ -36,43 +36,62 @@ trials = study.trials(tracking_uri, name)
 trials.to_csv(out / f"{name}-trials.csv", index=False)
 print(f"{name}: {len(trials)} trials;", trials.groupby(["reward", "size"]).size().to_dict())
 
+# %% [markdown]
+# Two factoredness measurements per trained D_hat run: on states drawn uniformly over
+# the world (the paper's Sec. 5.4, metric `factoredness`) and on the states the
+# trained team actually visits (`visited/factoredness`, from
+# `dr-factoredness --experiment <name> --states visited`; NaN where not measured).
+
 # %%
-pts = study.points(trials)
-corr = study.correlations(trials)
-pts.to_csv(out / f"{name}-points.csv", index=False)
+import pandas as pd
+
+readings = {"factoredness": "uniform states (Sec. 5.4)", "visited_factoredness": "visited states"}
+readings = {k: v for k, v in readings.items() if trials[k].notna().any()} or {"factoredness": readings["factoredness"]}
+pts = {k: study.points(trials, fac=k) for k in readings}
+corr = pd.concat([study.correlations(trials, fac=k) for k in readings], ignore_index=True)
+for k, p in pts.items():
+    p.to_csv(out / f"{name}-points{'' if k == 'factoredness' else '-visited'}.csv", index=False)
 corr.to_csv(out / f"{name}-correlations.csv", index=False)
 with open(out / f"{name}-table.md", "w") as f:
-    f.write(analysis.markdown_table(pts) + "\n" + analysis.markdown_table(corr))
-print(pts.to_string(index=False))
+    for k, p in pts.items():
+        f.write(f"### factoredness on {readings[k]}\n\n" + analysis.markdown_table(p) + "\n")
+    f.write(analysis.markdown_table(corr))
+for k, p in pts.items():
+    print(readings[k]); print(p.to_string(index=False))
 print(corr.to_string(index=False))
 
 # %%
 sns.set_theme(style="whitegrid", context="paper")
-fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
-ax = axes[0]
-markers = {h: m for h, m in zip(sorted(pts["hidden"].unique()), "os^D")}
-palette = sns.color_palette("viridis", n_colors=max(1, pts["size"].nunique()))
-colours = {s: palette[i] for i, s in enumerate(sorted(pts["size"].unique()))}
-for row in pts.itertuples():
-    ax.errorbar(row.factoredness, row.ratio, xerr=[[row.factoredness - row.fac_lo], [row.fac_hi - row.factoredness]],
-                yerr=[[row.ratio - row.ratio_lo], [row.ratio_hi - row.ratio]], fmt=markers[row.hidden],
-                color=colours[row.size], capsize=2, label=f"{row.size} rovers, {row.hidden} hidden")
-ax.scatter([0.94, 0.78], [0.88, 0.79], marker="*", s=120, color="red", label="paper (10, 100 rovers)", zorder=5)
-ax.set_xlabel("factoredness of G_hat (trained)")
-ax.set_ylabel("D_hat / D (converged G)")
-r = corr.set_index("correlation")
-ax.set_title(f"Pearson {r.loc['pearson', 'r']:.2f}, Spearman {r.loc['spearman', 'r']:.2f}")
-ax.legend(fontsize=6, loc="best")
-for ax, col, lo, hi, label in ((axes[1], "factoredness", "fac_lo", "fac_hi", "factoredness of G_hat"),
-                               (axes[2], "ratio", "ratio_lo", "ratio_hi", "D_hat / D")):
-    for hidden, g in pts.groupby("hidden"):
+fig, axes = plt.subplots(1, len(pts) + 2, figsize=(4 * (len(pts) + 2), 3.6))
+any_pts = next(iter(pts.values()))
+markers = {h: m for h, m in zip(sorted(any_pts["hidden"].unique()), "os^D")}
+palette = sns.color_palette("viridis", n_colors=max(1, any_pts["size"].nunique()))
+colours = {s: palette[i] for i, s in enumerate(sorted(any_pts["size"].unique()))}
+for ax, (k, p) in zip(axes, pts.items()):
+    for row in p.itertuples():
+        ax.errorbar(row.factoredness, row.ratio,
+                    xerr=[[row.factoredness - row.fac_lo], [row.fac_hi - row.factoredness]],
+                    yerr=[[row.ratio - row.ratio_lo], [row.ratio_hi - row.ratio]], fmt=markers[row.hidden],
+                    color=colours[row.size], capsize=2, label=f"{row.size} rovers, {row.hidden} hidden")
+    ax.scatter([0.94, 0.78], [0.88, 0.79], marker="*", s=120, color="red", label="paper (10, 100 rovers)", zorder=5)
+    ax.set_xlabel(f"factoredness of G_hat, {readings[k]}")
+    ax.set_ylabel("D_hat / D (converged G)")
+    r = corr[corr["factoredness"] == k].set_index("correlation")
+    ax.set_title(f"Pearson {r.loc['pearson', 'r']:.2f}, Spearman {r.loc['spearman', 'r']:.2f}")
+    ax.legend(fontsize=5, loc="best")
+ax = axes[len(pts)]
+for k, p in pts.items():
+    for hidden, g in p.groupby("hidden"):
         g = g.sort_values("size")
-        ax.errorbar(g["size"], g[col], yerr=[g[col] - g[lo], g[hi] - g[col]], marker=markers[hidden],
-                    capsize=2, label=f"{hidden} hidden")
-    ax.set_xscale("log")
-    ax.set_xlabel("rovers (= POIs)")
-    ax.set_ylabel(label)
-    ax.legend(fontsize=7)
+        ax.errorbar(g["size"], g["factoredness"], yerr=[g["factoredness"] - g["fac_lo"], g["fac_hi"] - g["factoredness"]],
+                    marker=markers[hidden], capsize=2, label=f"{readings[k]}, {hidden} hidden")
+ax.set_xscale("log"); ax.set_xlabel("rovers (= POIs)"); ax.set_ylabel("factoredness of G_hat"); ax.legend(fontsize=6)
+ax = axes[len(pts) + 1]
+for hidden, g in any_pts.groupby("hidden"):
+    g = g.sort_values("size")
+    ax.errorbar(g["size"], g["ratio"], yerr=[g["ratio"] - g["ratio_lo"], g["ratio_hi"] - g["ratio"]],
+                marker=markers[hidden], capsize=2, label=f"{hidden} hidden")
+ax.set_xscale("log"); ax.set_xlabel("rovers (= POIs)"); ax.set_ylabel("D_hat / D"); ax.legend(fontsize=7)
 fig.tight_layout()
 for ext in ("png", "pdf"):
     fig.savefig(out / f"{name}.{ext}", dpi=150)

@@ -14,7 +14,8 @@ import pandas as pd
 from .analysis import bootstrap_ratio, trial_histories
 
 PARAMS = {"size": "domain.n_rovers", "hidden": "approximator.hidden", "approximator": "approximator.name"}
-MEASURES = ("factoredness", "learnability", "factoredness_ties")
+# trial columns from run metrics: uniform states (Sec. 5.4) and the trained team's own
+MEASURES = ("factoredness", "learnability", "factoredness_ties", "visited_factoredness", "visited_factoredness_ties")
 POINT_COLUMNS = ["size", "hidden", "trials", "D_trials", "ratio", "ratio_lo", "ratio_hi", "factoredness",
                  "fac_lo", "fac_hi", "learnability", "G_D_hat", "G_D"]
 
@@ -32,7 +33,8 @@ def trials(tracking_uri: str, experiment: str, tail: float = 0.1) -> pd.DataFram
                "hidden": int(p[PARAMS["hidden"]]) if p.get(PARAMS["approximator"]) == "mlp" else np.nan,
                "G": float(np.mean([x.value for x in hist[-k:]]))}
         for name in MEASURES:
-            row[name] = m.get(f"{name}/seed_{seed}" if several else name, np.nan)
+            key = name.replace("visited_", "visited/")
+            row[name] = m.get(f"{key}/seed_{seed}" if several else key, np.nan)
         rows.append(row)
     df = pd.DataFrame(rows, columns=["size", "hidden", "reward", "seed", "G", *MEASURES])
     return df.drop_duplicates(["size", "hidden", "reward", "seed"], keep="first").sort_values(["size", "hidden", "seed"])
@@ -47,18 +49,19 @@ def _mean_ci(x: np.ndarray, n_boot: int, rng) -> tuple[float, float, float]:
     return float(x.mean()), float(lo), float(hi)
 
 
-def points(df: pd.DataFrame, n_boot: int = 10_000, seed: int = 0) -> pd.DataFrame:
-    """Per (size, hidden): D_hat/D and factoredness with 95% bootstrap intervals."""
+def points(df: pd.DataFrame, n_boot: int = 10_000, seed: int = 0, fac: str = "factoredness") -> pd.DataFrame:
+    """Per (size, hidden): D_hat/D and factoredness (column ``fac`` of the trials)
+    with 95% bootstrap intervals."""
     rng = np.random.default_rng(seed)
     d = df[df.reward == "difference"]
     rows = []
     for (size, hidden), g in df[df.reward == "approx_difference"].groupby(["size", "hidden"]):
         den = d[d["size"] == size]["G"].to_numpy()
         ratio, lo, hi = bootstrap_ratio(g["G"].to_numpy(), den, n_boot, seed)
-        fac, flo, fhi = _mean_ci(g["factoredness"].dropna().to_numpy(), n_boot, rng)
+        f, flo, fhi = _mean_ci(g[fac].dropna().to_numpy(), n_boot, rng)
         rows.append({"size": size, "hidden": int(hidden), "trials": len(g), "D_trials": len(den),
                      "ratio": ratio, "ratio_lo": lo, "ratio_hi": hi,
-                     "factoredness": fac, "fac_lo": flo, "fac_hi": fhi,
+                     "factoredness": f, "fac_lo": flo, "fac_hi": fhi,
                      "learnability": float(g["learnability"].mean()), "G_D_hat": float(g["G"].mean()),
                      "G_D": float(den.mean()) if den.size else np.nan})
     return pd.DataFrame(rows, columns=POINT_COLUMNS)
@@ -75,28 +78,29 @@ def _spearman(x, y) -> float:
     return _pearson(pd.Series(x).rank().to_numpy(), pd.Series(y).rank().to_numpy())
 
 
-def correlations(df: pd.DataFrame, n_boot: int = 2_000, seed: int = 0) -> pd.DataFrame:
-    """Pearson and Spearman r between factoredness and D_hat/D across the points,
-    with 95% intervals from resampling the trials of every group (D_hat and D)."""
+def correlations(df: pd.DataFrame, n_boot: int = 2_000, seed: int = 0, fac: str = "factoredness") -> pd.DataFrame:
+    """Pearson and Spearman r between factoredness (column ``fac``) and D_hat/D
+    across the points, with 95% intervals from resampling the trials of every group
+    (D_hat and D)."""
     rng = np.random.default_rng(seed)
-    base = points(df, n_boot=200, seed=seed)
+    base = points(df, n_boot=200, seed=seed, fac=fac)
     groups = {k: g for k, g in df[df.reward == "approx_difference"].groupby(["size", "hidden"])}
     d = {s: g["G"].to_numpy() for s, g in df[df.reward == "difference"].groupby("size")}
     boots = {"pearson": [], "spearman": []}
     for _ in range(n_boot):
-        fac, ratio = [], []
+        xs, ratio = [], []
         for (size, _h), g in groups.items():
             idx = rng.integers(len(g), size=len(g))
             den = d.get(size, np.array([]))
             if den.size == 0:
                 continue
-            fac.append(g["factoredness"].to_numpy()[idx].mean())
+            xs.append(g[fac].to_numpy()[idx].mean())
             ratio.append(g["G"].to_numpy()[idx].mean() / rng.choice(den, den.size).mean())
-        boots["pearson"].append(_pearson(fac, ratio))
-        boots["spearman"].append(_spearman(fac, ratio))
+        boots["pearson"].append(_pearson(xs, ratio))
+        boots["spearman"].append(_spearman(xs, ratio))
     rows = []
     for name, fn in (("pearson", _pearson), ("spearman", _spearman)):
         lo, hi = np.nanpercentile(boots[name], [2.5, 97.5]) if np.isfinite(boots[name]).any() else (np.nan, np.nan)
-        rows.append({"correlation": name, "r": fn(base["factoredness"], base["ratio"]), "lo": float(lo),
-                     "hi": float(hi), "points": len(base)})
+        rows.append({"factoredness": fac, "correlation": name, "r": fn(base["factoredness"], base["ratio"]),
+                     "lo": float(lo), "hi": float(hi), "points": len(base)})
     return pd.DataFrame(rows)

@@ -125,3 +125,4 @@ def test_factoredness_smoke_study_and_its_notebook(tmp_path, store):
     assert pts["ratio"].notna().all() and pts["factoredness"].between(0, 1).all()
     corr = pd.read_csv(out / "factoredness-smoke-correlations.csv")
     assert list(corr["correlation"]) == ["pearson", "spearman"] and (corr["points"] == 10).all()
+    assert list(corr["factoredness"]) == ["factoredness"] * 2  # uniform states only: none measured on visited
