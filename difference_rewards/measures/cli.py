@@ -35,6 +35,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="redraw POIs per sample (Sec. 5.4) or keep the trained trial's")
     p.add_argument("--states", choices=("uniform", "visited"), default="uniform",
                    help="rovers uniform over the world (Sec. 5.4) or where the trained team goes")
+    p.add_argument("--filter", default="", help="with --experiment: an MLflow search filter, "
+                   "e.g. \"tags.reward = 'approx_difference'\"")
     p.add_argument("--skip-measured", action="store_true", help="with --experiment: skip runs that have `factoredness`")
     p.add_argument("--no-log", action="store_true", help="print only; do not log to the run")
     p.add_argument("--json", type=Path, help="also write the results to this JSON file")
@@ -112,7 +114,8 @@ def main(argv=None) -> int:
             if args.overrides:
                 raise ConfigError("overrides", "give Hydra overrides only for a fresh setting, not with --run/--experiment")
             key = ("visited/" if args.states == "visited" else "") + "factoredness"
-            ids = [args.run] if args.run else _experiment_runs(args.uri, args.experiment, args.skip_measured and key)
+            ids = [args.run] if args.run else _experiment_runs(args.uri, args.experiment, args.skip_measured and key,
+                                                                    args.filter)
             failed = []
             for run_id in ids:
                 try:
@@ -150,7 +153,7 @@ def main(argv=None) -> int:
     return code
 
 
-def _experiment_runs(uri: str, name: str, skip_measured) -> list[str]:
+def _experiment_runs(uri: str, name: str, skip_measured, filter_string: str = "") -> list[str]:
     """FINISHED job runs of ``name``; without those that have metric ``skip_measured``."""
     from ..tracking.mlflow_store import client
 
@@ -158,7 +161,8 @@ def _experiment_runs(uri: str, name: str, skip_measured) -> list[str]:
     exp = c.get_experiment_by_name(name)
     if exp is None:
         raise ConfigError("--experiment", f"no MLflow experiment named {name!r} in {uri}")
-    runs = c.search_runs([exp.experiment_id], "attributes.status = 'FINISHED'", max_results=10_000)
+    query = " and ".join(q for q in ("attributes.status = 'FINISHED'", filter_string) if q)
+    runs = c.search_runs([exp.experiment_id], query, max_results=10_000)
     runs = [r for r in runs if "mlflow.parentRunId" in r.data.tags or "config_digest" in r.data.tags]
     return [r.info.run_id for r in runs if not (skip_measured and skip_measured in r.data.metrics)]
 
