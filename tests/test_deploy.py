@@ -173,11 +173,7 @@ def test_closed_loop_hub_policy_robot_reproduces_the_simulator(trained):
     p = load_policy(trained["uri"], m["model"]["run_id"])
     cfg = p["cfg"].domain
     dom = RoverDomain(RoverConfig(**{k: getattr(cfg, k) for k in RoverConfig.__dataclass_fields__}))
-    from mlflow.tracking import MlflowClient
-
-    ckpt = MlflowClient(trained["uri"]).download_artifacts(m["model"]["run_id"], "checkpoint.npz", str(trained["root"]))
-    with np.load(ckpt) as z:
-        poi_pos, poi_val = z["domain/poi_pos"][m["trial"]], z["domain/poi_val"][m["trial"]]
+    poi_pos, poi_val = (a[m["trial"]] for a in p["pois"])
     champion = torch.as_tensor(p["champion"][m["trial"]])  # [N, P]
     rng = np.random.default_rng(2)
     start = cfg.world_size / 2 + cfg.start_box * (rng.random((cfg.n_rovers, 2)) - 0.5)

@@ -24,38 +24,38 @@ from .registry import DeployError, resolve
 
 
 def load_policy(uri: str, run_id: str) -> dict:
-    """A run's policy spec, champion networks ``[trials, rovers, params]``, config and
-    per-trial final G."""
-    from mlflow.tracking import MlflowClient
+    """A run's policy spec, champion networks ``[trials, rovers, params]``, POIs, config
+    and per-trial final G."""
+    from difference_rewards.checkpoints import CheckpointError
+    from difference_rewards.tracking.mlflow_store import read_run
 
-    from difference_rewards.config import from_yaml
-
-    c = MlflowClient(tracking_uri=uri)
-    with tempfile.TemporaryDirectory() as tmp:
-        try:
-            paths = {a: c.download_artifacts(run_id, a, tmp) for a in ("checkpoint.npz", "policy_spec.json", "config.yaml")}
-        except Exception as e:
-            raise DeployError(f"run {run_id} has no policy artifacts to export ({e})") from e
-        spec = json.loads(Path(paths["policy_spec.json"]).read_text())
-        with np.load(paths["checkpoint.npz"], allow_pickle=False) as z:
-            champion = z["policy/champion"]
-        cfg = from_yaml(Path(paths["config.yaml"]).read_text())
-    run = c.get_run(run_id)
+    try:
+        run, cfg, state, texts = read_run(uri, run_id, extra=("policy_spec.json",))
+    except CheckpointError as e:
+        raise DeployError(f"run {run_id} has no policy artifacts to export ({e})") from e
     seeds = [cfg.seed + j for j in range(cfg.trials)]
     m = run.data.metrics
     G = [m.get(f"G/seed_{s}", m.get("G")) if len(seeds) > 1 else m.get("G") for s in seeds]
-    return {"spec": spec, "champion": champion, "cfg": cfg, "G": G, "run": run}
+    return {"spec": json.loads(texts["policy_spec.json"]), "champion": state["policy/champion"],
+            "pois": (state["domain/poi_pos"], state["domain/poi_val"]), "cfg": cfg, "G": G, "run": run}
+
+
+def policy_shape(spec: dict):
+    """The 8 -> H -> 2 network a policy spec describes (n_params = 11 H + 2)."""
+    from difference_rewards.nets import MLPShape
+
+    n_in = len(spec["observation"])
+    shape = MLPShape(n_in, (spec["n_params"] - 2) // (n_in + 3), 2)
+    if shape.n_params != spec["n_params"]:
+        raise DeployError(f"policy spec n_params {spec['n_params']} does not fit an {n_in}-H-2 network")
+    return shape
 
 
 def policy_module(flat: np.ndarray, spec: dict):
     """A torch module computing the spec's policy from one flat parameter vector."""
     import torch
 
-    from difference_rewards.nets import MLPShape
-
-    shape = MLPShape(len(spec["observation"]), (spec["n_params"] - 2) // (len(spec["observation"]) + 3), 2)
-    if shape.n_params != spec["n_params"]:
-        raise DeployError(f"policy spec n_params {spec['n_params']} does not fit an 8-H-2 network")
+    shape = policy_shape(spec)
     W1, b1, W2, b2 = shape.split(torch.as_tensor(flat, dtype=torch.float32))
 
     class Policy(torch.nn.Module):
@@ -72,7 +72,7 @@ def policy_module(flat: np.ndarray, spec: dict):
         def forward(self, sensors):
             return torch.tanh(self.out(torch.tanh(self.hidden(sensors)))) * self.limit
 
-    return Policy().eval(), shape
+    return Policy().eval()
 
 
 def to_onnx(module) -> bytes:
@@ -109,10 +109,9 @@ def parity(model: bytes, flat: np.ndarray, spec: dict, obs: np.ndarray) -> float
     import onnxruntime as ort
     import torch
 
-    from difference_rewards.nets import MLPShape, forward
+    from difference_rewards.nets import forward
 
-    shape = MLPShape(8, (spec["n_params"] - 2) // 11, 2)
-    ref = forward(shape, torch.as_tensor(flat, dtype=torch.float32), torch.as_tensor(obs), out_tanh=True)
+    ref = forward(policy_shape(spec), torch.as_tensor(flat, dtype=torch.float32), torch.as_tensor(obs), out_tanh=True)
     ref = (ref * spec["move_limit"]).numpy()
     got = ort.InferenceSession(model, providers=["CPUExecutionProvider"]).run(None, {"sensors": obs})[0]
     return float(np.abs(got - ref).max())
@@ -139,8 +138,7 @@ def export(uri: str, out: Path, name: str = "rover-policy", alias: str | None = 
     try:
         files, policies, worst = {}, [], 0.0
         for r in range(champion.shape[1]):
-            module, _ = policy_module(champion[trial, r], spec)
-            model = to_onnx(module)
+            model = to_onnx(policy_module(champion[trial, r], spec))
             err = parity(model, champion[trial, r], spec, obs)
             if not err <= tolerance:
                 raise DeployError(f"parity check failed for rover {r}: max |onnxruntime - torch| = {err:.3g} "

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..domains.bar import BarDomain, global_from_attendance, night_differences, night_value
-from .core import Tally
+from .core import Tally, base_values
 
 MEASURE_STREAM = 0x6D656173
 
@@ -48,13 +48,7 @@ def measure_bar(dom: BarDomain, n_samples: int, seeds: list[int], G_hat: np.ndar
         dG = (night_value(xa - 1, cap) - night_value(xa, cap)) + (night_value(xb + 1, cap) - night_value(xb, cap))
         G1 = G0 + dG
         D0, D1, Do = (n(night_differences(x, cap), k) for x, k in ((x0, a), (x1, a_new), (xo, a)))
-        noise = rng.random((3, R, C))
-        values = {
-            "G": (dG, G1, Go - G0),
-            "D": (D1 - D0, D1, Do - D0),
-            "neg_G": (-dG, -G1, G0 - Go),
-            "noise": (noise[1] - noise[0], noise[1], noise[2] - noise[0]),
-        }
+        values = base_values(dG, (G0, G1, Go), (D0, D1, Do), rng.random((3, R, C)))
         if G_hat is not None:
             agent = rng.integers(N, size=(R, C))
             table = G_hat[np.arange(R)[:, None], agent].astype(np.float64)  # [R, C, K]

@@ -10,7 +10,6 @@ import argparse
 import json
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -55,30 +54,12 @@ def _apply(cfg, args):
 
 def run_state(uri: str, run_id: str):
     """The typed config, checkpoint arrays and last logged step of a run."""
-    from ..checkpoints import CheckpointError
-    from ..config import from_yaml, validate
-    from ..tracking.mlflow_store import client
+    from ..config import validate
+    from ..tracking.mlflow_store import client, read_run
 
-    c = client(uri)
-    try:
-        run = c.get_run(run_id)
-    except Exception as e:
-        raise CheckpointError(f"no run {run_id!r} in the store {uri}") from e
-    with tempfile.TemporaryDirectory() as tmp:
-        try:
-            cfg_path = c.download_artifacts(run_id, "config.yaml", tmp)
-            ckpt_path = c.download_artifacts(run_id, "checkpoint.npz", tmp)
-        except Exception as e:
-            raise CheckpointError(f"run {run_id} has no config.yaml/checkpoint.npz to measure ({e})") from e
-        cfg = validate(from_yaml(Path(cfg_path).read_text()))
-        try:
-            with np.load(ckpt_path, allow_pickle=False) as z:
-                state = {k: z[k] for k in z.files}
-        except Exception as e:
-            raise CheckpointError(f"run {run_id}: checkpoint.npz is not a readable checkpoint ({e})") from e
-    history = c.get_metric_history(run_id, "G")
-    step = max((m.step for m in history), default=0)
-    return cfg, state, step, run
+    run, cfg, state, _ = read_run(uri, run_id)
+    history = client(uri).get_metric_history(run_id, "G")
+    return validate(cfg), state, max((m.step for m in history), default=0), run
 
 
 def measure_run(uri: str, run_id: str, args, log: bool = True):

@@ -82,6 +82,20 @@ class Tally:
             )
 
 
+def base_values(dG, G, D, noise) -> dict[str, tuple]:
+    """The ``Tally.add`` entries every domain has: G, D and the two controls.
+
+    ``G = (G0, G1, Go)`` and ``D`` likewise (before, after the agent's move, after
+    the others'); ``noise``: three independent uniform draws."""
+    (G0, G1, Go), (D0, D1, Do) = G, D
+    return {
+        "G": (dG, G1, Go - G0),
+        "D": (D1 - D0, D1, Do - D0),
+        "neg_G": (-dG, -G1, G0 - Go),
+        "noise": (noise[1] - noise[0], noise[1], noise[2] - noise[0]),
+    }
+
+
 @dataclass
 class Measurement:
     """Per-trial results ``[R]`` of every evaluated function."""

@@ -21,7 +21,7 @@ import torch
 
 from ..domains.rover import RoverDomain, pairs, quadrant_sums
 from ..nets import MLPShape, forward
-from .core import Tally
+from .core import Tally, base_values
 
 MEASURE_STREAM = 0x6D656173  # "meas": keeps the sampling stream apart from training's
 ELEMENTS_PER_CHUNK = 20_000_000  # rover-POI pairs per chunk of samples
@@ -185,14 +185,8 @@ def measure_rover(dom: RoverDomain, n_samples: int, seeds: list[int], approx: Ap
         new = dom.move(old, (2 * rand(R, C, 1, 2) - 1) * lim)
         pos_others = dom.move(pos, (2 * rand(R, C, N, 2) - 1) * lim).scatter(2, sel, old)
         t = sample_terms(dom, pos, i, new, pos_others, poi_pos, poi_val)
-        (G0, G1, Go), (D0, D1, Do), dG = t["G"], t["D"], t["dG"]
-        noise = rand(3, R, C)
-        values = {
-            "G": (dG, G1, Go - G0),
-            "D": (D1 - D0, D1, Do - D0),
-            "neg_G": (-dG, -G1, G0 - Go),
-            "noise": (noise[1] - noise[0], noise[1], noise[2] - noise[0]),
-        }
+        (G0, G1, Go), dG = t["G"], t["dG"]
+        values = base_values(dG, t["G"], t["D"], rand(3, R, C))
         if approx is not None:
             flat = approx.pick(i, gen).to(dt)
             s = rover_sensors(dom, pos, i, poi_pos, poi_val)

@@ -96,6 +96,35 @@ def log_metrics(uri: str, run_id: str, step: int, metrics: dict[str, np.ndarray]
         c.log_batch(run_id, metrics=items[i : i + 1000])
 
 
+def read_run(uri: str, run_id: str, extra: tuple[str, ...] = ()):
+    """A finished run's typed config, checkpoint arrays and ``extra`` text artifacts.
+
+    Returns ``(run, cfg, state, texts)``; raises CheckpointError naming what is missing
+    or unreadable (checkpoints load without pickles)."""
+    from ..checkpoints import CheckpointError
+    from ..config import from_yaml
+
+    c = client(uri)
+    try:
+        run = c.get_run(run_id)
+    except Exception as e:
+        raise CheckpointError(f"no run {run_id!r} in the store {uri}") from e
+    names = ("config.yaml", "checkpoint.npz", *extra)
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            paths = {n: Path(c.download_artifacts(run_id, n, tmp)) for n in names}
+        except Exception as e:
+            raise CheckpointError(f"run {run_id} lacks one of {list(names)} ({e})") from e
+        try:
+            with np.load(paths["checkpoint.npz"], allow_pickle=False) as z:
+                state = {k: z[k] for k in z.files}
+        except Exception as e:
+            raise CheckpointError(f"run {run_id}: checkpoint.npz is not a readable checkpoint ({e})") from e
+        cfg = from_yaml(paths["config.yaml"].read_text())
+        texts = {n: paths[n].read_text() for n in extra}
+    return run, cfg, state, texts
+
+
 class RunTracker:
     """Records one job as one MLflow run (a child of the sweep's parent run, if any)."""
 

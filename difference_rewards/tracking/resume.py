@@ -31,7 +31,8 @@ def process_tags() -> dict[str, str]:
     return {"host": socket.gethostname(), "pid": str(os.getpid())}
 
 
-def _alive(pid: int) -> bool:
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` exists on this host."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -48,7 +49,7 @@ def mark_dead_runs(client, runs) -> int:
         tags = run.data.tags
         if run.info.status != "RUNNING" or tags.get("host") != host or not tags.get("pid", "").isdigit():
             continue
-        if not _alive(int(tags["pid"])):
+        if not alive(int(tags["pid"])):
             client.set_tag(run.info.run_id, "killed_detected", "process gone at next start")
             client.set_terminated(run.info.run_id, "KILLED")
             n += 1

@@ -31,6 +31,8 @@ import urllib.request
 from pathlib import Path
 from urllib.parse import quote
 
+from .resume import alive
+
 
 class ServerError(RuntimeError):
     pass
@@ -144,19 +146,9 @@ def start(folder: Path, host: str = "127.0.0.1", port: int = 5000, pg_port: int 
     return pids
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-        return True
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-
-
 def status(folder: Path) -> dict:
     pids = json.loads((Path(folder) / "pids.json").read_text())
-    procs = {k: _alive(pids[k]) for k in ("mlflow", "postgres") if k in pids}
+    procs = {k: alive(pids[k]) for k in ("mlflow", "postgres") if k in pids}
     return {"pids": pids, "alive": procs, "running": any(procs.values())}
 
 
@@ -168,16 +160,16 @@ def stop(folder: Path, timeout: float = 30) -> None:
     pids = json.loads((folder / "pids.json").read_text())
     for key, sig in (("mlflow", signal.SIGTERM), ("postgres", signal.SIGINT)):  # SIGINT: fast shutdown
         pid = pids.get(key)
-        if not pid or not _alive(pid):
+        if not pid or not alive(pid):
             continue
         try:
             os.killpg(pid, sig) if key == "mlflow" else os.kill(pid, sig)
         except ProcessLookupError:
             continue
         deadline = time.monotonic() + timeout
-        while _alive(pid) and time.monotonic() < deadline:
+        while alive(pid) and time.monotonic() < deadline:
             time.sleep(0.2)
-        if _alive(pid):
+        if alive(pid):
             os.killpg(pid, signal.SIGKILL) if key == "mlflow" else os.kill(pid, signal.SIGKILL)
     (folder / "pids.json").unlink()
 

@@ -9,14 +9,13 @@ from __future__ import annotations
 
 from . import topics
 from .hub import QuadrantHub
-from .policy import yaw_from_quaternion
+from .ros import pose_from_odometry, spin
 
 
 def main(args=None) -> None:
-    import rclpy
+    from rclpy.node import Node  # rclpy first: without ROS 2 this is the import that fails
     from geometry_msgs.msg import PoseArray
     from nav_msgs.msg import Odometry
-    from rclpy.node import Node
     from std_msgs.msg import Float32MultiArray
 
     class HubNode(Node):
@@ -35,8 +34,7 @@ def main(args=None) -> None:
             self.create_timer(1.0 / p("rate", 2.0), self.tick)
 
         def on_odom(self, robot, msg):
-            q, t = msg.pose.pose.orientation, msg.pose.pose.position
-            self.hub.update_pose(robot, t.x, t.y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
+            self.hub.update_pose(robot, *pose_from_odometry(msg))
 
         def on_pois(self, msg):
             self.hub.set_pois([(p.position.x, p.position.y) for p in msg.poses])
@@ -47,13 +45,7 @@ def main(args=None) -> None:
             for robot, values in self.hub.sensors().items():
                 self.pubs[robot].publish(Float32MultiArray(data=[float(v) for v in values]))
 
-    rclpy.init(args=args)
-    node = HubNode()
-    try:
-        rclpy.spin(node)
-    finally:
-        node.destroy_node()
-        rclpy.shutdown()
+    spin(HubNode, args)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,8 @@ from pathlib import Path
 
 from . import topics
 from .bundle import PolicySlot
-from .policy import GoalPlanner, OnnxPolicy, quaternion_from_yaw, yaw_from_quaternion
+from .policy import GoalPlanner, OnnxPolicy, quaternion_from_yaw
+from .ros import pose_from_odometry, spin
 
 
 def latched_qos():
@@ -23,11 +24,10 @@ def latched_qos():
 
 
 def main(args=None) -> None:
-    import rclpy
+    from rclpy.action import ActionClient  # rclpy first: without ROS 2 this is the import that fails
+    from rclpy.node import Node
     from nav2_msgs.action import NavigateToPose
     from nav_msgs.msg import Odometry
-    from rclpy.action import ActionClient
-    from rclpy.node import Node
     from std_msgs.msg import Float32MultiArray, String, UInt8MultiArray
 
     class PolicyNode(Node):
@@ -52,8 +52,7 @@ def main(args=None) -> None:
             self.status.publish(String(data=status.to_json()))
 
         def on_odom(self, msg):
-            q, t = msg.pose.pose.orientation, msg.pose.pose.position
-            self.pose = (t.x, t.y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
+            self.pose = pose_from_odometry(msg)
 
         def on_sensors(self, msg):
             policy, manifest = self.slot.active()
@@ -71,13 +70,7 @@ def main(args=None) -> None:
             o.x, o.y, o.z, o.w = quaternion_from_yaw(yaw)
             self.nav.send_goal_async(goal)
 
-    rclpy.init(args=args)
-    node = PolicyNode()
-    try:
-        rclpy.spin(node)
-    finally:
-        node.destroy_node()
-        rclpy.shutdown()
+    spin(PolicyNode, args)
 
 
 if __name__ == "__main__":
