@@ -14,7 +14,7 @@
 # %% tags=["parameters"]
 sweep = "factoredness"
 scale = "smoke"
-tracking_uri = "sqlite:///mlflow.db"
+tracking_uri = None  # None: the default store (tracking.configs.DEFAULT_URI)
 out_dir = "analysis/out"
 
 # %%
@@ -26,9 +26,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import seaborn as sns
 
-from difference_rewards import analysis, study
-from difference_rewards.sweeps import experiment_name
+from difference_rewards import analysis
+from difference_rewards.analysis import study
+from difference_rewards.commands.sweep import experiment_name
+from difference_rewards.tracking.configs import DEFAULT_URI
 
+tracking_uri = tracking_uri or DEFAULT_URI
 name = experiment_name(sweep, scale)
 out = Path(out_dir) / name
 out.mkdir(parents=True, exist_ok=True)

@@ -10,7 +10,7 @@
 # %% tags=["parameters"]
 sweep = "figure3"
 scale = "smoke"
-tracking_uri = "sqlite:///mlflow.db"
+tracking_uri = None  # None: the default store (tracking.configs.DEFAULT_URI)
 out_dir = "analysis/out"
 
 # %%
@@ -21,12 +21,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import seaborn as sns
-import yaml
 
 from difference_rewards import analysis
-from difference_rewards.sweeps import SWEEPS_DIR, experiment_name
+from difference_rewards.tracking.configs import DEFAULT_URI
+from difference_rewards.commands.sweep import experiment_name, load_spec
 
-spec = yaml.safe_load((SWEEPS_DIR / f"{sweep}.yaml").read_text())
+tracking_uri = tracking_uri or DEFAULT_URI
+spec = load_spec(sweep)
 name = experiment_name(sweep, scale)
 out = Path(out_dir) / name
 out.mkdir(parents=True, exist_ok=True)

@@ -12,10 +12,10 @@ import sys
 import numpy as np
 
 from difference_rewards import analysis
+from difference_rewards.tracking.configs import DEFAULT_URI
 
 experiment, params = sys.argv[1], sys.argv[2:]
-uri = "sqlite:///mlflow.db"
-df = analysis.converged_by(uri, experiment, params)
+df = analysis.converged_by(DEFAULT_URI, experiment, params)
 table = (
     df.groupby(["reward", *params])["value"]
     .agg(converged="mean", sem=lambda v: v.std(ddof=1) / np.sqrt(len(v)), trials="count")

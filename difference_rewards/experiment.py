@@ -11,13 +11,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from omegaconf import DictConfig
 
-from .approximators import APPROXIMATORS
-from .checkpoints import check_shapes, load_state, save_state
-from .config import Config, to_config, validate
-from .domains import DOMAINS
-from .learners import LEARNERS
-from .progress import progress_bar
-from .rewards import REWARDS
+from .config import Config, option, to_config, trial_seeds, validate
+from .runtime.checkpoints import check_shapes, load_state, save_state
+from .runtime.faults import inject, injected_fault
+from .runtime.progress import progress_bar
 
 
 @dataclass
@@ -52,29 +49,30 @@ class Experiment:
         self.in_worker = in_worker
         self.state_path = state_path
         self.digest = config_digest(self.cfg)
-        self.seeds = [self.cfg.seed + j for j in range(self.cfg.trials)]
+        self.seeds = trial_seeds(self.cfg)
 
     def build(self):
+        """The domain, approximator (or None), reward and learner the config names."""
         cfg = self.cfg
-        domain = DOMAINS.get(cfg.domain.name).from_config(cfg.domain, device=cfg.device)
+        build = lambda axis: option(axis, getattr(cfg, axis).name).build()  # noqa: E731
+        domain = build("domain").from_config(cfg.domain, device=cfg.device)
         approximator = None
-        if cfg.reward.needs_approximator:
-            approximator = APPROXIMATORS.get(cfg.approximator.name)(cfg.approximator, domain, len(self.seeds))
-        reward = REWARDS.get(cfg.reward.name)(cfg.reward, domain, approximator)
-        learner = LEARNERS.get(cfg.learner.name)(
-            cfg.learner, domain, reward, self.seeds, device=cfg.device, approximator=approximator
-        )
+        if option("reward", cfg.reward.name).needs_approximator:
+            approximator = build("approximator")(cfg.approximator, domain, len(self.seeds))
+        reward = build("reward")(cfg.reward, domain, approximator)
+        learner = build("learner")(cfg.learner, domain, reward, self.seeds, device=cfg.device,
+                                   approximator=approximator)
         return domain, approximator, reward, learner
 
     def run(self) -> Result:
         domain, approximator, reward, learner = self.build()
         result = Result(seeds=self.seeds)
 
-        fault = _injected_fault(self.cfg.seed)
+        fault = injected_fault(self.cfg.seed)
 
         def on_log(step: int, metrics: dict[str, np.ndarray]) -> None:
             if fault and step >= fault[1]:
-                _inject(fault[0], step)
+                inject(fault[0], step)
             result.steps.append(step)
             for name, values in metrics.items():
                 result.curve.setdefault(name, []).append(np.asarray(values, dtype=np.float64))
@@ -98,7 +96,7 @@ class Experiment:
                 }
                 save_state(self.state_path, self._full_state(learner, approximator), meta)
 
-        if learner.backend == "torch" and self.in_worker:
+        if option("learner", self.cfg.learner.name).backend == "torch" and self.in_worker:
             import torch
 
             torch.set_num_threads(1)  # one core per joblib worker
@@ -138,31 +136,3 @@ class Experiment:
 
 def _numpy(x):
     return x.detach().cpu().numpy() if hasattr(x, "detach") else x
-
-
-FAULT_ENV = "DR_INJECT_FAULT"
-
-
-def _injected_fault(seed: int):
-    """Fault injection for resilience tests: ``DR_INJECT_FAULT=raise@200`` (or
-    ``kill@200``) makes a job raise (or SIGKILL itself) at its first logged step >= 200;
-    ``DR_FAULT_SEEDS=1,3`` limits it to the jobs of those seeds."""
-    import os
-
-    spec = os.environ.get(FAULT_ENV, "")
-    seeds = os.environ.get("DR_FAULT_SEEDS")  # optionally only jobs of these seeds
-    if not spec or (seeds and str(seed) not in seeds.split(",")):
-        return None
-    kind, _, at = spec.partition("@")
-    if kind not in ("raise", "kill") or not at.isdigit():
-        raise ValueError(f"{FAULT_ENV} must look like raise@<step> or kill@<step>, got {spec!r}")
-    return kind, int(at)
-
-
-def _inject(kind: str, step: int) -> None:
-    import os
-    import signal
-
-    if kind == "kill":
-        os.kill(os.getpid(), signal.SIGKILL)
-    raise RuntimeError(f"fault injected by {FAULT_ENV} at step {step}")

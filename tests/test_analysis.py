@@ -7,7 +7,7 @@ import pytest
 
 from conftest import dr_train
 from difference_rewards import analysis
-from difference_rewards.sweeps import dr_train_args
+from difference_rewards.commands.sweep import dr_train_args
 
 
 def frame(rows):
@@ -77,7 +77,7 @@ def test_factoredness_sweep_runs_D_once_and_D_hat_per_capacity():
 @pytest.mark.slow
 @pytest.mark.parametrize("sweep", ["figure2", "figure3", "figure4"])
 def test_smoke_sweep_and_its_notebook(sweep, tmp_path, store):
-    from difference_rewards.figures import run_notebook
+    from difference_rewards.commands.figures import run_notebook
 
     proc = dr_train([*dr_train_args(sweep, "smoke")[0], f"tracking.uri={store}",
                      f"hydra.sweep.dir={tmp_path / 'sweep'}"], tmp_path)
@@ -110,7 +110,7 @@ def test_converged_by_reads_each_trial_with_its_options(tmp_path, store):
 
 @pytest.mark.slow
 def test_factoredness_smoke_study_and_its_notebook(tmp_path, store):
-    from difference_rewards.figures import run_notebook
+    from difference_rewards.commands.figures import run_notebook
 
     for multirun in dr_train_args("factoredness", "smoke"):
         proc = dr_train([*multirun[:-1], f"tracking.uri={store}", f"hydra.sweep.dir={tmp_path / multirun[-1][-1]}"],

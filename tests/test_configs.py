@@ -8,10 +8,11 @@ from omegaconf.errors import OmegaConfBaseException
 
 from conftest import CONF_DIR, compose, dr_train
 from difference_rewards import Experiment
-from difference_rewards.config import SCHEMAS, to_config, validate
-from difference_rewards.errors import ConfigError
+from difference_rewards.config import ConfigError, option, schemas, to_config, validate
+from difference_rewards.config.registry import AXES
 
-GROUPS = ["domain", "reward", "learner", "approximator", "tracking"]
+GROUPS = list(AXES)
+SCHEMAS = schemas()
 
 
 def options(group):
@@ -23,13 +24,10 @@ def test_every_option_file_has_a_schema_and_vice_versa():
         assert options(group) == sorted(SCHEMAS[group]), group
 
 
-def domain_for(group, option):
-    """A domain the option works with (learners and approximators name theirs)."""
-    from difference_rewards.approximators import APPROXIMATORS
-    from difference_rewards.learners import LEARNERS
-
-    registry = {"learner": LEARNERS, "approximator": APPROXIMATORS}.get(group)
-    return registry.get(option).domains[-1] if registry else "bar"
+def domain_for(group, name):
+    """A domain the option works with (learners and approximators register theirs)."""
+    domains = option(group, name).domains if group in ("learner", "approximator") else ()
+    return domains[-1] if domains and domains[-1] != "*" else "bar"
 
 
 @pytest.mark.parametrize("group", GROUPS + ["scale", "experiment"])
@@ -126,9 +124,12 @@ def test_typos_wrong_types_and_unknown_options_fail_at_composition(override, nee
 
 
 def test_reward_the_domain_cannot_supply_is_refused(monkeypatch):
-    from difference_rewards.domains.bar import BarDomain
+    import dataclasses
 
-    monkeypatch.setattr(BarDomain, "has_counterfactual", False)
+    from difference_rewards.config import registry
+
+    bar = registry.option("domain", "bar")
+    monkeypatch.setitem(registry._OPTIONS["domain"], "bar", dataclasses.replace(bar, has_counterfactual=False))
     with pytest.raises(ConfigError, match="analytic counterfactual"):
         validate(to_config(compose(["reward=difference"])))
 

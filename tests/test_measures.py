@@ -11,7 +11,7 @@ from conftest import dr_train
 from difference_rewards.domains.bar import BarDomain, global_from_attendance
 from difference_rewards.domains.configs import RoverConfig
 from difference_rewards.domains.rover import RoverDomain, step_difference, step_reward
-from difference_rewards.errors import ConfigError
+from difference_rewards.config import ConfigError
 from difference_rewards.measures.bar import measure_bar
 from difference_rewards.measures.configs import MeasureConfig
 from difference_rewards.measures.rover import Approximation, measure_rover, rover_sensors, sample_terms
@@ -140,7 +140,7 @@ def test_trained_run_logs_factoredness_and_dr_factoredness_remeasures(tmp_path, 
     step = max(x.step for x in c.get_metric_history(run.info.run_id, "G"))
     assert [x.step for x in c.get_metric_history(run.info.run_id, "factoredness")] == [step]
     # the command re-measures from the run's checkpoint and adds its points to the run
-    cmd = [sys.executable, "-m", "difference_rewards.measures.cli", "--run", run.info.run_id, "--uri", store,
+    cmd = [sys.executable, "-m", "difference_rewards.commands.factoredness", "--run", run.info.run_id, "--uri", store,
            "--samples", "3000", "--pois", "trial"]
     out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]

@@ -3,7 +3,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from difference_rewards import study
+from difference_rewards.analysis import study
 
 
 def _trials(fac_by_size, ratio_by_size, n=4):

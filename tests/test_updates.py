@@ -8,7 +8,7 @@ from difference_rewards import Config, Experiment
 from difference_rewards.approximators.configs import TableApproximatorConfig
 from difference_rewards.domains.configs import BarConfig
 from difference_rewards.learners.configs import ValueTableConfig
-from difference_rewards.ops import ema
+from difference_rewards.ema import ema
 from difference_rewards.rewards.configs import (
     ApproxDifferenceRewardConfig,
     DifferenceRewardConfig,

@@ -17,9 +17,11 @@ os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
 
 def _parser() -> argparse.ArgumentParser:
+    from difference_rewards.tracking.configs import add_uri_option
+
     ap = argparse.ArgumentParser(prog="dr-deploy", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--uri", default="sqlite:///mlflow.db", help="MLflow tracking URI (default: %(default)s)")
+    add_uri_option(ap)
     ap.add_argument("--name", default="rover-policy", help="registered model name (default: %(default)s)")
     sub = ap.add_subparsers(dest="command", required=True)
 

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dr_robot.bundle import FORMAT, MANIFEST, SENSOR_LAYOUT, sha256
+from dr_robot import rover_core
+from dr_robot.bundle import FORMAT, MANIFEST, sha256
 
 from .registry import DeployError, resolve
 
@@ -26,42 +27,45 @@ from .registry import DeployError, resolve
 def load_policy(uri: str, run_id: str) -> dict:
     """A run's policy spec, champion networks ``[trials, rovers, params]``, POIs, config
     and per-trial final G."""
-    from difference_rewards.checkpoints import CheckpointError
+    from difference_rewards.config import trial_seeds
+    from difference_rewards.runtime.checkpoints import CheckpointError
     from difference_rewards.tracking.mlflow_store import read_run
 
     try:
         run, cfg, state, texts = read_run(uri, run_id, extra=("policy_spec.json",))
     except CheckpointError as e:
         raise DeployError(f"run {run_id} has no policy artifacts to export ({e})") from e
-    seeds = [cfg.seed + j for j in range(cfg.trials)]
+    seeds = trial_seeds(cfg)
     m = run.data.metrics
     G = [m.get(f"G/seed_{s}", m.get("G")) if len(seeds) > 1 else m.get("G") for s in seeds]
     return {"spec": json.loads(texts["policy_spec.json"]), "champion": state["policy/champion"],
-            "pois": (state["domain/poi_pos"], state["domain/poi_val"]), "cfg": cfg, "G": G, "run": run}
+            "pois": (state["domain/poi_pos"], state["domain/poi_val"]), "cfg": cfg, "G": G, "run": run, "seeds": seeds}
 
 
-def policy_shape(spec: dict):
-    """The 8 -> H -> 2 network a policy spec describes (n_params = 11 H + 2)."""
-    from difference_rewards.nets import MLPShape
-
-    n_in = len(spec["observation"])
-    shape = MLPShape(n_in, (spec["n_params"] - 2) // (n_in + 3), 2)
-    if shape.n_params != spec["n_params"]:
-        raise DeployError(f"policy spec n_params {spec['n_params']} does not fit an {n_in}-H-2 network")
-    return shape
+def check_spec(spec: dict) -> int:
+    """The hidden units of the 8 -> H -> 2 network a policy spec describes."""
+    try:
+        hidden = rover_core.hidden_units(int(spec["n_params"]))
+    except (KeyError, TypeError, ValueError) as e:
+        raise DeployError(f"policy spec does not describe a rover policy: {e}") from None
+    if spec.get("observation") != rover_core.SENSOR_LAYOUT:
+        raise DeployError(f"the run's observation layout {spec.get('observation')} is not {rover_core.SENSOR_LAYOUT}")
+    return hidden
 
 
 def policy_module(flat: np.ndarray, spec: dict):
-    """A torch module computing the spec's policy from one flat parameter vector."""
+    """A torch module computing the spec's policy from one flat parameter vector (for
+    the ONNX exporter; checked against ``rover_core.policy_forward`` by :func:`parity`)."""
     import torch
 
-    shape = policy_shape(spec)
-    W1, b1, W2, b2 = shape.split(torch.as_tensor(flat, dtype=torch.float32))
+    check_spec(spec)
+    W1, b1, W2, b2 = (torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32)
+                      for a in rover_core.split(np.asarray(flat, dtype=np.float32)))
 
     class Policy(torch.nn.Module):
         def __init__(self):
             super().__init__()
-            self.hidden, self.out = torch.nn.Linear(shape.n_in, shape.hidden), torch.nn.Linear(shape.hidden, 2)
+            self.hidden, self.out = torch.nn.Linear(*W1.shape), torch.nn.Linear(*W2.shape)
             with torch.no_grad():
                 self.hidden.weight.copy_(W1.T)
                 self.hidden.bias.copy_(b1)
@@ -91,28 +95,22 @@ def to_onnx(module) -> bytes:
 
 
 def sample_observations(cfg, n: int, seed: int = 0) -> np.ndarray:
-    """Sensor vectors of random scenes of the trained world (the simulator's function)."""
-    from difference_rewards.domains.rover import sensors
-
+    """Sensor vectors of random scenes of the trained world (rovers and POIs uniform)."""
     d = cfg.domain
     rng = np.random.default_rng(seed)
     scenes = -(-n // d.n_rovers)
     pos = rng.random((scenes, d.n_rovers, 2)) * d.world_size
     poi = rng.random((scenes, d.n_pois, 2)) * d.world_size
-    val = d.poi_value_low + (d.poi_value_high - d.poi_value_low) * rng.random((scenes, d.n_pois))
-    s = sensors(pos, poi, val, d.delta_min, d.sensor_radius)
-    return s.reshape(-1, 8)[:n].astype(np.float32)
+    val = rover_core.poi_values(rng.random((scenes, d.n_pois)), d.poi_value_low, d.poi_value_high)
+    s = rover_core.sensors(pos, poi, val, d.delta_min, d.sensor_radius)
+    return s.reshape(-1, rover_core.OBS_DIM)[:n].astype(np.float32)
 
 
 def parity(model: bytes, flat: np.ndarray, spec: dict, obs: np.ndarray) -> float:
-    """Max |onnxruntime - simulator policy| over ``obs``."""
+    """Max |onnxruntime - the contract's policy| over ``obs`` (both float32)."""
     import onnxruntime as ort
-    import torch
 
-    from difference_rewards.nets import forward
-
-    ref = forward(policy_shape(spec), torch.as_tensor(flat, dtype=torch.float32), torch.as_tensor(obs), out_tanh=True)
-    ref = (ref * spec["move_limit"]).numpy()
+    ref = rover_core.policy_forward(np.asarray(flat, dtype=np.float32), obs, np.float32(spec["move_limit"]))
     got = ort.InferenceSession(model, providers=["CPUExecutionProvider"]).run(None, {"sensors": obs})[0]
     return float(np.abs(got - ref).max())
 
@@ -127,8 +125,7 @@ def export(uri: str, out: Path, name: str = "rover-policy", alias: str | None = 
     rid, version = resolve(uri, name, alias, run_id)
     p = load_policy(uri, rid)
     spec, champion, cfg = p["spec"], p["champion"], p["cfg"]
-    if spec.get("observation") != SENSOR_LAYOUT:
-        raise DeployError(f"the run's observation layout {spec.get('observation')} is not {SENSOR_LAYOUT}")
+    check_spec(spec)
     if trial is None:  # the trial whose champion team scored best
         trial = int(np.nanargmax(np.asarray(p["G"], dtype=float))) if p["G"][0] is not None else 0
     if not 0 <= trial < champion.shape[0]:
@@ -141,7 +138,7 @@ def export(uri: str, out: Path, name: str = "rover-policy", alias: str | None = 
             model = to_onnx(policy_module(champion[trial, r], spec))
             err = parity(model, champion[trial, r], spec, obs)
             if not err <= tolerance:
-                raise DeployError(f"parity check failed for rover {r}: max |onnxruntime - torch| = {err:.3g} "
+                raise DeployError(f"parity check failed for rover {r}: max |onnxruntime - rover_core policy| = {err:.3g} "
                                   f"> {tolerance:g} on {len(obs)} observations")
             worst = max(worst, err)
             fname = f"rover_{r}.onnx"
@@ -155,11 +152,11 @@ def export(uri: str, out: Path, name: str = "rover-policy", alias: str | None = 
             "model": {"name": name if version else None, "version": version.version if version else None,
                       "alias": alias if version else None, "run_id": rid},
             "config_digest": p["run"].data.tags.get("config_digest", ""),
-            "trial": trial, "seed": cfg.seed + trial,
-            "observation": {"layout": SENSOR_LAYOUT, "definition": spec["observation_definition"],
+            "trial": trial, "seed": p["seeds"][trial],
+            "observation": {"layout": rover_core.SENSOR_LAYOUT, "definition": spec["observation_definition"],
                             "delta_min": dom.delta_min, "sensor_radius": dom.sensor_radius,
                             "units": "world units (positions in metres / metres_per_unit)"},
-            "action": {"names": ["dx", "dy"], "frame": "world", "units": "world units per step",
+            "action": {"names": rover_core.ACTION, "frame": "world", "units": "world units per step",
                        "move_limit": spec["move_limit"], "move_clip": spec["move_clip"],
                        "metres_per_unit": metres_per_unit, "world_size": dom.world_size,
                        "arena_metres": dom.world_size * metres_per_unit},

@@ -1,17 +1,12 @@
-"""Approximators: each agent's private model G_hat_i of the system evaluation."""
-from ..registry import Registry
-from .table import TableApproximator
+"""Approximators: each agent's private model G_hat_i of the system evaluation. A new
+one is a module here, its schema in ``configs.py``, one ``register`` call below (the
+domains it fits) and ``conf/approximator/<name>.yaml``."""
+from ..config.registry import register
+from .configs import MLPApproximatorConfig, NoApproximatorConfig, TableApproximatorConfig
 
-APPROXIMATORS: Registry = Registry("approximator")
-APPROXIMATORS.register("table")(TableApproximator)
-APPROXIMATORS.register_lazy("mlp", "difference_rewards.approximators.mlp:MLPApproximator")
-
-
-@APPROXIMATORS.register("none")
-class NoApproximator:
-    """Placeholder for rewards that need no approximator; fits every domain."""
-
-    domains = ("bar", "rover")
-
-
-__all__ = ["APPROXIMATORS", "TableApproximator"]
+# `none` builds nothing: rewards that need no approximator (G, D) fit every domain
+register("approximator", "none", NoApproximatorConfig, None, domains=("*",))
+register("approximator", "table", TableApproximatorConfig, "difference_rewards.approximators.table:TableApproximator",
+         domains=("bar",))
+register("approximator", "mlp", MLPApproximatorConfig, "difference_rewards.approximators.mlp:MLPApproximator",
+         domains=("rover",))

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .. import checks
+from ..config import checks
+from ..ema import EMA_FORMS
 
-EMA_FORMS = ("eq", "algorithm2")
 BAR_COUNTERFACTUALS = ("default", "taken", "expected")
 
 

@@ -18,7 +18,6 @@ from ..nets import MLPShape, layers_forward, layers_sgd_step, to_flat, to_layers
 
 
 class MLPApproximator:
-    domains = ("rover",)
 
     def __init__(self, cfg, domain, n_trials: int):
         self.cfg = cfg

@@ -7,11 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..ops import ema
+from ..ema import ema
 
 
 class TableApproximator:
-    domains = ("bar",)
 
     def __init__(self, cfg, domain, n_trials: int):
         self.cfg = cfg

@@ -1,11 +1,7 @@
-"""Domains: the worlds agents act in. A new domain adds a module here, a schema in
-``configs.py``, a registry entry below and ``conf/domain/<name>.yaml``."""
-from ..registry import Registry
-from .bar import BarDomain
+"""Domains: the worlds agents act in. A new domain is a module here, its schema in
+``configs.py``, one ``register`` call below and ``conf/domain/<name>.yaml``."""
+from ..config.registry import register
+from .configs import BarConfig, RoverConfig
 
-DOMAINS: Registry = Registry("domain")
-DOMAINS.register("bar")(BarDomain)
-DOMAINS.register_lazy("rover", "difference_rewards.domains.rover:RoverDomain")
-
-
-__all__ = ["DOMAINS", "BarDomain"]
+register("domain", "bar", BarConfig, "difference_rewards.domains.bar:BarDomain", has_counterfactual=True)
+register("domain", "rover", RoverConfig, "difference_rewards.domains.rover:RoverDomain", has_counterfactual=True)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..config.errors import ConfigError
 from .outcome import StepOutcome
 
 
@@ -105,7 +105,6 @@ class BarDomain:
     n_nights: int
     capacity: float
 
-    has_counterfactual = True
     kind = "discrete"
 
     @property

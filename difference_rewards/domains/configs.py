@@ -4,8 +4,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
-from .. import checks
-from ..errors import ConfigError
+from ..config import checks
+from ..config.errors import ConfigError
 
 
 @dataclass

@@ -19,6 +19,7 @@ POIs (and rovers, for the sensors) farther than ``radius`` are ignored.
 from __future__ import annotations
 
 import torch
+from dr_robot import rover_core
 
 Tensor = torch.Tensor
 
@@ -213,10 +214,9 @@ class RoverDomain:
     ``[R, P, 2]`` with values ``[R, P]``, drawn once per trial.
     """
 
-    has_counterfactual = True
     kind = "continuous"
-    obs_dim = 8
-    act_dim = 2
+    obs_dim = rover_core.OBS_DIM
+    act_dim = rover_core.ACT_DIM
 
     def __init__(self, cfg, device: str = "cpu", dtype=torch.float32):
         self.cfg, self.device, self.dtype = cfg, torch.device(device), dtype
@@ -240,13 +240,12 @@ class RoverDomain:
     def draw_pois(self, gens) -> tuple[Tensor, Tensor]:
         c = self.cfg
         pos = self._uniform(gens, c.n_pois, 2) * c.world_size
-        val = c.poi_value_low + (c.poi_value_high - c.poi_value_low) * self._uniform(gens, c.n_pois)
+        val = rover_core.poi_values(self._uniform(gens, c.n_pois), c.poi_value_low, c.poi_value_high)
         return pos, val
 
     def draw_starts(self, gens, n_teams: int) -> Tensor:
         c = self.cfg
-        box = self._uniform(gens, n_teams, c.n_rovers, 2) - 0.5
-        return c.world_size / 2 + c.start_box * box
+        return rover_core.start_positions(self._uniform(gens, n_teams, c.n_rovers, 2), c.world_size, c.start_box)
 
     # -- dynamics and evaluation --------------------------------------------------
     def move(self, pos: Tensor, action: Tensor) -> Tensor:

@@ -1,9 +1,10 @@
-"""Learners: how agents turn rewards into behaviour."""
-from ..registry import Registry
-from .value_table import ValueTableLearner
+"""Learners: how agents turn rewards into behaviour. A new learner is a module here,
+its schema in ``configs.py``, one ``register`` call below (the domains it learns and
+its array backend) and ``conf/learner/<name>.yaml``."""
+from ..config.registry import register
+from .configs import CCEAConfig, ValueTableConfig
 
-LEARNERS: Registry = Registry("learner")
-LEARNERS.register("value_table")(ValueTableLearner)
-LEARNERS.register_lazy("ccea", "difference_rewards.learners.ccea:CCEALearner")
-
-__all__ = ["LEARNERS", "ValueTableLearner"]
+register("learner", "value_table", ValueTableConfig, "difference_rewards.learners.value_table:ValueTableLearner",
+         domains=("bar",), backend="numpy")
+register("learner", "ccea", CCEAConfig, "difference_rewards.learners.ccea:CCEALearner",
+         domains=("rover",), backend="torch")

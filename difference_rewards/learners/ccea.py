@@ -20,6 +20,7 @@ from typing import Callable
 
 import numpy as np
 import torch
+from dr_robot import rover_core
 
 from ..nets import MLPShape, layers_forward, to_layers
 
@@ -31,8 +32,6 @@ def trial_generator(seed: int, device) -> torch.Generator:
 
 
 class CCEALearner:
-    domains = ("rover",)
-    backend = "torch"
 
     def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu", approximator=None):
         self.cfg, self.domain, self.reward = cfg, domain, reward
@@ -124,7 +123,7 @@ class CCEALearner:
             if train:
                 r = self.reward(outcome)
                 fitness += r
-                if measure and self.reward.approximate:
+                if measure and self.approximator is not None:
                     d_err.append((r - dom.difference(outcome)).abs().mean((-1, -2)))
         extras = {}
         if d_err:
@@ -132,7 +131,7 @@ class CCEALearner:
         if dom.cfg.aggregate == "max":
             traj = torch.stack(trajectory, dim=2)  # [R, B, T, N, 2]
             G_team = dom.episode_global(traj, self.pois)
-            if train and not self.reward.approximate:
+            if train and self.approximator is None:
                 fitness = self.reward.episode(dom, traj, self.pois).expand_as(fitness).clone()
             return fitness, G_team, extras
         return fitness, G_sum, extras
@@ -222,22 +221,5 @@ class CCEALearner:
     def policy_spec(self) -> dict:
         """How to run ``policy/champion`` outside this package (for export/deploy)."""
         c = self.domain.cfg
-        return {
-            "format": "difference-rewards/rover-policy/v1",
-            "array": "policy/champion [trial, rover, n_params] float32",
-            "layout": f"W1 ({self.policy.n_in}x{self.policy.hidden}, row-major), b1 ({self.policy.hidden}), "
-            f"W2 ({self.policy.hidden}x{self.policy.n_out}, row-major), b2 ({self.policy.n_out})",
-            "n_params": self.policy.n_params,
-            "hidden_activation": "tanh",
-            "output": "tanh(x W1 + b1) W2 + b2 -> tanh -> times move_limit",
-            "observation": [f"poi_q{q}" for q in range(4)] + [f"rover_q{q}" for q in range(4)],
-            "observation_definition": "quadrant q covers [90q, 90q+90) deg CCW from +x, world frame at the rover; "
-            "poi_q = sum V_j / max(d^2, delta_min^2); rover_q = sum 1 / max(d^2, delta_min^2)",
-            "action": ["dx", "dy"],
-            "action_units": "world units per step, world frame",
-            "move_limit": c.move_limit,
-            "move_clip": c.move_clip,
-            "delta_min": c.delta_min,
-            "sensor_radius": c.sensor_radius,
-            "world_size": c.world_size,
-        }
+        return rover_core.policy_spec(self.policy.hidden, c.move_limit, c.move_clip, c.delta_min,
+                                      c.sensor_radius, c.world_size)

@@ -3,8 +3,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .. import checks
-from ..errors import ConfigError
+from dr_robot import rover_core
+
+from ..config import checks
+from ..config.errors import ConfigError
+from ..ema import EMA_FORMS
 
 EXPLORATION = ("epsilon_greedy", "softmax")
 
@@ -41,7 +44,7 @@ class ValueTableConfig(LearnerConfig):
     def validate(self, prefix: str = "learner") -> None:
         checks.positive(f"{prefix}.steps", self.steps)
         checks.rate(f"{prefix}.alpha", self.alpha)
-        checks.one_of(f"{prefix}.ema", self.ema, ("eq", "algorithm2"))
+        checks.one_of(f"{prefix}.ema", self.ema, EMA_FORMS)
         checks.one_of(f"{prefix}.exploration", self.exploration, EXPLORATION)
         checks.probability(f"{prefix}.epsilon", self.epsilon)
         checks.positive(f"{prefix}.temperature", self.temperature)
@@ -82,7 +85,7 @@ class CCEAConfig(LearnerConfig):
         checks.positive(f"{prefix}.mutation_std", self.mutation_std)
         checks.probability(f"{prefix}.epsilon", self.epsilon)
         checks.non_negative(f"{prefix}.checkpoint_every", self.checkpoint_every)
-        n_weights = 8 * self.hidden + self.hidden + self.hidden * 2 + 2
+        n_weights = rover_core.n_params(self.hidden)
         if not 0 <= self.mutation_count <= n_weights:
             raise ConfigError(
                 f"{prefix}.mutation_count", f"must be in [0, {n_weights}] (the policy's weights), got {self.mutation_count}"

@@ -23,7 +23,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..ops import ema
+from ..ema import ema
 
 
 def order_keys(values: np.ndarray, actions) -> np.ndarray:
@@ -34,12 +34,11 @@ def order_keys(values: np.ndarray, actions) -> np.ndarray:
 
 
 class ValueTableLearner:
-    domains = ("bar",)
-    backend = "numpy"
     RNG_BLOCK = 64
 
     def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu", approximator=None):
         self.cfg, self.domain, self.reward = cfg, domain, reward
+        self.approximate = approximator is not None  # the reward is D_hat
         T, N, K = len(seeds), domain.n_agents, domain.n_actions
         self.rngs = [np.random.default_rng(s) for s in seeds]
         self.V = np.zeros((T, N, K), dtype=np.float32)
@@ -131,7 +130,7 @@ class ValueTableLearner:
             count += 1
             if self.step % log_every == 0 or self.step == steps:
                 metrics = {"G": window / count, "G_greedy": self.domain.evaluate(self.greedy_actions()).G}
-                if self.reward.approximate:
+                if self.approximate:
                     metrics["D_hat_error"] = np.abs(r - self.domain.difference(outcome)).mean(axis=-1)
                 on_log(self.step, metrics)
                 if progress is not None:

@@ -4,9 +4,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
-from .. import checks
+from ..config import checks
 
-READINGS = ("delta", "literal")
+READINGS = ("delta", "literal")  # paper-notes row 17
+MEASURE_POIS = ("random", "trial")
+MEASURE_STATES = ("uniform", "visited")
 
 
 @dataclass
@@ -36,7 +38,7 @@ class MeasureConfig:
         checks.non_negative(f"{prefix}.samples", self.samples)
         checks.positive(f"{prefix}.chunk", self.chunk)
         checks.one_of(f"{prefix}.reading", self.reading, READINGS)
-        checks.one_of(f"{prefix}.pois", self.pois, ("random", "trial"))
-        checks.one_of(f"{prefix}.states", self.states, ("uniform", "visited"))
+        checks.one_of(f"{prefix}.pois", self.pois, MEASURE_POIS)
+        checks.one_of(f"{prefix}.states", self.states, MEASURE_STATES)
         if self.seed is not None:
             checks.non_negative(f"{prefix}.seed", self.seed)

@@ -22,10 +22,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-# the function whose factoredness / learnability a run's headline metrics report:
-# an approximate run is judged by its approximation (Sec. 5.4) and learns from D_hat
-FACTOREDNESS_OF = {"global": "G", "difference": "D", "approx_difference": "G_hat"}
-LEARNABILITY_OF = {"global": "G", "difference": "D", "approx_difference": "D_hat"}
+
+def headline_functions(reward: str) -> tuple[str, str]:
+    """The functions whose factoredness and learnability a run trained with ``reward``
+    reports: the reward's own (its registered label: G, D, D_hat), except that a
+    reward fitted from an approximator is judged by that approximation, G_hat (Sec. 5.4)."""
+    from ..config.registry import option
+
+    opt = option("reward", reward)
+    return ("G_hat" if opt.needs_approximator else opt.label), opt.label
 
 
 def _np(x) -> np.ndarray:
@@ -112,7 +117,7 @@ class Measurement:
         """``factoredness`` and ``learnability`` of a run trained with ``reward``."""
         fac = self.factoredness if self.reading == "delta" else self.factoredness_literal
         out = {}
-        f_name, l_name = FACTOREDNESS_OF.get(reward), LEARNABILITY_OF.get(reward)
+        f_name, l_name = headline_functions(reward)
         if f_name in fac:
             out["factoredness"] = fac[f_name]
         if l_name in self.learnability:

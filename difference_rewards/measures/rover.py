@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from dr_robot import rover_core
 
 from ..domains.rover import RoverDomain, pairs, quadrant_sums
 from ..nets import MLPShape, forward
@@ -127,8 +128,8 @@ class VisitedStates:
         c, R, N = self.dom.cfg, self.champion.shape[0], self.champion.shape[1]
         S = -(-C // self.reuse)
         B = -(-S // c.steps)
-        box = torch.rand(R, B, N, 2, generator=gen, dtype=torch.float64).to(self.dom.dtype) - 0.5
-        pos = c.world_size / 2 + c.start_box * box
+        u = torch.rand(R, B, N, 2, generator=gen, dtype=torch.float64).to(self.dom.dtype)
+        pos = rover_core.start_positions(u, c.world_size, c.start_box)
         flat, out = self.champion[:, None], []
         for _ in range(c.steps):
             act = forward(self.shape, flat, self.dom.observe(pos, self.pois), out_tanh=True) * c.move_limit
@@ -175,7 +176,7 @@ def measure_rover(dom: RoverDomain, n_samples: int, seeds: list[int], approx: Ap
         pos = rand(R, C, N, 2) * W if visited is None else visited.draw(C, gen)
         if trial_pois is None:
             poi_pos = rand(R, C, M, 2) * W
-            poi_val = c.poi_value_low + (c.poi_value_high - c.poi_value_low) * rand(R, C, M)
+            poi_val = rover_core.poi_values(rand(R, C, M), c.poi_value_low, c.poi_value_high)
         else:
             poi_pos = trial_pois[0][:, None].to(dt).expand(R, C, M, 2)
             poi_val = trial_pois[1][:, None].to(dt).expand(R, C, M)

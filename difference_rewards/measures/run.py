@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..config import Config
-from ..progress import progress_bar
+from ..config import Config, option, trial_seeds
+from ..runtime.progress import progress_bar
 from .bar import measure_bar
 from .core import Measurement
 from .rover import Approximation, VisitedStates, measure_rover
@@ -50,14 +50,12 @@ def measure(cfg: Config, state: dict[str, np.ndarray] | None, samples: int | Non
     ``state``: the arrays of a checkpoint (trained approximators, POIs), or the
     fresh components' state; ``samples`` overrides ``cfg.measure.samples``.
     """
-    from ..domains import DOMAINS
-
     n = samples if samples is not None else cfg.measure.samples
-    seeds = [(cfg.measure.seed if cfg.measure.seed is not None else cfg.seed) + j for j in range(cfg.trials)]
+    seeds = trial_seeds(cfg, cfg.measure.seed)  # the job's trial layout, on the sampling seed
     for key in ("approximator/params", "approximator/G_hat", "domain/poi_pos"):
         if state and key in state and len(state[key]) != len(seeds):
             raise ValueError(f"checkpoint array {key} holds {len(state[key])} trials, the config {len(seeds)}")
-    domain = DOMAINS.get(cfg.domain.name).from_config(cfg.domain, device=cfg.device)
+    domain = option("domain", cfg.domain.name).build().from_config(cfg.domain, device=cfg.device)
     with progress_bar(n, "sampling", cfg.progress, in_worker) as bar:
         tally = SAMPLERS[cfg.domain.name](cfg, domain, state, seeds, n, bar)
     return tally.result(cfg.measure.reading, prefix="visited/" if cfg.measure.states == "visited" else "")

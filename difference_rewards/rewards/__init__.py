@@ -1,56 +1,13 @@
-"""Rewards: what each agent learns from. ``global`` (G), ``difference`` (analytic D),
-``approx_difference`` (the paper's D_hat). Each is a callable StepOutcome ->
-per-agent rewards broadcastable to ``[..., N]`` (numpy or torch, as the domain's).
-``episode`` gives the episode-level reward where a domain aggregates G over an
-episode by max (rover, paper-notes row 7)."""
-from __future__ import annotations
+"""Rewards: what each agent learns from. A new reward is a class (``evaluations.py``
+or a module of its own), its schema in ``configs.py``, one ``register`` call below
+(whether it needs an approximator or the domain's analytic counterfactual, and its
+label in tables) and ``conf/reward/<name>.yaml``."""
+from ..config.registry import register
+from .configs import ApproxDifferenceRewardConfig, DifferenceRewardConfig, GlobalRewardConfig
 
-from ..registry import Registry
-
-REWARDS: Registry = Registry("reward")
-
-
-@REWARDS.register("global")
-class GlobalReward:
-    """r_i = G: the broadcast system evaluation."""
-
-    approximate = False
-
-    def __init__(self, cfg, domain, approximator=None):
-        pass
-
-    def __call__(self, outcome):
-        return outcome.G[..., None]
-
-    def episode(self, domain, trajectory, pois):
-        return domain.episode_global(trajectory, pois)[..., None]
-
-
-@REWARDS.register("difference")
-class DifferenceReward:
-    """r_i = D_i = G(z) - G(z without i), from the domain's analytic counterfactual."""
-
-    approximate = False
-
-    def __init__(self, cfg, domain, approximator=None):
-        self.domain = domain
-
-    def __call__(self, outcome):
-        return self.domain.difference(outcome)
-
-    def episode(self, domain, trajectory, pois):
-        return domain.episode_difference(trajectory, pois)
-
-
-@REWARDS.register("approx_difference")
-class ApproxDifferenceReward:
-    """r_i = D_hat_i = G - G_hat_i(c) (Eq. 3/5), after G_hat_i is fitted to this step's G."""
-
-    approximate = True
-
-    def __init__(self, cfg, domain, approximator):
-        self.approximator = approximator
-
-    def __call__(self, outcome):
-        self.approximator.observe(outcome)
-        return outcome.G[..., None] - self.approximator.counterfactual(outcome)
+_AT = "difference_rewards.rewards.evaluations:"
+register("reward", "global", GlobalRewardConfig, _AT + "GlobalReward", label="G")
+register("reward", "difference", DifferenceRewardConfig, _AT + "DifferenceReward", label="D",
+         needs_counterfactual=True)
+register("reward", "approx_difference", ApproxDifferenceRewardConfig, _AT + "ApproxDifferenceReward", label="D_hat",
+         needs_approximator=True)

@@ -7,10 +7,6 @@ from dataclasses import dataclass
 @dataclass
 class RewardConfig:
     name: str = "?"
-    # True when the reward is fitted from each agent's private approximator.
-    needs_approximator: bool = False
-    # True when the reward needs the domain's analytic counterfactual.
-    needs_counterfactual: bool = False
 
     def validate(self, prefix: str = "reward") -> None:
         pass
@@ -28,7 +24,6 @@ class DifferenceRewardConfig(RewardConfig):
     """D_i = G(z) - G(z without agent i), computed analytically by the domain."""
 
     name: str = "difference"
-    needs_counterfactual: bool = True
 
 
 @dataclass
@@ -36,4 +31,3 @@ class ApproxDifferenceRewardConfig(RewardConfig):
     """D_hat_i = G - G_hat_i(c): the paper's local approximation (Eqs. 3 and 5)."""
 
     name: str = "approx_difference"
-    needs_approximator: bool = True

@@ -29,7 +29,7 @@ class MlflowSweepCallback(Callback):
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         if not config.tracking.enabled:
             return
-        from .mlflow_store import client, ensure_experiment, git_commit
+        from .mlflow_store import client, code_version, ensure_experiment
         from .preflight import check_store
 
         uri, name = config.tracking.uri, config.tracking.experiment
@@ -45,7 +45,7 @@ class MlflowSweepCallback(Callback):
         parent = client(uri).create_run(
             exp_id,
             run_name=f"sweep {Path(str(config.hydra.sweep.dir)).name}",
-            tags={"kind": "sweep", "overrides": " ".join(overrides), "git_commit": git_commit()},
+            tags={"kind": "sweep", "overrides": " ".join(overrides), "git_commit": code_version()},
         )
         sweep_dir = Path(str(config.hydra.sweep.dir))
         sweep_dir.mkdir(parents=True, exist_ok=True)

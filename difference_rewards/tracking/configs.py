@@ -3,7 +3,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .. import checks
+from ..config import checks
+
+# The store every command uses unless told otherwise: sqlite in the working directory.
+DEFAULT_URI = "sqlite:///mlflow.db"
 
 
 @dataclass
@@ -18,7 +21,7 @@ class TrackingConfig:
 
     name: str = "sqlite"
     enabled: bool = True
-    uri: str = "sqlite:///mlflow.db"
+    uri: str = DEFAULT_URI
     experiment: str = "difference-rewards"
     run_name: str = ""
     flush_every: int = 200
@@ -42,6 +45,12 @@ class ServerTrackingConfig(TrackingConfig):
     def validate(self, prefix: str = "tracking") -> None:
         super().validate(prefix)
         if not self.uri.startswith(("http://", "https://")):
-            from ..errors import ConfigError
+            from ..config.errors import ConfigError
 
             raise ConfigError(f"{prefix}.uri", f"tracking=server needs an http(s) server URI, got {self.uri!r}")
+
+
+def add_uri_option(parser) -> None:
+    """``--tracking-uri`` (alias ``--uri``), the one spelling every command takes."""
+    parser.add_argument("--tracking-uri", "--uri", dest="uri", default=DEFAULT_URI,
+                        help="MLflow tracking URI (default: %(default)s)")

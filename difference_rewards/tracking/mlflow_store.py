@@ -43,15 +43,21 @@ def ensure_experiment(uri: str, name: str) -> str:
         return exp.experiment_id
 
 
-def git_commit() -> str:
-    root = Path(__file__).resolve().parents[2]
+def code_version() -> str:
+    """The git commit of the checkout this package runs from, else ``v<version>`` of
+    the installed package (a wheel has no git history)."""
+    from .. import __version__
+
+    package = Path(__file__).resolve().parents[1]
     try:
-        out = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10
-        )
-        return out.stdout.strip() if out.returncode == 0 else "unknown"
+        out = subprocess.run(["git", "-C", str(package), "rev-parse", "--show-toplevel", "HEAD"],
+                             capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
-        return "unknown"
+        return f"v{__version__}"
+    lines = out.stdout.split()
+    if out.returncode == 0 and len(lines) == 2 and Path(lines[0]).resolve() == package.parent:
+        return lines[1]
+    return f"v{__version__}"
 
 
 def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, str]:
@@ -101,7 +107,7 @@ def read_run(uri: str, run_id: str, extra: tuple[str, ...] = ()):
 
     Returns ``(run, cfg, state, texts)``; raises CheckpointError naming what is missing
     or unreadable (checkpoints load without pickles)."""
-    from ..checkpoints import CheckpointError
+    from ..runtime.checkpoints import CheckpointError
     from ..config import from_yaml
 
     c = client(uri)

@@ -14,7 +14,11 @@ class TrackingStoreError(RuntimeError):
     """The tracking store named by ``tracking.uri`` cannot be reached or used."""
 
     def __init__(self, uri: str, problem: str):
+        self.uri, self.problem = uri, problem
         super().__init__(f"tracking store {uri!r} cannot be used: {problem} (set tracking.uri=...)")
+
+    def __reduce__(self):  # rebuilt from both arguments when it crosses processes
+        return type(self), (self.uri, self.problem)
 
 
 def check_store(uri: str, timeout: float = 5.0) -> None:

@@ -17,9 +17,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from .rover_core import SENSOR_LAYOUT
+
 FORMAT = "difference-rewards/bundle/v1"
 MANIFEST = "manifest.json"
-SENSOR_LAYOUT = [f"poi_q{q}" for q in range(4)] + [f"rover_q{q}" for q in range(4)]
 _EPOCH = (1980, 1, 1, 0, 0, 0)  # fixed zip timestamps: the same bundle packs to the same bytes
 
 

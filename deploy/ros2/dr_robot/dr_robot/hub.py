@@ -1,8 +1,8 @@
 """The quadrant-sensor hub: robot poses and POIs -> each robot's 8 sensor values.
 
-The values come from the simulator's own function,
-``difference_rewards.domains.rover.sensors``, on positions converted from metres to
-world units, so a robot sees exactly what its policy saw in training.
+The values come from the rover contract's ``rover_core.sensors`` (numpy only; the
+simulator is tested against it), on positions converted from metres to world
+units, so a robot sees exactly what its policy saw in training.
 """
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from difference_rewards.domains.rover import sensors
+from .rover_core import sensors
 
 
 class QuadrantHub:
@@ -41,7 +41,7 @@ class QuadrantHub:
         return all(r in self.poses for r in self.robots)
 
     def sensors(self) -> dict[str, np.ndarray]:
-        """Sensor vectors per robot, float32 ``[8]``, in the order [POI q0..q3, rover q0..q3]."""
+        """Sensor vectors per robot, float32 ``[8]``, in the order of ``SENSOR_LAYOUT``."""
         pois = self.pois_world + [p for r in self.robots for p in self.detections.get(r, [])]
         rover = np.array([self.poses[r][:2] for r in self.robots], dtype=np.float64) / self.mpu
         poi = np.array(pois, dtype=np.float64).reshape(-1, 2) / self.mpu

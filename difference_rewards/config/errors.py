@@ -5,5 +5,8 @@ class ConfigError(ValueError):
     """A config value is invalid; the message names the field and the allowed range."""
 
     def __init__(self, field: str, problem: str):
-        self.field = field
+        self.field, self.problem = field, problem
         super().__init__(f"invalid config: {field}: {problem}")
+
+    def __reduce__(self):  # rebuilt from both arguments when it crosses processes
+        return type(self), (self.field, self.problem)

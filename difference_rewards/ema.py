@@ -1,5 +1,7 @@
-"""Array operations shared by learners and approximators."""
+"""The exponential moving average of Eqs. 4 and 6, shared by learners and approximators."""
 from __future__ import annotations
+
+EMA_FORMS = ("eq", "algorithm2")  # paper-notes row 1
 
 
 def ema(old, target, alpha: float, form: str = "eq"):

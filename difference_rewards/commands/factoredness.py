@@ -14,7 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..config import ConfigError, trial_seeds
+from ..measures.configs import MEASURE_POIS, MEASURE_STATES, READINGS
+from ..tracking.configs import add_uri_option
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 
@@ -25,14 +27,14 @@ def _parser() -> argparse.ArgumentParser:
     src = p.add_mutually_exclusive_group()
     src.add_argument("--run", help="MLflow run id whose checkpoint to measure")
     src.add_argument("--experiment", help="measure every FINISHED run of this MLflow experiment")
-    p.add_argument("--uri", default="sqlite:///mlflow.db", help="MLflow tracking URI (default: %(default)s)")
+    add_uri_option(p)
     p.add_argument("--samples", type=int, default=1_000_000, help="random states per trial (default: %(default)s)")
     p.add_argument("--seed", type=int, default=None, help="sampling seed (default: the run's seed)")
-    p.add_argument("--reading", choices=("delta", "literal"), default="delta",
+    p.add_argument("--reading", choices=READINGS, default="delta",
                    help="which reading the headline `factoredness` uses (paper-notes row 17)")
-    p.add_argument("--pois", choices=("random", "trial"), default="random",
+    p.add_argument("--pois", choices=MEASURE_POIS, default="random",
                    help="redraw POIs per sample (Sec. 5.4) or keep the trained trial's")
-    p.add_argument("--states", choices=("uniform", "visited"), default="uniform",
+    p.add_argument("--states", choices=MEASURE_STATES, default="uniform",
                    help="rovers uniform over the world (Sec. 5.4) or where the trained team goes")
     p.add_argument("--filter", default="", help="with --experiment: an MLflow search filter, "
                    "e.g. \"tags.reward = 'approx_difference'\"")
@@ -64,14 +66,14 @@ def run_state(uri: str, run_id: str):
 
 def measure_run(uri: str, run_id: str, args, log: bool = True):
     from ..tracking.mlflow_store import client, log_metrics
-    from .run import measure
+    from ..measures.run import measure
 
     cfg, state, step, _ = run_state(uri, run_id)
     _apply(cfg, args)
     m = measure(cfg, state)
     metrics = m.metrics(cfg.reward.name)
     if log:
-        seeds = [cfg.seed + j for j in range(cfg.trials)]
+        seeds = trial_seeds(cfg)
         log_metrics(uri, run_id, step, metrics, seeds)
         c = client(uri)
         pre = m.prefix.replace("/", ".")
@@ -87,7 +89,7 @@ def _summary(m, metrics) -> dict:
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    from ..checkpoints import CheckpointError
+    from ..runtime.checkpoints import CheckpointError
 
     out, code = {}, 0
     try:
@@ -115,7 +117,7 @@ def main(argv=None) -> int:
         else:
             from ..config import compose, to_config, validate
             from ..experiment import Experiment, _numpy
-            from .run import measure
+            from ..measures.run import measure
 
             cfg = _apply(validate(to_config(compose(args.overrides))), args)
             _, approximator, _, learner = Experiment(cfg).build()

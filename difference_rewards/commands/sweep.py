@@ -14,17 +14,19 @@ import argparse
 import math
 import subprocess
 import sys
-from pathlib import Path
 
 import yaml
 
-SWEEPS_DIR = Path(__file__).resolve().parents[1] / "sweeps"
+from ..config import SCALES
+from ..config.resources import sweeps_dir
+
 
 
 def load_spec(name: str) -> dict:
-    path = SWEEPS_DIR / f"{name}.yaml"
+    folder = sweeps_dir()
+    path = folder / f"{name}.yaml"
     if not path.exists():
-        known = sorted(p.stem for p in SWEEPS_DIR.glob("*.yaml"))
+        known = sorted(p.stem for p in folder.glob("*.yaml"))
         raise SystemExit(f"error: no sweep {name!r}; known: {known}")
     return yaml.safe_load(path.read_text())
 
@@ -69,7 +71,7 @@ def dr_train_args(name: str, scale: str, extra: list[str] = (), trials: int | No
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="dr-sweep", description=__doc__.splitlines()[0])
     ap.add_argument("name", help="figure2, figure3, figure4, factoredness (a file in sweeps/)")
-    ap.add_argument("--scale", default="quick", choices=["smoke", "quick", "paper"])
+    ap.add_argument("--scale", default="quick", choices=SCALES)
     ap.add_argument("--trials", type=int, help="trials per reward instead of the spec's")
     ap.add_argument("--dry-run", action="store_true", help="print the command only")
     ap.add_argument("overrides", nargs="*", help="extra dr-train overrides, e.g. tracking.uri=...")

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .analysis import bootstrap_ratio, trial_histories
+from .runs import trial_histories
+from .stats import bootstrap_ratio, tail_mean
 
 PARAMS = {"size": "domain.n_rovers", "hidden": "approximator.hidden", "approximator": "approximator.name"}
 # trial columns from run metrics: uniform states (Sec. 5.4) and the trained team's own
@@ -26,12 +27,11 @@ def trials(tracking_uri: str, experiment: str, tail: float = 0.1) -> pd.DataFram
     for run, seed, hist in trial_histories(tracking_uri, experiment, "G"):
         if not hist:
             continue
-        k = max(1, int(round(len(hist) * tail)))
         p, m = run.data.params, run.data.metrics
         several = len(run.data.tags["seeds"].split(",")) > 1
         row = {"size": int(p[PARAMS["size"]]), "reward": run.data.tags["reward"], "seed": seed,
                "hidden": int(p[PARAMS["hidden"]]) if p.get(PARAMS["approximator"]) == "mlp" else np.nan,
-               "G": float(np.mean([x.value for x in hist[-k:]]))}
+               "G": tail_mean([x.value for x in hist], tail)}
         for name in MEASURES:
             key = name.replace("visited_", "visited/")
             row[name] = m.get(f"{key}/seed_{seed}" if several else key, np.nan)

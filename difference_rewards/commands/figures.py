@@ -11,8 +11,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-ANALYSIS = Path(__file__).resolve().parents[1] / "analysis"
-NOTEBOOK = ANALYSIS / "learning_curves.py"
+from ..config import SCALES
+from ..config.resources import notebooks_dir
+from ..tracking.configs import add_uri_option
+
+NOTEBOOK = "learning_curves"  # the default notebook; a sweep spec may name another
 
 
 def run_notebook(sweep: str, scale: str, tracking_uri: str, out_dir: str, timeout: int = 600) -> Path:
@@ -20,10 +23,10 @@ def run_notebook(sweep: str, scale: str, tracking_uri: str, out_dir: str, timeou
     import nbformat
     from nbclient import NotebookClient
 
-    from .sweeps import load_spec
+    from .sweep import load_spec
 
-    notebook = load_spec(sweep).get("notebook")
-    nb = jupytext.read(ANALYSIS / f"{notebook}.py" if notebook else NOTEBOOK)
+    notebook = load_spec(sweep).get("notebook") or NOTEBOOK
+    nb = jupytext.read(notebooks_dir() / f"{notebook}.py")
     params = f"sweep = {sweep!r}\nscale = {scale!r}\ntracking_uri = {tracking_uri!r}\nout_dir = {out_dir!r}\n"
     at = next(i for i, c in enumerate(nb.cells) if "parameters" in c.metadata.get("tags", []))
     nb.cells.insert(at + 1, nbformat.v4.new_code_cell(params, metadata={"tags": ["injected-parameters"]}))
@@ -38,11 +41,11 @@ def run_notebook(sweep: str, scale: str, tracking_uri: str, out_dir: str, timeou
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="dr-figures", description=__doc__.splitlines()[0])
     ap.add_argument("sweep")
-    ap.add_argument("--scale", default="quick", choices=["smoke", "quick", "paper"])
-    ap.add_argument("--tracking-uri", default="sqlite:///mlflow.db")
+    ap.add_argument("--scale", default="quick", choices=SCALES)
+    add_uri_option(ap)
     ap.add_argument("--out", default="analysis/out")
     args = ap.parse_args(argv)
-    path = run_notebook(args.sweep, args.scale, args.tracking_uri, args.out)
+    path = run_notebook(args.sweep, args.scale, args.uri, args.out)
     print(f"executed {path}; figures and tables in {path.parent}")
 
 

@@ -1,0 +1,65 @@
+"""Hydra's side of the configs: the ConfigStore, composing, and typed conversion."""
+from __future__ import annotations
+
+from omegaconf import DictConfig, OmegaConf
+
+from .errors import ConfigError
+from .registry import AXES, schemas
+from .resources import conf_dir
+from .schema import Config
+
+
+def register_configs() -> None:
+    """Store every registered option's schema in Hydra's ConfigStore
+    (``schema_<name>`` in its axis group) and the top-level ``schema_config``."""
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    # Group fields start MISSING so any option's schema (a subclass) can fill them;
+    # the Python defaults of Config serve Config() used without Hydra.
+    root = OmegaConf.structured(Config)
+    for axis in AXES:
+        root[axis] = "???"
+    cs.store(name="schema_config", node=root)
+    for axis, options in schemas().items():
+        for name, schema in options.items():
+            cs.store(group=axis, name=f"schema_{name}", node=schema)
+
+
+def to_config(cfg: DictConfig | Config) -> Config:
+    """Turn a composed DictConfig into typed dataclasses (a Config passes through)."""
+    if isinstance(cfg, Config):
+        return cfg
+    cfg = OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"]) if "hydra" in cfg else cfg
+    obj = OmegaConf.to_object(cfg)
+    if not isinstance(obj, Config):
+        raise ConfigError("<root>", "the composed config does not follow the Config schema")
+    return obj
+
+
+def from_yaml(text: str) -> Config:
+    """A typed Config from a run's ``config.yaml`` (each group by its option's schema)."""
+    raw = OmegaConf.create(text)
+    root = OmegaConf.structured(Config)
+    for axis, options in schemas().items():
+        name = raw.get(axis, {}).get("name") if axis in raw else None
+        if name not in options:
+            raise ConfigError(axis, f"config.yaml names option {name!r}; known: {sorted(options)}")
+        root[axis] = OmegaConf.structured(options[name])
+    return OmegaConf.to_object(OmegaConf.merge(root, raw))
+
+
+def compose(overrides=(), config_dir=None) -> DictConfig:
+    """Compose ``conf/config.yaml`` with ``overrides``, as dr-train would, running
+    nothing; ``config_dir``: a user's folder searched before the shipped one."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    overrides = list(overrides)
+    if config_dir is not None:
+        overrides.append(f"hydra.searchpath=[file://{config_dir}]")
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        return hydra_compose(config_name="config", overrides=overrides)

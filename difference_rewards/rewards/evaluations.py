@@ -1,0 +1,43 @@
+"""The three rewards: ``global`` (G), ``difference`` (analytic D), ``approx_difference``
+(the paper's D_hat). Each is a callable StepOutcome ->
+per-agent rewards broadcastable to ``[..., N]`` (numpy or torch, as the domain's).
+``episode`` gives the episode-level reward where a domain aggregates G over an
+episode by max (rover, paper-notes row 7)."""
+from __future__ import annotations
+
+
+class GlobalReward:
+    """r_i = G: the broadcast system evaluation."""
+
+    def __init__(self, cfg, domain, approximator=None):
+        pass
+
+    def __call__(self, outcome):
+        return outcome.G[..., None]
+
+    def episode(self, domain, trajectory, pois):
+        return domain.episode_global(trajectory, pois)[..., None]
+
+
+class DifferenceReward:
+    """r_i = D_i = G(z) - G(z without i), from the domain's analytic counterfactual."""
+
+    def __init__(self, cfg, domain, approximator=None):
+        self.domain = domain
+
+    def __call__(self, outcome):
+        return self.domain.difference(outcome)
+
+    def episode(self, domain, trajectory, pois):
+        return domain.episode_difference(trajectory, pois)
+
+
+class ApproxDifferenceReward:
+    """r_i = D_hat_i = G - G_hat_i(c) (Eq. 3/5), after G_hat_i is fitted to this step's G."""
+
+    def __init__(self, cfg, domain, approximator):
+        self.approximator = approximator
+
+    def __call__(self, outcome):
+        self.approximator.observe(outcome)
+        return outcome.G[..., None] - self.approximator.counterfactual(outcome)
