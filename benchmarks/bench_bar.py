@@ -22,20 +22,33 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from benchlib import concurrent_total  # noqa: E402
 
-FIG2_AGENT_STEPS = 3 * 100 * 500_000 * 1000
-REWARDS = ("global", "difference", "approx_difference")
+PAPER_TRIALS = 100  # Figure 2's runs per reward
+
+
+def figure2_agent_steps_per_reward() -> int:
+    from difference_rewards.config import compose, to_config
+
+    paper = to_config(compose(["experiment=bar_paper"]))
+    return PAPER_TRIALS * paper.learner.steps * paper.domain.n_agents
+
+
+def rewards() -> list[str]:
+    from difference_rewards.config import options
+
+    return list(options("reward"))
 
 
 def rate(reward: str, trials: int, steps: int) -> float:
-    from difference_rewards import Config, Experiment
-    from difference_rewards.config import SCHEMAS
+    from difference_rewards import Experiment
+    from difference_rewards.config import compose
 
-    cfg = Config(reward=SCHEMAS["reward"][reward](), trials=trials, log_every=1000, progress="off")
-    cfg.learner.steps = steps
+    # the pinned Figure 2 setting, `steps` long, no tracking
+    cfg = compose(["experiment=bar_paper", f"reward={reward}", f"trials={trials}", f"learner.steps={steps}",
+                   "tracking.enabled=false", "progress=off"])
     exp = Experiment(cfg)
     t0 = time.perf_counter()
     exp.run()
-    return trials * 1000 * steps / (time.perf_counter() - t0)
+    return trials * exp.cfg.domain.n_agents * steps / (time.perf_counter() - t0)
 
 
 def main() -> None:
@@ -49,7 +62,7 @@ def main() -> None:
     print("|---|---|---|")
     best = {}
     rate("global", 1, 200)  # warm up
-    for reward in REWARDS:
+    for reward in rewards():
         for t in batches:
             r = rate(reward, t, args.steps)
             best[reward] = max(best.get(reward, (0, 0)), (r, t))
@@ -57,10 +70,10 @@ def main() -> None:
     print("\n| reward | trials batched | 2 processes together (M agent-steps/s) | Figure 2 share (min) |")
     print("|---|---|---|---|")
     total_s = 0.0
-    for reward in REWARDS:
+    for reward in rewards():
         t = best[reward][1]
         r2 = concurrent_total(rate, (reward, t, 200), (reward, t, args.steps))
-        share = FIG2_AGENT_STEPS / 3 / r2
+        share = figure2_agent_steps_per_reward() / r2
         total_s += share
         print(f"| {reward} | {t} | {r2 / 1e6:.1f} | {share / 60:.1f} |", flush=True)
     print(f"\nProjected Figure 2 (3 x 100 trials x 500,000 steps x 1000 agents) on 2 cores: {total_s / 60:.1f} min")

@@ -22,23 +22,28 @@ def main() -> None:
     p.add_argument("--samples", type=int, default=1_000_000)
     args = p.parse_args()
     torch.set_num_threads(1)
+    from difference_rewards.config import compose, to_config
     from difference_rewards.domains.bar import BarDomain
-    from difference_rewards.domains.configs import RoverConfig
     from difference_rewards.domains.rover import RoverDomain
-    from difference_rewards.measures.bar import measure_bar
     from difference_rewards.measures.rover import Approximation, measure_rover
+    from difference_rewards.measures.bar import measure_bar
 
     n = args.samples
     rows = []
-    table = np.random.default_rng(0).random((1, 1000, 10), dtype=np.float32)
+    bar = to_config(compose(["experiment=bar_paper"]))  # the pinned paper settings, from conf/
+    d = bar.domain
+    table = np.random.default_rng(0).random((1, d.n_agents, d.n_nights), dtype=np.float32)
     t = time.perf_counter()
-    m = measure_bar(BarDomain(1000, 10, 10.0), n, [0], table).result("delta")
-    rows.append(("bar, 1000 agents", time.perf_counter() - t, m))
-    for N, W in ((10, 25.0), (100, 50.0)):
-        dom = RoverDomain(RoverConfig(n_rovers=N, n_pois=N, world_size=W))
-        params = torch.randn(1, N, 25, 10 * 16 + 16 + 16 + 1) * 0.1
+    m = measure_bar(BarDomain.from_config(d), n, [0], table).result("delta")
+    rows.append((f"bar, {d.n_agents} agents", time.perf_counter() - t, m))
+    for experiment in ("rover10_paper", "rover100_paper"):
+        cfg = to_config(compose([f"experiment={experiment}", "reward=approx_difference"]))
+        N, a = cfg.domain.n_rovers, cfg.approximator
+        dom = RoverDomain(cfg.domain)
+        n_in = dom.obs_dim + dom.act_dim
+        params = torch.randn(1, N, cfg.learner.population_size, n_in * a.hidden + 2 * a.hidden + 1) * 0.1
         t = time.perf_counter()
-        m = measure_rover(dom, n, [0], Approximation(params, 16, "zero")).result("delta")
+        m = measure_rover(dom, n, [0], Approximation(params, a.hidden, a.counterfactual_state)).result("delta")
         rows.append((f"rover, {N} rovers", time.perf_counter() - t, m))
     print(f"{'setting':<18} {'samples':>9} {'seconds':>8} {'samples/s':>11}  (one thread)")
     for name, dt, m in rows:

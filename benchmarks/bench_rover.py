@@ -20,25 +20,25 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from benchlib import concurrent_total  # noqa: E402
 
-REWARDS = ("global", "difference", "approx_difference")
-SETTINGS = {10: dict(n_pois=10, world_size=25.0, generations=3000), 100: dict(n_pois=100, world_size=50.0, generations=5000)}
+# the pinned paper settings benchmarked, by rover count (sizes and generations from conf/)
+EXPERIMENTS = {10: "rover10_paper", 100: "rover100_paper"}
 
 
-def build(n_rovers: int, reward: str, trials: int, generations: int, device: str):
-    from difference_rewards import Config
-    from difference_rewards.approximators.configs import MLPApproximatorConfig, NoApproximatorConfig
-    from difference_rewards.config import SCHEMAS
-    from difference_rewards.domains.configs import RoverConfig
-    from difference_rewards.learners.configs import CCEAConfig
+def rewards() -> list[str]:
+    from difference_rewards.config import options
 
-    s = SETTINGS[n_rovers]
-    return Config(
-        domain=RoverConfig(n_rovers=n_rovers, n_pois=s["n_pois"], world_size=s["world_size"]),
-        reward=SCHEMAS["reward"][reward](),
-        learner=CCEAConfig(generations=generations),
-        approximator=MLPApproximatorConfig() if reward == "approx_difference" else NoApproximatorConfig(),
-        trials=trials, log_every=10, device=device, progress="off",
-    )
+    return list(options("reward"))
+
+
+def build(n_rovers: int, reward: str, trials: int, generations: int | None, device: str):
+    """The pinned paper setting for ``n_rovers`` (``generations``: None for the paper's)."""
+    from difference_rewards.config import compose, to_config
+
+    over = [f"experiment={EXPERIMENTS[n_rovers]}", f"reward={reward}", f"trials={trials}", f"device={device}",
+            "tracking.enabled=false", "progress=off"]
+    if generations is not None:
+        over.append(f"learner.generations={generations}")
+    return to_config(compose(over))
 
 
 def rate(n_rovers: int, reward: str, trials: int, generations: int, device: str = "cpu") -> float:
@@ -54,7 +54,8 @@ def rate(n_rovers: int, reward: str, trials: int, generations: int, device: str 
     if device.startswith("cuda"):
         torch.cuda.synchronize()
     dt = time.perf_counter() - t0
-    agent_steps = trials * generations * 2 * 25 * 25 * n_rovers  # training episodes only
+    d, k = cfg.domain, cfg.learner.population_size
+    agent_steps = trials * generations * 2 * k * d.steps * n_rovers  # training episodes only
     return agent_steps / dt
 
 
@@ -86,7 +87,7 @@ def main() -> None:
     print("|---|---|---|---|")
     best = {}
     for n in rovers:
-        for reward in REWARDS:
+        for reward in rewards():
             for t in batches:
                 r = rate(n, reward, t, args.generations, args.device)
                 best[(n, reward)] = max(best.get((n, reward), (0.0, 1)), (r, t))
@@ -95,17 +96,18 @@ def main() -> None:
     print("|---|---|---|---|")
     both = {}
     for n in rovers:
-        for reward in REWARDS:
+        for reward in rewards():
             t = best[(n, reward)][1]
             both[(n, reward)] = concurrent_total(rate, (n, reward, t, 2, args.device), (n, reward, t, args.generations, args.device))
             print(f"| {n} | {reward} | {t} | {both[(n, reward)]:,.0f} |", flush=True)
     print()
     for n in rovers:
-        s = SETTINGS[n]
-        per_reward = 150 * s["generations"] * 2 * 25 * 25 * n
-        hours = sum(per_reward / both[(n, r)] for r in REWARDS) / 3600
+        paper = build(n, "global", 1, None, "cpu")
+        gens, k, T = paper.learner.generations, paper.learner.population_size, paper.domain.steps
+        per_reward = 150 * gens * 2 * k * T * n
+        hours = sum(per_reward / both[(n, r)] for r in rewards()) / 3600
         fig = 3 if n == 10 else 4
-        print(f"Projected Figure {fig} (3 rewards x 150 trials x {s['generations']} generations, {n} rovers) "
+        print(f"Projected Figure {fig} ({len(rewards())} rewards x 150 trials x {gens} generations, {n} rovers) "
               f"on 2 cores, from the 2-process rates: {hours:.1f} h")
     if args.device == "cpu":
         for n in rovers:

@@ -1,7 +1,6 @@
 # Multi-night El Farol bar problem (paper Sec. 4.1): N agents, K nights, capacity c.
+# Values: the schema BarConfig (difference_rewards/domains/configs.py) holds every
+# default; `dr-train --cfg job` prints them. Override with domain.<key>=...
 defaults:
   - schema_bar
   - _self_
-n_agents: 1000
-n_nights: 10
-capacity: 10.0

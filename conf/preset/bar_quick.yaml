@@ -2,4 +2,3 @@
 # The paper's bar (1000 agents, 10 nights) for a fifth of its steps: seconds per trial.
 learner:
   steps: 100000
-log_every: 1000

@@ -1,6 +1,4 @@
 # @package _global_
-# Paper Sec. 5.2: population 25, 25 steps; the generations (3000, or 5000 for 100
-# rovers, Sec. 5.3) come from the learner or the pinned experiment.
-learner:
-  population_size: 25
+# Paper Sec. 5.2: population 25, 25 steps, 3000 generations (the schema defaults;
+# 100 rovers: 5000, from its pinned experiment); a point every 10 generations.
 log_every: 10

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import ConfigError, trial_seeds
-from ..measures.configs import MEASURE_POIS, MEASURE_STATES, READINGS
+from ..measures.configs import MEASURE_POIS, MEASURE_STATES, READINGS, MeasureConfig
 from ..tracking.configs import add_uri_option
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
@@ -30,11 +30,11 @@ def _parser() -> argparse.ArgumentParser:
     add_uri_option(p)
     p.add_argument("--samples", type=int, default=1_000_000, help="random states per trial (default: %(default)s)")
     p.add_argument("--seed", type=int, default=None, help="sampling seed (default: the run's seed)")
-    p.add_argument("--reading", choices=READINGS, default="delta",
+    p.add_argument("--reading", choices=READINGS, default=MeasureConfig.reading,
                    help="which reading the headline `factoredness` uses (paper-notes row 17)")
-    p.add_argument("--pois", choices=MEASURE_POIS, default="random",
+    p.add_argument("--pois", choices=MEASURE_POIS, default=MeasureConfig.pois,
                    help="redraw POIs per sample (Sec. 5.4) or keep the trained trial's")
-    p.add_argument("--states", choices=MEASURE_STATES, default="uniform",
+    p.add_argument("--states", choices=MEASURE_STATES, default=MeasureConfig.states,
                    help="rovers uniform over the world (Sec. 5.4) or where the trained team goes")
     p.add_argument("--filter", default="", help="with --experiment: an MLflow search filter, "
                    "e.g. \"tags.reward = 'approx_difference'\"")

@@ -36,6 +36,25 @@ def _torch(*arrays, dtype=None):
     return was_numpy, out
 
 
+def _shared(points: Tensor, pois: Tensor, values: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """Broadcast ``points [..., N, 2]``, ``pois [..., P, 2]`` and ``values [..., P]``
+    over their leading axes, as numpy would (views, no copies)."""
+    lead = torch.broadcast_shapes(points.shape[:-2], pois.shape[:-2], values.shape[:-1])
+    return (points.expand(*lead, *points.shape[-2:]), pois.expand(*lead, *pois.shape[-2:]),
+            values.expand(*lead, values.shape[-1]))
+
+
+def _per_step(trajectory: Tensor, pois: Tensor, values: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """:func:`_shared` for a trajectory ``[..., T, N, 2]``: POIs with as many axes as the
+    trajectory (``[..., T, P, 2]``, values ``[..., T, P]``) change per step; fewer
+    (``[P, 2]``, ``[B, P, 2]``, ...) are shared by the T steps."""
+    if pois.dim() < trajectory.dim():
+        pois = pois.unsqueeze(-3)
+    if values.dim() < trajectory.dim() - 1:
+        values = values.unsqueeze(-2)
+    return _shared(trajectory, pois, values)
+
+
 def _out(x: Tensor, was_numpy: bool):
     return x.detach().cpu().numpy() if was_numpy else x
 
@@ -109,11 +128,13 @@ def sensors(rover_pos, poi_pos, poi_values, delta_min: float = 1.0, radius: floa
             rover_radius: float | None = None):
     """Eight sensor values per rover, ``[..., N, 8]`` (Eqs. 11-12).
 
-    ``rover_pos``: ``[..., N, 2]``; ``poi_pos``: ``[..., P, 2]``; ``poi_values``: ``[..., P]``.
-    ``radius`` limits the POI sensors and ``rover_radius`` the rover sensors
-    (``rover_radius`` defaults to ``radius``).
+    ``rover_pos``: ``[..., N, 2]``; ``poi_pos``: ``[..., P, 2]``; ``poi_values``: ``[..., P]``,
+    broadcast over their leading axes. ``radius`` limits the POI sensors and
+    ``rover_radius`` the rover sensors (``rover_radius`` defaults to ``radius``).
+    The reference, in numpy, is ``dr_robot.rover_core.sensors``.
     """
     was_numpy, (rp, pp, pv) = _torch(rover_pos, poi_pos, poi_values)
+    rp, pp, pv = _shared(rp, pp, pv)
     rover_radius = radius if rover_radius is None else rover_radius
     return _out(sensors_from(pairs(rp, pp), pairs(rp, rp), pv, delta_min, radius, rover_radius), was_numpy)
 
@@ -156,8 +177,9 @@ def difference_from_terms(best: Tensor, nearest: Tensor, second: Tensor, n_rover
 
 
 def step_reward(rover_pos, poi_pos, poi_values, delta_min: float = 1.0, radius: float | None = None):
-    """G_t: ``rover_pos [..., N, 2]`` -> ``[...]`` (Eq. 10's inner sum)."""
+    """G_t: ``rover_pos [..., N, 2]`` -> ``[...]`` (Eq. 10's inner sum); POIs broadcast."""
     was_numpy, (rp, pp, pv) = _torch(rover_pos, poi_pos, poi_values)
+    rp, pp, pv = _shared(rp, pp, pv)
     best, _, _ = poi_terms(pairs(rp, pp)[2], pv, delta_min, radius, need_second=False)
     return _out(best.sum(-1), was_numpy)
 
@@ -166,8 +188,10 @@ def step_difference(rover_pos, poi_pos, poi_values, delta_min: float = 1.0, radi
     """D_i,t = G_t - G_t without rover i, for every rover: ``[..., N, 2]`` -> ``[..., N]``.
 
     Only a POI's nearest rover changes G_t when removed, by V/nearest - V/second.
+    POIs broadcast as in :func:`step_reward`.
     """
     was_numpy, (rp, pp, pv) = _torch(rover_pos, poi_pos, poi_values)
+    rp, pp, pv = _shared(rp, pp, pv)
     terms = poi_terms(pairs(rp, pp)[2], pv, delta_min, radius, need_second=True)
     return _out(difference_from_terms(*terms, rp.shape[-2]), was_numpy)
 
@@ -176,12 +200,15 @@ def global_reward(trajectory, poi_pos, poi_values, delta_min: float = 1.0,
                   radius: float | None = None, aggregate: str = "sum"):
     """G of an episode, ``trajectory [..., T, N, 2]`` -> ``[...]`` (Eq. 10).
 
-    ``poi_pos [..., P, 2]`` and ``poi_values [..., P]`` are shared by the T steps.
+    ``poi_pos [..., P, 2]`` and ``poi_values [..., P]`` broadcast against the leading
+    axes and are shared by the T steps (``[P, 2]``, ``[B, P, 2]``, ...), or change per
+    step when given with the step axis (``[..., T, P, 2]``, values ``[..., T, P]``).
     ``aggregate="sum"`` sums G_t over steps; ``"max"`` takes, per POI, its best
     observation over the episode.
     """
     was_numpy, (tr, pp, pv) = _torch(trajectory, poi_pos, poi_values)
-    best, _, _ = poi_terms(pairs(tr, pp.unsqueeze(-3))[2], pv.unsqueeze(-2), delta_min, radius, False)
+    tr, pp, pv = _per_step(tr, pp, pv)
+    best, _, _ = poi_terms(pairs(tr, pp)[2], pv, delta_min, radius, False)
     g = best.sum((-1, -2)) if aggregate == "sum" else best.amax(-2).sum(-1)  # best: [..., T, P]
     return _out(g, was_numpy)
 
@@ -190,11 +217,13 @@ def difference_rewards(trajectory, poi_pos, poi_values, delta_min: float = 1.0,
                        radius: float | None = None, aggregate: str = "sum"):
     """D_i = G - G without rover i for every rover, ``[..., T, N, 2]`` -> ``[..., N]``.
 
-    One batched pass: per POI and step, the nearest and second-nearest rover.
+    One batched pass: per POI and step, the nearest and second-nearest rover. POIs
+    broadcast as in :func:`global_reward`.
     """
     was_numpy, (tr, pp, pv) = _torch(trajectory, poi_pos, poi_values)
-    d2 = pairs(tr, pp.unsqueeze(-3))[2]
-    best, nearest, second = poi_terms(d2, pv.unsqueeze(-2), delta_min, radius, need_second=True)
+    tr, pp, pv = _per_step(tr, pp, pv)
+    d2 = pairs(tr, pp)[2]
+    best, nearest, second = poi_terms(d2, pv, delta_min, radius, need_second=True)
     n = tr.shape[-2]
     if aggregate == "sum":
         return _out(difference_from_terms(best, nearest, second, n).sum(-2), was_numpy)

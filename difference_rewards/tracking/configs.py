@@ -1,12 +1,14 @@
 """Typed config schema of the tracking options (``conf/tracking/*.yaml``)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+from dataclasses import dataclass, field
 
 from ..config import checks
 
 # The store every command uses unless told otherwise: sqlite in the working directory.
 DEFAULT_URI = "sqlite:///mlflow.db"
+LOCAL_SERVER = "http://127.0.0.1:5000"  # tracking=server without $MLFLOW_TRACKING_URI
 
 
 @dataclass
@@ -40,7 +42,7 @@ class ServerTrackingConfig(TrackingConfig):
     """
 
     name: str = "server"
-    uri: str = "http://127.0.0.1:5000"
+    uri: str = field(default_factory=lambda: os.environ.get("MLFLOW_TRACKING_URI") or LOCAL_SERVER)
 
     def validate(self, prefix: str = "tracking") -> None:
         super().validate(prefix)

@@ -1,0 +1,95 @@
+"""An option from outside the package: a module, its schema, one registration, one yaml.
+
+The plugin below lives in a temporary folder, is found through the
+``difference_rewards.plugins`` entry point group of a distribution there (what
+``pip install`` of a plugin package writes), and runs through ``dr-train`` with its
+yaml in a user config folder (``--config-dir``).
+"""
+import json
+
+from conftest import dr_train
+
+PLUGIN = '''
+from dataclasses import dataclass
+
+from difference_rewards.config import ConfigError, register
+from difference_rewards.rewards.configs import RewardConfig
+
+
+@dataclass
+class ScaledGlobalConfig(RewardConfig):
+    """r_i = scale * G."""
+
+    name: str = "scaled_global"
+    scale: float = 0.5
+
+    def validate(self, prefix="reward"):
+        if not 0 < self.scale < float("inf"):
+            raise ConfigError(f"{prefix}.scale", f"must be a finite number > 0, got {self.scale!r}")
+
+
+class ScaledGlobal:
+    def __init__(self, cfg, domain, approximator=None):
+        self.scale = cfg.scale
+
+    def __call__(self, outcome):
+        return self.scale * outcome.G[..., None]
+
+
+register("reward", "scaled_global", ScaledGlobalConfig, ScaledGlobal, label="sG")
+'''
+
+
+def plugin_env(tmp_path):
+    site = tmp_path / "site"
+    (site / "dr_scaled_reward-0.1.dist-info").mkdir(parents=True)
+    (site / "dr_scaled_reward-0.1.dist-info" / "METADATA").write_text(
+        "Metadata-Version: 2.1\nName: dr-scaled-reward\nVersion: 0.1\n")
+    (site / "dr_scaled_reward-0.1.dist-info" / "entry_points.txt").write_text(
+        "[difference_rewards.plugins]\nscaled = dr_scaled_reward\n")
+    (site / "dr_scaled_reward.py").write_text(PLUGIN)
+    conf = tmp_path / "my_conf" / "reward"
+    conf.mkdir(parents=True)
+    (conf / "scaled_global.yaml").write_text("defaults:\n  - schema_scaled_global\n  - _self_\n")
+    return {"PYTHONPATH": str(site)}, str(tmp_path / "my_conf")
+
+
+def final_G(uri, experiment):
+    from mlflow.tracking import MlflowClient
+
+    c = MlflowClient(uri)
+    (run,) = c.search_runs([c.get_experiment_by_name(experiment).experiment_id])
+    return run, [m.value for m in sorted(c.get_metric_history(run.info.run_id, "G"), key=lambda m: m.step)]
+
+
+def test_an_outside_reward_registers_and_trains_through_dr_train(tmp_path):
+    env, conf = plugin_env(tmp_path)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    common = ["scale=smoke", "seed=2", "approximator=none", f"tracking.uri={uri}"]
+    mine = dr_train(["--config-dir", conf, "reward=scaled_global", "reward.scale=1.0",
+                     "tracking.experiment=plugin", *common], tmp_path, **env)
+    assert mine.returncode == 0, mine.stderr[-3000:]
+    ref = dr_train(["reward=global", "tracking.experiment=ref", *common], tmp_path)
+    assert ref.returncode == 0, ref.stderr[-3000:]
+    run, curve = final_G(uri, "plugin")
+    assert run.info.status == "FINISHED" and run.data.tags["reward"] == "scaled_global"
+    assert run.data.params["reward.scale"] == "1.0"
+    # scale 1 is G itself: the learner received the plugin's rewards, step for step
+    assert curve == final_G(uri, "ref")[1] and len(curve) == 6
+
+
+def test_an_outside_option_is_validated_before_any_compute(tmp_path):
+    env, conf = plugin_env(tmp_path)
+    proc = dr_train(["--config-dir", conf, "reward=scaled_global", "reward.scale=inf", "approximator=none"],
+                    tmp_path, **env)
+    assert proc.returncode == 2
+    assert "reward.scale: must be a finite number > 0, got inf" in proc.stderr
+    assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_a_plugin_that_does_not_import_is_named(tmp_path):
+    proc = dr_train(["scale=smoke"], tmp_path, DR_PLUGINS="no_such_plugin_module")
+    assert proc.returncode == 2
+    assert "cannot import plugin module 'no_such_plugin_module'" in proc.stderr
+    assert proc.stderr.strip().count("\n") == 0, proc.stderr  # one line, no traceback
+    json.dumps(proc.stderr)
