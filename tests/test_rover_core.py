@@ -54,10 +54,15 @@ def _forms(rng, B=3, T=4, N=5, P=6):
     }
 
 
-@pytest.mark.parametrize("form", ["[P,2]", "[B,P,2]", "[B,T,P,2]"])
+@pytest.mark.parametrize("form", ["[P,2]", "[B,1,P,2]", "[B,T,P,2]"])
 def test_step_functions_broadcast_pois_like_numpy(form):
+    """Positions ``[B, T, N, 2]`` (any leading axes) with POIs broadcasting against them."""
     traj, forms = _forms(np.random.default_rng(1))
-    (pp, pv), at = forms[form]
+    if form == "[B,1,P,2]":
+        (pp, pv), at = forms["[B,P,2]"]
+        pp, pv = pp[:, None], pv[:, None]
+    else:
+        (pp, pv), at = forms[form]
     B, T, N = traj.shape[:3]
     sens = rover.sensors(traj, pp, pv, 1.0)
     core = rover_core.sensors(traj, pp, pv, 1.0)
@@ -76,9 +81,21 @@ def test_step_functions_broadcast_pois_like_numpy(form):
                 assert D_t[b, t, i] == pytest.approx(want, abs=1e-9)
 
 
+def test_step_functions_take_per_episode_pois_for_one_step():
+    traj, forms = _forms(np.random.default_rng(4))
+    (pp, pv), at = forms["[B,P,2]"]
+    step = traj[:, 0]  # [B, N, 2] with POIs [B, P, 2]
+    G_t = rover.step_reward(step, pp, pv, 1.0)
+    for b in range(len(step)):
+        assert G_t[b] == pytest.approx(ref_step(step[b], *at(b, 0), 1.0), rel=1e-10)
+    with pytest.raises(RuntimeError):  # [B, T, N, 2] against [B, P, 2] does not broadcast, as in numpy
+        rover.step_reward(traj, pp, pv, 1.0)
+
+
 @pytest.mark.parametrize("aggregate", ["sum", "max"])
 @pytest.mark.parametrize("form", ["[P,2]", "[B,P,2]", "[B,T,P,2]"])
 def test_episode_functions_broadcast_pois_like_numpy(form, aggregate):
+    """An episode ``[B, T, N, 2]``: POIs without a step axis are shared by the T steps."""
     traj, forms = _forms(np.random.default_rng(2))
     (pp, pv), at = forms[form]
     B, T, N = traj.shape[:3]

@@ -9,6 +9,7 @@ of the wheel with its dependencies is the README's recipe; see its Install secti
 """
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -25,8 +26,16 @@ pytestmark = [pytest.mark.slow, pytest.mark.integration]
 def installed(tmp_path_factory):
     """(bin folder, env) of a new venv holding the wheel built from this checkout."""
     root = tmp_path_factory.mktemp("wheel")
+    # build from a copy of the files git tracks or would track (no stale build/ folder)
+    files = subprocess.check_output(["git", "-C", str(ROOT), "ls-files", "--cached", "--others",
+                                     "--exclude-standard"], text=True).splitlines()
+    src = root / "src"
+    for name in files:
+        if (ROOT / name).is_file():
+            (src / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, src / name)
     build = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
-                            "-w", str(root / "dist"), str(ROOT)], capture_output=True, text=True, timeout=300)
+                            "-w", str(root / "dist"), str(src)], capture_output=True, text=True, timeout=300)
     assert build.returncode == 0, build.stderr[-3000:]
     (wheel,) = (root / "dist").glob("difference_rewards-*.whl")
     env_dir = root / "venv"
