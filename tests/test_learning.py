@@ -33,7 +33,7 @@ def test_difference_reward_beats_global_reward():
 
 def test_epsilon_greedy_explores_at_the_configured_rate():
     from difference_rewards.domains.bar import BarDomain
-    from difference_rewards.rewards import GlobalReward
+    from difference_rewards.rewards.evaluations import GlobalReward
 
     dom = BarDomain(20000, 10, 10.0)
     learner = ValueTableLearner(ValueTableConfig(epsilon=0.2), dom, GlobalReward(None, dom), [0])
@@ -54,7 +54,7 @@ def test_epsilon_greedy_explores_at_the_configured_rate():
 
 def test_greedy_cache_equals_argmax_after_training():
     from difference_rewards.domains.bar import BarDomain
-    from difference_rewards.rewards import DifferenceReward
+    from difference_rewards.rewards.evaluations import DifferenceReward
 
     dom = BarDomain(300, 7, 5.0)
     learner = ValueTableLearner(ValueTableConfig(tie_break=0.0), dom, DifferenceReward(None, dom), [0, 1])

@@ -5,8 +5,6 @@ The plugin below lives in a temporary folder, is found through the
 ``pip install`` of a plugin package writes), and runs through ``dr-train`` with its
 yaml in a user config folder (``--config-dir``).
 """
-import json
-
 from conftest import dr_train
 
 PLUGIN = '''
@@ -92,4 +90,16 @@ def test_a_plugin_that_does_not_import_is_named(tmp_path):
     assert proc.returncode == 2
     assert "cannot import plugin module 'no_such_plugin_module'" in proc.stderr
     assert proc.stderr.strip().count("\n") == 0, proc.stderr  # one line, no traceback
-    json.dumps(proc.stderr)
+
+
+def test_a_plugin_that_breaks_or_clashes_is_named_in_one_line(tmp_path):
+    (tmp_path / "broken_plugin.py").write_text("raise RuntimeError('boom')\n")
+    (tmp_path / "clash_plugin.py").write_text(
+        "from difference_rewards.config import register\n"
+        "from difference_rewards.domains.configs import BarConfig\n"
+        "register('domain', 'bar', BarConfig)\n")
+    for module, needle in (("broken_plugin", "RuntimeError: boom"), ("clash_plugin", "registered twice")):
+        proc = dr_train(["scale=smoke"], tmp_path, DR_PLUGINS=module, PYTHONPATH=str(tmp_path))
+        assert proc.returncode == 2, proc.stderr[-2000:]
+        assert f"cannot import plugin module {module!r}" in proc.stderr and needle in proc.stderr
+        assert proc.stderr.strip().count("\n") == 0, proc.stderr

@@ -68,6 +68,7 @@ class Option:
 
 
 _OPTIONS: dict[str, dict[str, Option]] = {axis: {} for axis in AXES}
+_loaded_for: str | None = None  # the $DR_PLUGINS the plugins were loaded for
 
 
 def register(axis: str, name: str, schema: type, target: Any = None, **capabilities) -> Option:
@@ -86,18 +87,24 @@ def register(axis: str, name: str, schema: type, target: Any = None, **capabilit
 
 
 def ensure_loaded() -> None:
-    """Import the built-in axis packages (their registrations) and every plugin."""
+    """Import the built-in axis packages (their registrations) and every plugin, once
+    (again only if ``$DR_PLUGINS`` changes)."""
+    global _loaded_for
+    wanted = os.environ.get(PLUGIN_ENV, "")
+    if _loaded_for == wanted:
+        return
     for pkg in _BUILTIN:
         importlib.import_module(f"difference_rewards.{pkg}")
     from importlib.metadata import entry_points
 
     modules = [ep.value for ep in entry_points(group=PLUGIN_GROUP)]
-    modules += [m.strip() for m in os.environ.get(PLUGIN_ENV, "").split(",") if m.strip()]
+    modules += [m.strip() for m in wanted.split(",") if m.strip()]
     for module in modules:
         try:
             importlib.import_module(module.partition(":")[0])
-        except ImportError as e:
-            raise ConfigError("plugins", f"cannot import plugin module {module!r}: {e}") from None
+        except Exception as e:  # a plugin's own bug must not become our traceback
+            raise ConfigError("plugins", f"cannot import plugin module {module!r}: {type(e).__name__}: {e}") from None
+    _loaded_for = wanted
 
 
 def options(axis: str) -> dict[str, Option]:

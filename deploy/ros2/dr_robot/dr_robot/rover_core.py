@@ -59,6 +59,8 @@ def policy_forward(flat, observation, move_limit: float) -> np.ndarray:
     """The action of policy vectors ``flat [..., n_params]`` at ``observation [..., 8]``."""
     W1, b1, W2, b2 = split(flat)
     x = np.asarray(observation)
+    if x.shape[-1:] != (OBS_DIM,):
+        raise ValueError(f"an observation has {OBS_DIM} sensors {SENSOR_LAYOUT}, got shape {x.shape}")
     h = np.tanh(np.einsum("...i,...ih->...h", x, W1) + b1)
     return np.tanh(np.einsum("...h,...ho->...o", h, W2) + b2) * move_limit
 
