@@ -44,7 +44,16 @@ def trained_bundle(tmp_path_factory):
     assert proc.returncode == 0, proc.stderr[-2000:]
     from dr_deploy.export import export
     from dr_deploy.registry import promote
+    from dr_deploy.signing import PRIVATE, keygen
 
+    keygen(root / "keys")  # the robots trust its public key: trusted_key(bundle)
     promote(uri, experiment="b", reason="push test")
-    export(uri, root / "bundle")
+    export(uri, root / "bundle", root / "keys" / PRIVATE)
     return root / "bundle"
+
+
+def trusted_key(bundle) -> str:
+    """The public key (hex) that signed a bundle made by a fixture here."""
+    from dr_deploy.signing import PUBLIC
+
+    return (Path(bundle).parent / "keys" / PUBLIC).read_text().strip()

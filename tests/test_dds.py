@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 
+from conftest import trusted_key
 from dr_deploy.dds import LOOPBACK, Float32MultiArray, MultiArrayDimension, MultiArrayLayout, String, UInt8MultiArray
 
 pytestmark = pytest.mark.slow
@@ -40,9 +41,9 @@ def dds_env():
     return {**os.environ, "CYCLONEDDS_URI": LOOPBACK, "ROS_DOMAIN_ID": str(random.randint(1, 200)), "CI": "true"}
 
 
-def _robot(env, robot, index, seconds=40):
+def _robot(env, robot, index, seconds=40, key=None):
     return subprocess.Popen([sys.executable, "-m", "dr_deploy.emulator", "--robot", robot, "--rover-index", str(index),
-                             "--seconds", str(seconds), "--domain-id", env["ROS_DOMAIN_ID"]],
+                             "--seconds", str(seconds), "--domain-id", env["ROS_DOMAIN_ID"], "--trusted-key", key],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
@@ -53,10 +54,11 @@ def _push(env, bundle, robots, timeout):
 
 
 def test_push_reaches_two_robots_one_started_late(trained_bundle, dds_env):
-    early = _robot(dds_env, "robot1", 0)
+    key = trusted_key(trained_bundle)
+    early = _robot(dds_env, "robot1", 0, key=key)
     push = _push(dds_env, trained_bundle, "robot1,robot2", 30)
     time.sleep(4)  # robot2 boots after the bundle went out: transient local still delivers it
-    late = _robot(dds_env, "robot2", 1)
+    late = _robot(dds_env, "robot2", 1, key=key)
     out, err = push.communicate(timeout=60)
     for p in (early, late):
         p.terminate()
@@ -67,8 +69,9 @@ def test_push_reaches_two_robots_one_started_late(trained_bundle, dds_env):
 
 
 def test_push_names_robots_that_reject_or_do_not_answer(trained_bundle, dds_env, tmp_path):
-    ok = _robot(dds_env, "robot1", 0)
-    bad = _robot(dds_env, "robot3", 9)  # no such rover slot in a 3-rover bundle
+    key = trusted_key(trained_bundle)
+    ok = _robot(dds_env, "robot1", 0, key=key)
+    bad = _robot(dds_env, "robot3", 9, key=key)  # no such rover slot in a 3-rover bundle
     push = _push(dds_env, trained_bundle, "robot1,robot3,ghost", 8)
     out, err = push.communicate(timeout=60)
     for p in (ok, bad):
@@ -85,3 +88,20 @@ def test_push_names_robots_that_reject_or_do_not_answer(trained_bundle, dds_env,
     refused = _push(dds_env, broken, "robot1", 5)
     out, err = refused.communicate(timeout=60)
     assert refused.returncode == 2 and "is not a valid bundle" in err
+
+
+def test_a_robot_keeps_answering_after_a_push_process_exits(trained_bundle, dds_env):
+    """When a push exits, DDS hands the robot a data-less sample (its writer is gone);
+    the robot must skip it and answer the next push."""
+    robot = _robot(dds_env, "robot1", 0, key=trusted_key(trained_bundle))
+    try:
+        for attempt in range(2):
+            push = _push(dds_env, trained_bundle, "robot1", 20)
+            out, err = push.communicate(timeout=60)
+            assert push.returncode == 0, (attempt, out, err)
+            time.sleep(1.0)  # the first writer's disposal reaches the robot
+        assert robot.poll() is None, "the robot process died"
+    finally:
+        robot.terminate()
+        log = robot.communicate(timeout=10)[0]
+    assert log.count("accepted") == 2 and "Traceback" not in log, log

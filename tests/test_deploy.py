@@ -8,13 +8,15 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import dr_train
+from conftest import dr_train, trusted_key
 from difference_rewards.domains.configs import RoverConfig
 from difference_rewards.domains.rover import RoverDomain, global_reward, sensors
 from difference_rewards.nets import MLPShape, forward
 from dr_deploy.export import export, load_policy
 from dr_deploy.registry import DeployError, history, promote, resolve
+from dr_deploy.signing import PRIVATE, keygen, load_key
 from dr_robot.bundle import MANIFEST, PolicySlot, pack, sha256
+from dr_robot.signing import SIGNATURE
 from dr_robot.hub import QuadrantHub
 from dr_robot.policy import GoalPlanner, OnnxPolicy
 
@@ -30,8 +32,11 @@ def trained(tmp_path_factory):
                      "trials=2", f"tracking.uri={uri}", "tracking.experiment=dep"], root)
     assert proc.returncode == 0, proc.stderr[-2000:]
     v = promote(uri, experiment="dep", reason="test")
-    manifest = export(uri, root / "b1", metres_per_unit=0.5)
-    return {"uri": uri, "root": root, "version": v, "bundle": root / "b1", "manifest": manifest}
+    keygen(root / "keys")
+    key = root / "keys" / PRIVATE
+    manifest = export(uri, root / "b1", key, metres_per_unit=0.5)
+    return {"uri": uri, "root": root, "version": v, "bundle": root / "b1", "manifest": manifest, "key": key,
+            "trusted": [trusted_key(root / "b1")]}
 
 
 def test_export_writes_one_onnx_per_rover_with_parity_and_hashes(trained):
@@ -54,10 +59,10 @@ def test_export_writes_one_onnx_per_rover_with_parity_and_hashes(trained):
 def test_export_refuses_a_failed_parity_an_existing_folder_and_a_run_without_policy(trained):
     uri, root = trained["uri"], trained["root"]
     with pytest.raises(DeployError, match="parity check failed"):
-        export(uri, root / "strict", tolerance=1e-12)
+        export(uri, root / "strict", trained["key"], tolerance=1e-12)
     assert not (root / "strict").exists() and not list(root.glob(".strict.*"))
     with pytest.raises(DeployError, match="exists"):
-        export(uri, trained["bundle"])
+        export(uri, trained["bundle"], trained["key"])
     proc = dr_train(["scale=smoke", f"tracking.uri={uri}", "tracking.experiment=bar"], root)
     assert proc.returncode == 0
     with pytest.raises(DeployError, match="no policy"):
@@ -92,7 +97,7 @@ def _tampered(src: Path, dst: Path, edit) -> bytes:
 
 def test_tampered_bundles_are_rejected_and_the_old_policy_stays(trained, tmp_path):
     b = trained["bundle"]
-    slot = PolicySlot("robot2", 1, OnnxPolicy, store=tmp_path / "store")
+    slot = PolicySlot("robot2", 1, OnnxPolicy, store=tmp_path / "store", trusted_keys=trained["trusted"])
     good = slot.offer(pack(b))
     assert good.state == "accepted" and good.bundle_id == sha256(pack(b))
     active, manifest = slot.active()
@@ -103,14 +108,17 @@ def test_tampered_bundles_are_rejected_and_the_old_policy_stays(trained, tmp_pat
         data[len(data) // 2] ^= 0xFF
         (d / "rover_1.onnx").write_bytes(bytes(data))
 
-    def nine_sensors(d):
+    def nine_sensors(d):  # signed by the trusted key, so the layout check is what refuses it
         m = json.loads((d / MANIFEST).read_text())
         m["observation"]["layout"].append("extra_q0")
-        (d / MANIFEST).write_text(json.dumps(m))
+        text = json.dumps(m).encode()
+        (d / MANIFEST).write_bytes(text)
+        (d / SIGNATURE).write_bytes(load_key(trained["key"]).sign(text))
 
     def other_version(d):  # the manifest of another export over these files
-        export(trained["uri"], tmp_path / "b2", trial=1 - trained["manifest"]["trial"])
+        export(trained["uri"], tmp_path / "b2", trained["key"], trial=1 - trained["manifest"]["trial"])
         shutil.copy(tmp_path / "b2" / MANIFEST, d / MANIFEST)
+        shutil.copy(tmp_path / "b2" / SIGNATURE, d / SIGNATURE)
 
     def old_format(d):
         m = json.loads((d / MANIFEST).read_text())
@@ -129,7 +137,8 @@ def test_tampered_bundles_are_rejected_and_the_old_policy_stays(trained, tmp_pat
         assert status.state == "rejected" and reason in status.reason, (reason, status.reason)
         assert slot.active() == (active, manifest) and slot.bundle_id == good.bundle_id
     assert slot.offer(b"not a zip").reason.startswith("not a bundle archive")
-    assert PolicySlot("robot9", 7, OnnxPolicy).offer(pack(b)).reason == "no policy for rover slot 7: the bundle has 3"
+    assert (PolicySlot("robot9", 7, OnnxPolicy, trusted_keys=trained["trusted"]).offer(pack(b)).reason
+            == "no policy for rover slot 7: the bundle has 3")
     assert (tmp_path / "store" / "active.zip").read_bytes() == kept
 
 
@@ -192,7 +201,7 @@ def test_closed_loop_hub_policy_robot_reproduces_the_simulator(trained):
     robots = [f"robot{k + 1}" for k in range(cfg.n_rovers)]
     hub = QuadrantHub(robots, mpu, m["observation"]["delta_min"], m["observation"]["sensor_radius"])
     hub.set_pois(poi_pos * mpu)
-    slots = [PolicySlot(r, k, OnnxPolicy) for k, r in enumerate(robots)]
+    slots = [PolicySlot(r, k, OnnxPolicy, trusted_keys=trained["trusted"]) for k, r in enumerate(robots)]
     assert all(s.offer(pack(b)).state == "accepted" for s in slots)
     plan = GoalPlanner(mpu, m["action"]["move_limit"] * mpu, m["action"]["arena_metres"])
     poses = {r: [*(start[k] * mpu), rng.uniform(-math.pi, math.pi)] for k, r in enumerate(robots)}

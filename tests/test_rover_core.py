@@ -17,6 +17,7 @@ from difference_rewards.domains.configs import RoverConfig
 from difference_rewards.learners.configs import CCEAConfig
 from difference_rewards.nets import MLPShape, forward, layers_forward, to_layers
 from dr_robot import rover_core
+from conftest import trusted_key
 from test_rover_domain import ref_global, ref_sensors, ref_step, scene
 
 
@@ -157,13 +158,14 @@ import json, sys
 sys.modules["torch"] = None  # any `import torch` now raises ImportError
 import numpy as np
 import dr_robot.hub_node, dr_robot.policy_node  # the nodes' modules import without ROS 2 or torch
+import cryptography  # signature checks: the one package beside numpy and onnxruntime
 from dr_robot.bundle import PolicySlot
 from dr_robot.hub import QuadrantHub
 from dr_robot.policy import GoalPlanner, OnnxPolicy
 
-bundle, robots = sys.argv[1], sys.argv[2].split(",")
+bundle, robots, key = sys.argv[1], sys.argv[2].split(","), sys.argv[3]
 data = open(bundle, "rb").read()
-slot = PolicySlot(robots[1], 1, OnnxPolicy)
+slot = PolicySlot(robots[1], 1, OnnxPolicy, trusted_keys=[key])
 status = slot.offer(data)
 hub = QuadrantHub(robots, metres_per_unit=1.0)
 for k, r in enumerate(robots):
@@ -184,7 +186,8 @@ def test_robot_package_runs_with_torch_unimportable(trained_bundle, tmp_path):
     archive = tmp_path / "bundle.zip"
     archive.write_bytes(pack(trained_bundle))
     robots = ["robot0", "robot1", "robot2"]
-    proc = subprocess.run([sys.executable, "-c", ROBOT_WITHOUT_TORCH, str(archive), ",".join(robots)],
+    proc = subprocess.run([sys.executable, "-c", ROBOT_WITHOUT_TORCH, str(archive), ",".join(robots),
+                           trusted_key(trained_bundle)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])

@@ -12,6 +12,8 @@ import os
 import sys
 from pathlib import Path
 
+from dr_robot.bundle import Limits
+
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
@@ -45,6 +47,15 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--metres-per-unit", type=float, default=1.0, help="world unit -> metres (default: %(default)s)")
     ex.add_argument("--samples", type=int, default=10_000, help="observations in the parity check")
     ex.add_argument("--tolerance", type=float, default=1e-5)
+    ex.add_argument("--key", type=Path, default=os.environ.get("DR_SIGNING_KEY"),
+                    help="the private signing key from `dr-deploy keygen` (default: $DR_SIGNING_KEY)")
+    ex.add_argument("--max-step", type=float, default=Limits.max_step,
+                    help="the robots' max_step in metres: refuse a bundle they would refuse (default: %(default)s)")
+    ex.add_argument("--max-arena", type=float, default=Limits.max_arena,
+                    help="the robots' max_arena in metres (default: %(default)s)")
+
+    kg = sub.add_parser("keygen", help="make the bundle signing key pair (public key for the robots' trusted_keys)")
+    kg.add_argument("--out", type=Path, required=True, help="folder for bundle-signing.pem / .pub")
 
     pu = sub.add_parser("push", help="deliver a bundle to robots over ROS 2 and wait for their answers")
     pu.add_argument("bundle", type=Path)
@@ -89,12 +100,23 @@ def _history(args) -> int:
 
 def _export(args) -> int:
     from .export import export
+    from .registry import DeployError
 
-    m = export(args.uri, args.out, args.name, None if args.run else args.alias, args.run, args.trial,
-               args.metres_per_unit, args.samples, args.tolerance)
+    if args.key is None:
+        raise DeployError("export signs the bundle: give --key (a key from `dr-deploy keygen`) or set $DR_SIGNING_KEY")
+    m = export(args.uri, args.out, args.key, args.name, None if args.run else args.alias, args.run, args.trial,
+               args.metres_per_unit, args.samples, args.tolerance, Limits(args.max_step, args.max_arena))
     print(f"bundle {args.out}: {len(m['policies'])} rover policies from run {m['model']['run_id']} "
           f"(version {m['model']['version']}); parity max |error| {m['parity']['max_abs_err']:.2g} "
           f"on {m['parity']['samples']} observations")
+    return 0
+
+
+def _keygen(args) -> int:
+    from .signing import PRIVATE, keygen
+
+    pub = keygen(args.out)
+    print(f"private key {args.out / PRIVATE} (keep it secret); public key, for each robot's trusted_keys:\n{pub}")
     return 0
 
 
@@ -119,7 +141,7 @@ def _push(args) -> int:
     return 0
 
 
-COMMANDS = {"promote": _promote, "history": _history, "export": _export, "push": _push}
+COMMANDS = {"promote": _promote, "history": _history, "export": _export, "keygen": _keygen, "push": _push}
 
 if __name__ == "__main__":
     sys.exit(main())

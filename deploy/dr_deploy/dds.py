@@ -100,10 +100,16 @@ class Bus:
 
 
 def poll(reader, until: float, interval: float = 0.05):
-    """Yield samples from ``reader`` until the monotonic deadline ``until``."""
+    """Yield samples from ``reader`` until the monotonic deadline ``until``; the
+    data-less samples DDS delivers when a writer goes away (``InvalidSample``) are
+    skipped, not handed on."""
+    from cyclonedds.internal import InvalidSample
+
     while time.monotonic() < until:
         got = reader.take(N=32)
         for sample in got:
+            if isinstance(sample, InvalidSample):
+                continue
             yield sample
         if not got:
             time.sleep(interval)

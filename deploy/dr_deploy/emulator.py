@@ -14,17 +14,18 @@ import sys
 import time
 
 from dr_robot import topics
-from dr_robot.bundle import PolicySlot
+from dr_robot.bundle import Limits, PolicySlot
 from dr_robot.policy import OnnxPolicy
 
 from .dds import Bus, String, UInt8MultiArray, poll, use_loopback
 
 
-def serve(robot: str, rover_index: int, seconds: float, bundles: int, domain_id: int = 0, store=None) -> int:
+def serve(robot: str, rover_index: int, seconds: float, bundles: int, domain_id: int = 0, store=None,
+          trusted_keys=(), limits: Limits = Limits()) -> int:
     bus = Bus(domain_id)
     reader = bus.reader(topics.scoped(robot, topics.BUNDLE), UInt8MultiArray)
     writer = bus.writer(topics.scoped(robot, topics.STATUS), String)
-    slot = PolicySlot(robot, rover_index, OnnxPolicy, store=store)
+    slot = PolicySlot(robot, rover_index, OnnxPolicy, store=store, trusted_keys=trusted_keys, limits=limits)
     print(f"{robot}: ready", flush=True)
     seen = 0
     for sample in poll(reader, time.monotonic() + seconds):
@@ -47,10 +48,14 @@ def main(argv=None) -> int:
     ap.add_argument("--domain-id", type=int, default=0)
     ap.add_argument("--store", default=None, help="persist accepted bundles here")
     ap.add_argument("--loopback", action="store_true", help="keep DDS on 127.0.0.1")
+    ap.add_argument("--trusted-key", action="append", default=[], help="a signer's public key (hex); repeatable")
+    ap.add_argument("--max-step", type=float, default=Limits.max_step, help="this robot's max_step (metres)")
+    ap.add_argument("--max-arena", type=float, default=Limits.max_arena, help="this robot's max_arena (metres)")
     args = ap.parse_args(argv)
     if args.loopback:
         use_loopback()
-    return serve(args.robot, args.rover_index, args.seconds, args.bundles, args.domain_id, args.store)
+    return serve(args.robot, args.rover_index, args.seconds, args.bundles, args.domain_id, args.store,
+                 args.trusted_key, Limits(args.max_step, args.max_arena))
 
 
 if __name__ == "__main__":

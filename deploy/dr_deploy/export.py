@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import math
 import shutil
 import tempfile
 import warnings
@@ -19,9 +20,11 @@ from pathlib import Path
 import numpy as np
 
 from dr_robot import rover_core
-from dr_robot.bundle import FORMAT, MANIFEST, sha256
+from dr_robot.bundle import FORMAT, MANIFEST, BundleError, Limits, check_action, sha256
+from dr_robot.signing import SIGNATURE
 
 from .registry import DeployError, resolve
+from .signing import load_key, signer
 
 
 def load_policy(uri: str, run_id: str) -> dict:
@@ -115,11 +118,16 @@ def parity(model: bytes, flat: np.ndarray, spec: dict, obs: np.ndarray) -> float
     return float(np.abs(got - ref).max())
 
 
-def export(uri: str, out: Path, name: str = "rover-policy", alias: str | None = "hardware", run_id: str | None = None,
-           trial: int | None = None, metres_per_unit: float = 1.0, samples: int = 10_000,
-           tolerance: float = 1e-5) -> dict:
-    """Write the bundle folder ``out``; return its manifest."""
+def export(uri: str, out: Path, key: Path, name: str = "rover-policy", alias: str | None = "hardware",
+           run_id: str | None = None, trial: int | None = None, metres_per_unit: float = 1.0, samples: int = 10_000,
+           tolerance: float = 1e-5, limits: Limits = Limits()) -> dict:
+    """Write the bundle folder ``out``, its manifest signed with the private ``key``
+    (``dr-deploy keygen``); return the manifest. ``limits``: the robots' own (metres);
+    a bundle they would refuse is not written."""
     out = Path(out)
+    signing_key = load_key(key)
+    if not (math.isfinite(metres_per_unit) and metres_per_unit > 0):
+        raise DeployError(f"metres_per_unit must be a finite number > 0, got {metres_per_unit!r}")
     if out.exists():
         raise DeployError(f"{out} exists; export to a new folder (bundles are immutable)")
     rid, version = resolve(uri, name, alias, run_id)
@@ -164,7 +172,14 @@ def export(uri: str, out: Path, name: str = "rover-policy", alias: str | None = 
             "parity": {"samples": len(obs), "max_abs_err": worst, "tolerance": tolerance},
             "files": files,
         }
-        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True))
+        manifest["signature"] = signer(signing_key)
+        try:
+            check_action(manifest["action"], limits)
+        except BundleError as e:
+            raise DeployError(f"the robots would refuse this bundle: {e}") from None
+        text = json.dumps(manifest, indent=2, sort_keys=True).encode()
+        (tmp / MANIFEST).write_bytes(text)
+        (tmp / SIGNATURE).write_bytes(signing_key.sign(text))
         tmp.chmod(0o755)
         tmp.rename(out)
     except BaseException:

@@ -15,7 +15,8 @@
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <!-- onnxruntime and difference-rewards (for the hub) come from pip; see deploy/README.md -->
+  <exec_depend>python3-cryptography</exec_depend>
+  <!-- onnxruntime comes from pip; see deploy/README.md. No torch, no difference-rewards. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -14,7 +14,7 @@ setup(
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
     ],
-    install_requires=["setuptools", "numpy", "onnxruntime"],
+    install_requires=["setuptools", "numpy", "onnxruntime", "cryptography"],
     zip_safe=True,
     maintainer="difference-rewards maintainers",
     maintainer_email="maintainers@difference-rewards.invalid",

@@ -3,8 +3,10 @@
 /**/dr_policy:
   ros__parameters:
     base_frame: base_link
-    max_step: 0.0          # metres per goal; 0 = the bundle's move limit x metres_per_unit
+    max_step: 1.0          # metres: the longest goal this robot takes; a bundle asking more is refused
+    max_arena: 50.0        # metres: the largest arena a bundle may name
     bundle_dir: /var/lib/dr_robot   # accepted bundles persist here (active.zip)
+    trusted_keys: [""]     # Ed25519 public keys (hex) whose signed bundles this robot takes (dr-deploy keygen)
 /robot1/dr_policy:
   ros__parameters: {robot: robot1, rover_index: 0}
 /robot2/dr_policy:

@@ -56,8 +56,11 @@ class GoalPlanner:
             dy = min(max(y + dy, 0.0), self.arena) - y
         return dx, dy
 
-    def goal(self, displacement, x: float, y: float, yaw: float) -> tuple[float, float, float]:
-        """The goal relative to the robot, in its base frame, facing the direction of travel."""
+    def goal(self, displacement, x: float, y: float, yaw: float) -> tuple[float, float, float] | None:
+        """The goal relative to the robot, in its base frame, facing the direction of
+        travel; None (no goal) when the displacement or the pose is not finite."""
+        if not all(math.isfinite(float(v)) for v in (*displacement, x, y, yaw)):
+            return None
         dx, dy = self.world_step(displacement, x, y)
         c, s = math.cos(yaw), math.sin(yaw)
         bx, by = c * dx + s * dy, -s * dx + c * dy

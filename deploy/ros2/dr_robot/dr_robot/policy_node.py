@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from . import topics
-from .bundle import PolicySlot
+from .bundle import Limits, PolicySlot
 from .policy import GoalPlanner, OnnxPolicy, quaternion_from_yaw
 from .ros import pose_from_odometry, spin
 
@@ -36,9 +36,14 @@ def main(args=None) -> None:
             p = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
             self.robot = p("robot", self.get_namespace().strip("/") or "robot")
             self.base_frame = p("base_frame", "base_link")
-            self.max_step = p("max_step", 0.0)  # metres; 0: the bundle's move limit
+            # this robot's own limits (metres): a bundle asking more is refused, goals never exceed them
+            self.limits = Limits(max_step=p("max_step", 1.0), max_arena=p("max_arena", 50.0))
             store = p("bundle_dir", "")
-            self.slot = PolicySlot(self.robot, p("rover_index", 0), OnnxPolicy, store=Path(store) if store else None)
+            trusted = [k for k in p("trusted_keys", [""]) if k]  # Ed25519 public keys (hex) of signers
+            self.slot = PolicySlot(self.robot, p("rover_index", 0), OnnxPolicy, store=Path(store) if store else None,
+                                   trusted_keys=trusted, limits=self.limits)
+            if not trusted:
+                self.get_logger().warn("no trusted_keys: every bundle will be refused")
             self.pose = None
             self.status = self.create_publisher(String, topics.STATUS, latched_qos())
             self.create_subscription(UInt8MultiArray, topics.BUNDLE, self.on_bundle, latched_qos())
@@ -59,9 +64,13 @@ def main(args=None) -> None:
             if policy is None or self.pose is None:
                 return
             action = manifest["action"]
-            step = self.max_step or action["move_limit"] * action["metres_per_unit"]
-            planner = GoalPlanner(action["metres_per_unit"], step, action.get("arena_metres"))
-            bx, by, yaw = planner.goal(policy.displacement(list(msg.data)), *self.pose)
+            step = min(self.limits.max_step, action["move_limit"] * action["metres_per_unit"])
+            planner = GoalPlanner(action["metres_per_unit"], step, action["arena_metres"])
+            goal_xy = planner.goal(policy.displacement(list(msg.data)), *self.pose)
+            if goal_xy is None:  # a non-finite sensor, action or pose: no goal this step
+                self.get_logger().warn("non-finite policy output or pose; no goal sent")
+                return
+            bx, by, yaw = goal_xy
             goal = NavigateToPose.Goal()
             goal.pose.header.frame_id = self.base_frame
             goal.pose.header.stamp = self.get_clock().now().to_msg()
