@@ -78,11 +78,13 @@ def test_train_sweep_figures_and_factoredness_from_the_wheel(installed, tmp_path
     single = run(installed, tmp_path, "dr-train", "scale=smoke", "seed=4", f"tracking.uri={uri}",
                  "tracking.experiment=single", "hydra.run.dir=outputs/single")
     assert "error" not in single.stderr.lower()
-    run(installed, tmp_path, "dr-train", "-m", "scale=smoke", "reward=global,difference", "approximator=none",
-        f"tracking.uri={uri}", "tracking.experiment=multi", "hydra.sweep.dir=multirun/multi")
     dry = run(installed, tmp_path, "dr-sweep", "figure3", "--scale", "paper", "--dry-run")
     assert "experiment=rover10_paper" in dry.stdout and "scale=paper" in dry.stdout
-    run(installed, tmp_path, "dr-sweep", "figure2", "--scale", "smoke", f"tracking.uri={uri}")
+    # the multirun dr-sweep figure2 --scale smoke prints, run through the installed dr-train
+    (command,) = run(installed, tmp_path, "dr-sweep", "figure2", "--scale", "smoke", f"tracking.uri={uri}",
+                     "--dry-run").stdout.splitlines()
+    assert command.startswith("dr-train -m ")
+    run(installed, tmp_path, *command.split())
     fig = run(installed, tmp_path, "dr-figures", "figure2", "--scale", "smoke", "--tracking-uri", uri,
               "--out", str(tmp_path / "figs"))
     assert (tmp_path / "figs" / "figure2-smoke" / "figure2-smoke.png").exists(), fig.stdout
@@ -91,10 +93,10 @@ def test_train_sweep_figures_and_factoredness_from_the_wheel(installed, tmp_path
 
     c = MlflowClient(uri)
     runs = {e: c.search_runs([c.get_experiment_by_name(e).experiment_id], "attributes.status = 'FINISHED'")
-            for e in ("single", "multi", "figure2-smoke")}
+            for e in ("single", "figure2-smoke")}
     assert len(runs["single"]) == 1
-    assert len([r for r in runs["multi"] if r.data.tags.get("kind") != "sweep"]) == 2
-    assert len([r for r in runs["figure2-smoke"] if r.data.tags.get("kind") != "sweep"]) == 3
+    jobs = [r for r in runs["figure2-smoke"] if r.data.tags.get("kind") != "sweep"]
+    assert sorted(r.data.tags["reward"] for r in jobs) == ["approx_difference", "difference", "global"]
     assert runs["single"][0].data.tags["git_commit"].startswith("v")  # a wheel has no git history
     rid = runs["single"][0].info.run_id
     fac = run(installed, tmp_path, "dr-factoredness", "--run", rid, "--uri", uri, "--samples", "2000",
