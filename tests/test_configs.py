@@ -228,3 +228,16 @@ def test_a_file_that_is_not_a_database_is_refused(tmp_path):
     with pytest.raises(TrackingStoreError, match="not a sqlite database"):
         check_store(f"sqlite:///{tmp_path / 'notes.db'}")
     assert (tmp_path / "notes.db").read_text() == "my notes"  # untouched
+
+
+def test_user_errors_survive_the_trip_from_a_worker_process():
+    """joblib workers send a job's exception back pickled: each error rebuilds whole."""
+    import pickle
+
+    from difference_rewards.runtime.checkpoints import CheckpointError
+    from difference_rewards.tracking.preflight import TrackingStoreError
+
+    for err in (ConfigError("learner.epsilon", "must be in [0, 1], got 2"), CheckpointError("/x.npz", "truncated"),
+                TrackingStoreError("sqlite:///x.db", "folder missing")):
+        back = pickle.loads(pickle.dumps(err))
+        assert type(back) is type(err) and str(back) == str(err)
