@@ -118,8 +118,11 @@ def test_keygen_writes_a_private_key_only_its_owner_reads_and_never_overwrites(t
 
 
 def _zip(members):
+    import warnings
+
     buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+    with warnings.catch_warnings(), zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        warnings.simplefilter("ignore")  # duplicate names are one of the attacks
         for name, data in members:
             z.writestr(name, data)
     return buf.getvalue()
@@ -150,3 +153,40 @@ def test_a_non_finite_action_or_pose_sends_no_goal():
     assert plan.goal([math.nan, 0.0], 1.0, 1.0, 0.0) is None
     assert plan.goal([0.5, 0.0], math.inf, 1.0, 0.0) is None
     assert plan.goal([0.5, 0.0], 1.0, 1.0, 0.0) == pytest.approx((0.5, 0.0, 0.0))
+
+
+def test_offer_never_raises_and_swaps_only_a_whole_bundle(signed):
+    d, slot, key = signed
+    edit_manifest(d, lambda m: m.update(model=None), key=key)  # metadata of an odd shape is not fatal
+    status = slot.offer(pack(d))
+    assert status.state == "accepted" and status.model_version == ""
+    for junk in ("a string", None, 42):
+        assert slot.offer(junk).state == "rejected"
+    edit_manifest(d, lambda m: m.update(observation="not a section"), key=key)
+    assert "observation layout differs" in slot.offer(pack(d)).reason
+
+
+def test_two_archive_members_of_one_name_are_refused(signed):
+    d, slot, _ = signed
+    files = B.unpack(pack(d))
+    dup = _zip([*files.items(), (MANIFEST, files[MANIFEST])])
+    assert slot.offer(dup).reason == "the archive holds two files of the same name"
+
+
+def test_the_robots_own_limits_and_keys_must_be_sane(trained_bundle, tmp_path):
+    for bad in (math.nan, math.inf, 0.0, -1.0):
+        with pytest.raises(ValueError, match="must be a finite number of metres > 0"):
+            Limits(max_step=bad)
+    from dr_robot.signing import SignatureError
+
+    with pytest.raises(SignatureError, match="64 hex digits"):
+        PolicySlot("r", 0, OnnxPolicy, trusted_keys=["not-a-key"])
+    import subprocess
+    import sys
+
+    uri = f"sqlite:///{trained_bundle.parent / 'mlflow.db'}"
+    proc = subprocess.run([sys.executable, "-m", "dr_deploy.cli", "--tracking-uri", uri, "export", "--out",
+                           str(tmp_path / "x"), "--key", str(trained_bundle.parent / "keys" / PRIVATE),
+                           "--max-step", "nan"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "max_step must be a finite number" in proc.stderr, proc.stderr
+    assert proc.stderr.strip().count("\n") == 0 and not (tmp_path / "x").exists()

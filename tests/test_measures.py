@@ -169,3 +169,15 @@ def test_visited_states_follow_the_trained_team():
     m = measure_rover(dom, 3_000, [0, 1], trial_pois=pois, visited=visited).result("delta", prefix="visited/")
     assert m.factoredness["D"].tolist() == [1.0, 1.0]
     assert all(k.startswith("visited/") for k in m.metrics("difference"))
+
+
+def test_dr_factoredness_refuses_an_unknown_run_and_zero_samples_in_one_line(tmp_path, store):
+    import subprocess
+    import sys
+
+    for args, needle in ((["--run", "deadbeef"], "no such run in the store"),
+                         (["domain=rover", "--samples", "0"], "--samples: must be > 0")):
+        proc = subprocess.run([sys.executable, "-m", "difference_rewards.commands.factoredness", "--uri", store, *args],
+                              capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        assert proc.returncode == 2 and needle in proc.stderr, proc.stderr
+        assert "Traceback" not in proc.stderr and proc.stderr.strip().splitlines()[-1].startswith("error: ")

@@ -103,3 +103,25 @@ def test_a_plugin_that_breaks_or_clashes_is_named_in_one_line(tmp_path):
         assert proc.returncode == 2, proc.stderr[-2000:]
         assert f"cannot import plugin module {module!r}" in proc.stderr and needle in proc.stderr
         assert proc.stderr.strip().count("\n") == 0, proc.stderr
+
+
+def test_an_outside_class_that_does_not_import_is_refused_before_any_record(tmp_path):
+    (tmp_path / "bad_target.py").write_text(PLUGIN.replace("ScaledGlobal, label", "'no_such_module_zz:Thing', label"))
+    conf = tmp_path / "c" / "reward"
+    conf.mkdir(parents=True)
+    (conf / "scaled_global.yaml").write_text("defaults:\n  - schema_scaled_global\n  - _self_\n")
+    proc = dr_train(["--config-dir", str(tmp_path / "c"), "reward=scaled_global", "approximator=none", "scale=smoke"],
+                    tmp_path, DR_PLUGINS="bad_target", PYTHONPATH=str(tmp_path))
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "option 'scaled_global': its class 'no_such_module_zz:Thing' cannot be loaded" in proc.stderr
+    assert proc.stderr.strip().count("\n") == 0 and not (tmp_path / "mlflow.db").exists()
+
+
+def test_a_user_file_with_a_shipped_name_is_named_as_ignored(tmp_path):
+    mine = tmp_path / "mine" / "domain"
+    mine.mkdir(parents=True)
+    (mine / "bar.yaml").write_text("defaults:\n  - schema_bar\n  - _self_\nn_agents: 7\n")
+    proc = dr_train(["--config-dir", str(tmp_path / "mine"), "--cfg", "job"], tmp_path)
+    assert proc.returncode == 0
+    assert f"warning: {tmp_path / 'mine'}/domain/bar.yaml has the name of a shipped config" in proc.stderr
+    assert "n_agents: 1000" in proc.stdout  # what Hydra does: the shipped file wins

@@ -104,8 +104,12 @@ def _export(args) -> int:
 
     if args.key is None:
         raise DeployError("export signs the bundle: give --key (a key from `dr-deploy keygen`) or set $DR_SIGNING_KEY")
+    try:
+        limits = Limits(args.max_step, args.max_arena)
+    except ValueError as e:
+        raise DeployError(str(e).replace("the robot's", "--")) from None
     m = export(args.uri, args.out, args.key, args.name, None if args.run else args.alias, args.run, args.trial,
-               args.metres_per_unit, args.samples, args.tolerance, Limits(args.max_step, args.max_arena))
+               args.metres_per_unit, args.samples, args.tolerance, limits)
     print(f"bundle {args.out}: {len(m['policies'])} rover policies from run {m['model']['run_id']} "
           f"(version {m['model']['version']}); parity max |error| {m['parity']['max_abs_err']:.2g} "
           f"on {m['parity']['samples']} observations")

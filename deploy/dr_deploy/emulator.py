@@ -15,6 +15,7 @@ import time
 
 from dr_robot import topics
 from dr_robot.bundle import Limits, PolicySlot
+from dr_robot.signing import SignatureError, normalise_key
 from dr_robot.policy import OnnxPolicy
 
 from .dds import Bus, String, UInt8MultiArray, poll, use_loopback
@@ -54,8 +55,13 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.loopback:
         use_loopback()
+    try:
+        limits = Limits(args.max_step, args.max_arena)
+        [normalise_key(k) for k in args.trusted_key]
+    except (ValueError, SignatureError) as e:
+        ap.error(str(e))
     return serve(args.robot, args.rover_index, args.seconds, args.bundles, args.domain_id, args.store,
-                 args.trusted_key, Limits(args.max_step, args.max_arena))
+                 args.trusted_key, limits)
 
 
 if __name__ == "__main__":

@@ -7,12 +7,11 @@ on ``/<robot>/dr_policy/status`` with a JSON Status naming the bundle's sha256.
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
 
 from dr_robot import topics
-from dr_robot.bundle import MANIFEST, SENSOR_LAYOUT, BundleError, Limits, Status, pack, sha256, unpack, verify
+from dr_robot.bundle import MANIFEST, SENSOR_LAYOUT, BundleError, Status, pack, sha256, unpack, verify
 
 from .dds import Bus, String, UInt8MultiArray, poll
 from .registry import DeployError
@@ -29,7 +28,7 @@ def push(bundle: Path, robots: list[str], timeout: float = 30.0, domain_id: int 
         files = unpack(data)
         # signed by the key it names, complete, finite: what any robot checks before its own key and limits
         signed_by = json.loads(files.get(MANIFEST, b"{}")).get("signature", {}).get("public_key", "")
-        verify(files, SENSOR_LAYOUT, 0, [signed_by] if signed_by else [], Limits(math.inf, math.inf))
+        verify(files, SENSOR_LAYOUT, 0, [signed_by] if signed_by else [], limits=None)
     except (BundleError, ValueError, AttributeError) as e:
         raise DeployError(f"{bundle} is not a valid bundle: {e}") from e
     bundle_id = sha256(data)

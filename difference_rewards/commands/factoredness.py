@@ -46,6 +46,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _apply(cfg, args):
+    if not args.samples > 0:
+        raise ConfigError("--samples", f"must be > 0 to measure anything, got {args.samples}")
     cfg.measure.samples = args.samples
     cfg.measure.reading, cfg.measure.pois, cfg.measure.states = args.reading, args.pois, args.states
     if args.seed is not None:

@@ -6,6 +6,7 @@ non-zero. A bad config or an unusable store ends a single run with one line, exi
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -39,6 +40,7 @@ def main() -> None:
     except ConfigError as e:  # a plugin that does not import
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
+    _warn_shadowed(sys.argv[1:])
     code = 0
     try:
         hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="config")(_task)()
@@ -48,6 +50,19 @@ def main() -> None:
     if failed and not code:
         code = 1
     sys.exit(code)
+
+
+def _warn_shadowed(argv: list[str]) -> None:
+    """Say which files of a user's --config-dir are ignored for having a shipped name."""
+    from ..config.resources import shadowed
+
+    dirs = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a in ("--config-dir", "-cd")]
+    dirs += [a.split("=", 1)[1] for a in argv if a.startswith("--config-dir=")]
+    for d in dirs:
+        for name in shadowed(d):
+            print(f"warning: {d}/{name} has the name of a shipped config, which Hydra reads first, so yours "
+                  f"is ignored; give it a new name (for example conf/experiment/my_{Path(name).stem}.yaml)",
+                  file=sys.stderr)
 
 
 if __name__ == "__main__":

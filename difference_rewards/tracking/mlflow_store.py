@@ -114,7 +114,7 @@ def read_run(uri: str, run_id: str, extra: tuple[str, ...] = ()):
     try:
         run = c.get_run(run_id)
     except Exception as e:
-        raise CheckpointError(f"no run {run_id!r} in the store {uri}") from e
+        raise CheckpointError(f"run {run_id}", f"no such run in the store {uri}") from e
     names = ("config.yaml", "checkpoint.npz", *extra)
     with tempfile.TemporaryDirectory() as tmp:
         try:

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Callable
 
 from .rover_core import SENSOR_LAYOUT
-from .signing import SIGNATURE, SignatureError, verify_signature
+from .signing import SIGNATURE, SignatureError, normalise_key, verify_signature
 
 FORMAT = "difference-rewards/bundle/v2"
 MANIFEST = "manifest.json"
@@ -45,6 +45,12 @@ class Limits:
 
     max_step: float = 1.0
     max_arena: float = 50.0
+
+    def __post_init__(self):
+        for key in ("max_step", "max_arena"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"the robot's {key} must be a finite number of metres > 0, got {v!r}")
 
 
 def sha256(data: bytes) -> str:
@@ -88,6 +94,9 @@ def unpack(data: bytes) -> dict[str, bytes]:
     try:
         with zipfile.ZipFile(io.BytesIO(data)) as z:
             infos = z.infolist()
+            names = [i.filename for i in infos]
+            if len(set(names)) != len(names):
+                raise BundleError("the archive holds two files of the same name")
             if len(infos) > MAX_MEMBERS:
                 raise BundleError(f"the archive holds {len(infos)} files, over the bound of {MAX_MEMBERS}")
             for i in infos:
@@ -108,26 +117,29 @@ def unpack(data: bytes) -> dict[str, bytes]:
         raise BundleError(f"not a bundle archive ({e})") from e
 
 
-def check_action(action, limits: Limits) -> None:
-    """The manifest's action values: finite and positive, within this robot's limits."""
+def check_action(action, limits: Limits | None) -> None:
+    """The manifest's action values: finite and positive, within this robot's limits
+    (``None``: no robot's, only finite and positive, as the workstation checks)."""
     if not isinstance(action, dict):
         raise BundleError("the manifest has no action section")
     for key in ("move_limit", "metres_per_unit", "world_size", "arena_metres"):
         v = action.get(key)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
             raise BundleError(f"manifest action.{key} must be a finite number > 0, got {v!r}")
+    if not math.isclose(action["arena_metres"], action["world_size"] * action["metres_per_unit"], rel_tol=1e-9):
+        raise BundleError("manifest action.arena_metres is not world_size x metres_per_unit")
+    if limits is None:
+        return
     step = action["move_limit"] * action["metres_per_unit"]
     if step > limits.max_step:
         raise BundleError(f"the bundle's step of {step:g} m exceeds this robot's max_step of {limits.max_step:g} m")
     if action["arena_metres"] > limits.max_arena:
         raise BundleError(f"the bundle's arena of {action['arena_metres']:g} m exceeds this robot's "
                           f"max_arena of {limits.max_arena:g} m")
-    if not math.isclose(action["arena_metres"], action["world_size"] * action["metres_per_unit"], rel_tol=1e-9):
-        raise BundleError("manifest action.arena_metres is not world_size x metres_per_unit")
 
 
 def verify(files: dict[str, bytes], sensor_layout: list[str], rover_index: int, trusted_keys=(),
-           limits: Limits = Limits()) -> dict:
+           limits: Limits | None = Limits()) -> dict:
     """The manifest of a signed, complete, untampered bundle that fits this robot,
     else BundleError. ``trusted_keys``: the Ed25519 public keys (hex) it accepts."""
     if MANIFEST not in files:
@@ -162,7 +174,8 @@ def _check_contents(files, manifest, sensor_layout, rover_index, limits) -> dict
     extra = sorted(set(files) - set(listed) - {MANIFEST, SIGNATURE})
     if extra:
         raise BundleError(f"files not in the manifest: {extra}")
-    layout = manifest.get("observation", {}).get("layout")
+    observation = manifest.get("observation")
+    layout = observation.get("layout") if isinstance(observation, dict) else None
     if layout != list(sensor_layout):
         n = len(layout) if isinstance(layout, list) else "no"
         raise BundleError(f"observation layout differs from this robot's: the bundle has {n} sensors "
@@ -201,21 +214,32 @@ class PolicySlot:
                  sensor_layout: list[str] = SENSOR_LAYOUT, store: Path | None = None, trusted_keys=(),
                  limits: Limits = Limits()):
         self.robot, self.rover_index, self.loader = robot, rover_index, loader
-        self.trusted_keys, self.limits = list(trusted_keys), limits
+        self.trusted_keys = [normalise_key(k) for k in trusted_keys]  # a malformed key fails here, not per bundle
+        self.limits = limits
         self.sensor_layout = list(sensor_layout)
         self.store = Path(store) if store else None  # accepted archives persist here
         self._lock = threading.Lock()
         self.policy, self.manifest, self.bundle_id = None, None, ""
 
     def offer(self, data: bytes) -> Status:
+        """Verify and load ``data``; swap it in only if all of that succeeds. Never raises."""
+        try:
+            data = bytes(data)
+        except (TypeError, ValueError):
+            return Status(self.robot, "", "rejected", f"not a bundle archive (got {type(data).__name__})")
         bundle_id = sha256(data)
         try:
             files = unpack(data)
             manifest = verify(files, self.sensor_layout, self.rover_index, self.trusted_keys, self.limits)
+            model = manifest.get("model")
+            version = str(model.get("version", "")) if isinstance(model, dict) else ""
             entry = manifest["policies"][self.rover_index]
-            policy = self.loader(files[entry["file"]], manifest)
         except BundleError as e:
             return Status(self.robot, bundle_id, "rejected", str(e))
+        except Exception as e:  # a manifest shape verify() did not foresee
+            return Status(self.robot, bundle_id, "rejected", f"malformed manifest ({type(e).__name__}: {e})")
+        try:
+            policy = self.loader(files[entry["file"]], manifest)
         except Exception as e:  # the model itself does not load or run
             return Status(self.robot, bundle_id, "rejected", f"model {self.rover_index} does not load: {e}")
         if self.store is not None:
@@ -225,7 +249,6 @@ class PolicySlot:
             tmp.replace(self.store / "active.zip")  # atomic on one filesystem
         with self._lock:  # readers see the old policy or the new one, never a mix
             self.policy, self.manifest, self.bundle_id = policy, manifest, bundle_id
-        version = str(manifest.get("model", {}).get("version", ""))
         return Status(self.robot, bundle_id, "accepted", "", version)
 
     def active(self):

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from . import topics
 from .bundle import Limits, PolicySlot
+from .signing import SignatureError
 from .policy import GoalPlanner, OnnxPolicy, quaternion_from_yaw
 from .ros import pose_from_odometry, spin
 
@@ -37,11 +38,17 @@ def main(args=None) -> None:
             self.robot = p("robot", self.get_namespace().strip("/") or "robot")
             self.base_frame = p("base_frame", "base_link")
             # this robot's own limits (metres): a bundle asking more is refused, goals never exceed them
-            self.limits = Limits(max_step=p("max_step", 1.0), max_arena=p("max_arena", 50.0))
+            try:
+                self.limits = Limits(max_step=p("max_step", 1.0), max_arena=p("max_arena", 50.0))
+            except ValueError as e:
+                raise SystemExit(f"dr_policy: {e}") from None
             store = p("bundle_dir", "")
             trusted = [k for k in p("trusted_keys", [""]) if k]  # Ed25519 public keys (hex) of signers
-            self.slot = PolicySlot(self.robot, p("rover_index", 0), OnnxPolicy, store=Path(store) if store else None,
-                                   trusted_keys=trusted, limits=self.limits)
+            try:
+                self.slot = PolicySlot(self.robot, p("rover_index", 0), OnnxPolicy,
+                                       store=Path(store) if store else None, trusted_keys=trusted, limits=self.limits)
+            except SignatureError as e:
+                raise SystemExit(f"dr_policy: trusted_keys: {e}") from None
             if not trusted:
                 self.get_logger().warn("no trusted_keys: every bundle will be refused")
             self.pose = None
