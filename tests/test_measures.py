@@ -171,13 +171,11 @@ def test_visited_states_follow_the_trained_team():
     assert all(k.startswith("visited/") for k in m.metrics("difference"))
 
 
-def test_dr_factoredness_refuses_an_unknown_run_and_zero_samples_in_one_line(tmp_path, store):
-    import subprocess
-    import sys
+def test_dr_factoredness_refuses_an_unknown_run_and_zero_samples_in_one_line(tmp_path, store, capsys):
+    from difference_rewards.commands.factoredness import main
 
     for args, needle in ((["--run", "deadbeef"], "no such run in the store"),
                          (["domain=rover", "--samples", "0"], "--samples: must be > 0")):
-        proc = subprocess.run([sys.executable, "-m", "difference_rewards.commands.factoredness", "--uri", store, *args],
-                              capture_output=True, text=True, timeout=120, cwd=tmp_path)
-        assert proc.returncode == 2 and needle in proc.stderr, proc.stderr
-        assert "Traceback" not in proc.stderr and proc.stderr.strip().splitlines()[-1].startswith("error: ")
+        assert main(["--uri", store, *args]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and "Traceback" not in err and err.strip().splitlines()[-1].startswith("error: "), err
