@@ -53,14 +53,15 @@ def validate(cfg: Config) -> Config:
             "approximator",
             f"{approximator.name!r} does not fit domain {domain.name!r}; it supports {list(approximator.domains)}",
         )
+    classes = {}
     for opt in (domain, reward, learner, approximator):  # an option whose class does not import fails here
         if opt.target is not None:
             try:
-                opt.build()
+                classes[opt.axis] = opt.build()
             except Exception as e:
                 raise ConfigError(opt.axis, f"option {opt.name!r}: its class {opt.target!r} cannot be loaded "
                                   f"({type(e).__name__}: {e})") from None
-    check = getattr(domain.build(), "check_config", None)
+    check = getattr(classes.get("domain"), "check_config", None)
     if check is not None:
         check(cfg)
     available = available_devices(learner.backend)

@@ -57,12 +57,6 @@ def sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _member(name: str, data: bytes) -> tuple[zipfile.ZipInfo, bytes]:
-    info = zipfile.ZipInfo(name, _EPOCH)
-    info.compress_type = zipfile.ZIP_DEFLATED
-    return info, data
-
-
 def pack(directory: Path) -> bytes:
     """The archive of a bundle directory: its manifest, signature and the files the
     manifest lists (sorted names, fixed timestamps, deflated). Stray files stay out."""
@@ -83,7 +77,9 @@ def pack(directory: Path) -> bytes:
                 continue
             if path.stat().st_size > MAX_MEMBER:
                 raise BundleError(f"{path} is {path.stat().st_size} bytes, over the {MAX_MEMBER}-byte bound")
-            z.writestr(*_member(name, path.read_bytes()))
+            info = zipfile.ZipInfo(name, _EPOCH)
+            info.compress_type = zipfile.ZIP_DEFLATED  # a ZipInfo is stored uncompressed unless told
+            z.writestr(info, path.read_bytes())
     return buf.getvalue()
 
 
