@@ -2,6 +2,7 @@
 import json
 import math
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -221,3 +222,19 @@ def test_closed_loop_hub_policy_robot_reproduces_the_simulator(trained):
           f"max position gap {np.abs(np.array(trail) / mpu - np.stack(sim[1:])).max():.2e} units")
     assert G_robots == pytest.approx(G_sim, rel=1e-4)
     assert np.abs(np.array(trail) / mpu - np.stack(sim[1:])).max() < 1e-3
+
+
+def test_push_refuses_bad_arguments_and_a_python_without_rclpy(trained, monkeypatch, capsys):
+    from dr_deploy.cli import main
+
+    b = str(trained["bundle"])
+    for robots, timeout, needle in [("robot 1", "5", "'robot 1'"), ("1robot", "5", "'1robot'"), (",", "5", "no robot"),
+                                    ("r\u00e9bot", "5", "r\u00e9bot"), ("robot1", "nan", "--timeout"),
+                                    ("robot1", "-1", "--timeout"), ("robot1", "inf", "--timeout")]:
+        assert main(["push", b, "--robots", robots, "--timeout", timeout]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and len(err.strip().splitlines()) == 1, err
+    monkeypatch.setitem(sys.modules, "rclpy", None)  # what `import rclpy` meets where ROS 2 is absent
+    assert main(["push", b, "--robots", "robot1"]) == 2
+    err = capsys.readouterr().err
+    assert "rclpy" in err and "difference-rewards[ros]" in err and len(err.strip().splitlines()) == 1

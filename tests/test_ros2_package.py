@@ -1,4 +1,5 @@
-"""The ROS 2 package deploy/ros2/dr_robot, checked as far as a machine without ROS 2 allows."""
+"""The ROS 2 package deploy/ros2/dr_robot as files: manifest, colcon build, launch and parameters
+(its nodes run under real rclpy in test_ros2.py)."""
 import ast
 import shutil
 import subprocess
@@ -24,7 +25,7 @@ def test_package_xml_is_a_valid_format3_ament_python_package():
 @pytest.mark.slow
 def test_colcon_build_installs_nodes_launch_and_parameter_files(tmp_path):
     colcon = shutil.which("colcon") or str(Path(sys.executable).parent / "colcon")
-    proc = subprocess.run([colcon, "build", "--base-paths", str(PKG.parent), "--build-base", str(tmp_path / "build"),
+    proc = subprocess.run([colcon, "build", "--base-paths", str(PKG), "--build-base", str(tmp_path / "build"),
                            "--install-base", str(tmp_path / "install")], cwd=tmp_path, capture_output=True,
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
@@ -42,8 +43,6 @@ def test_node_modules_are_thin_wrappers_over_the_tested_logic():
 
     assert policy_node.PolicySlot is bundle.PolicySlot and policy_node.OnnxPolicy is policy.OnnxPolicy
     assert policy_node.GoalPlanner is policy.GoalPlanner and hub_node.QuadrantHub is hub.QuadrantHub
-    with pytest.raises(ModuleNotFoundError, match="rclpy"):  # rclpy only on the robot
-        policy_node.main([])
 
 
 def test_launch_and_parameters_name_what_setup_py_installs():

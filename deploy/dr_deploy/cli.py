@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -16,6 +17,7 @@ from dr_robot.bundle import Limits
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+ROBOT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -61,8 +63,9 @@ def _parser() -> argparse.ArgumentParser:
     pu.add_argument("bundle", type=Path)
     pu.add_argument("--robots", required=True, help="comma-separated robot namespaces")
     pu.add_argument("--timeout", type=float, default=30.0, help="seconds to wait for every robot")
-    pu.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", 0)))
-    pu.add_argument("--loopback", action="store_true", help="keep DDS on 127.0.0.1 (tests, one-machine demos)")
+    pu.add_argument("--domain-id", type=int, default=None, help="ROS 2 domain (default: $ROS_DOMAIN_ID, else 0)")
+    pu.add_argument("--loopback", action="store_true",
+                    help="discover only this machine's nodes (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)")
     return ap
 
 
@@ -77,6 +80,9 @@ def main(argv=None) -> int:
     except (DeployError, BundleError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"dr-deploy {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 def _promote(args) -> int:
@@ -125,12 +131,18 @@ def _keygen(args) -> int:
 
 
 def _push(args) -> int:
-    from .dds import use_loopback
     from .push import push
+    from .registry import DeployError
 
     if args.loopback:
-        use_loopback()
-    robots = [r.strip() for r in args.robots.split(",") if r.strip()]
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if args.timeout <= 0 or args.timeout != args.timeout or args.timeout == float("inf"):
+        raise DeployError(f"--timeout must be a finite number of seconds > 0, not {args.timeout}")
+    robots = list(dict.fromkeys(r.strip().strip("/") for r in args.robots.split(",") if r.strip()))
+    bad = [r for r in robots if not ROBOT_NAME.fullmatch(r)]
+    if not robots or bad:
+        raise DeployError(f"--robots: {', '.join(map(repr, bad)) or 'no robot given'}; a robot is its ROS 2 "
+                          "namespace: letters, digits and _, not starting with a digit, parts joined by /")
     answers = push(args.bundle, robots, args.timeout, args.domain_id,
                    on_status=lambda s: print(f"{s.robot}: {s.state} {s.reason}".rstrip(), flush=True))
     failed = [r for r, s in answers.items() if s is None or s.state != "accepted"]

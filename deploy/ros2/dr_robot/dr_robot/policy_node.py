@@ -14,14 +14,7 @@ from . import topics
 from .bundle import Limits, PolicySlot
 from .signing import SignatureError
 from .policy import GoalPlanner, OnnxPolicy, quaternion_from_yaw
-from .ros import pose_from_odometry, spin
-
-
-def latched_qos():
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    return QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from .ros import latched_qos, pose_from_odometry, spin
 
 
 def main(args=None) -> None:

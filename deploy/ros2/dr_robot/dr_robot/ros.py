@@ -1,7 +1,17 @@
-"""What both rclpy nodes share: reading a pose from odometry, and running a node."""
+"""What the rclpy nodes (the robot's two, the workstation's push) share: the latched
+QoS, reading a pose from odometry, and running a node until Ctrl-C."""
 from __future__ import annotations
 
 from .policy import yaw_from_quaternion
+
+
+def latched_qos():
+    """ROS 2's 'latched' profile: reliable, transient local, keep last 1, so a
+    subscriber that starts late still gets the last message."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def pose_from_odometry(msg) -> tuple[float, float, float]:
@@ -11,13 +21,21 @@ def pose_from_odometry(msg) -> tuple[float, float, float]:
 
 
 def spin(make_node, args=None) -> None:
-    """rclpy.init, spin the node ``make_node()`` builds until shutdown, clean up."""
+    """rclpy.init, spin the node ``make_node()`` builds until shutdown, clean up.
+
+    Ctrl-C / SIGINT / SIGTERM end it quietly: rclpy's signal handler shuts the
+    context down, which ``spin`` reports as ``ExternalShutdownException``."""
     import rclpy
+    from rclpy.executors import ExternalShutdownException
 
     rclpy.init(args=args)
-    node = make_node()
+    node = None
     try:
+        node = make_node()
         rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
     finally:
-        node.destroy_node()
-        rclpy.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
