@@ -86,15 +86,17 @@ class Experiment:
             if self.tracker is not None and self.spec:  # the champion, for export
                 self.tracker.log_checkpoint(step, state, self.spec)
             if self.state_path is not None:
-                if self.tracker is not None:
-                    self.tracker.flush()  # MLflow holds exactly the points up to here
                 meta = {
                     "config_digest": self.digest,
                     "step": step,
                     "run_id": getattr(self.tracker, "run_id", None),
                     "rows": getattr(self.tracker, "rows", []),
                 }
+                # the checkpoint first, then its points: a kill in between leaves points
+                # missing from MLflow, which the resume sends from the rows, never twice
                 save_state(self.state_path, self._full_state(learner, approximator), meta)
+                if self.tracker is not None:
+                    self.tracker.flush()
 
         if option("learner", self.cfg.learner.name).backend == "torch" and self.in_worker:
             import torch

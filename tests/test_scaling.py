@@ -76,6 +76,16 @@ def _alive(pid):
 @pytest.mark.integration
 def test_sweep_on_postgres_backed_mlflow_server(tracking_server, tmp_path):
     uri = tracking_server["uri"]
+    sock = tracking_server["folder"] / "pgsocket"
+    assert sock.stat().st_mode & 0o777 == 0o700
+    assert all(s.stat().st_mode & 0o777 == 0o700 for s in sock.glob(".s.PGSQL.*") if not s.name.endswith(".lock"))
+    if os.geteuid() == 0:  # another local user cannot reach the admin socket
+        from difference_rewards.tracking.server import _pg_bin
+
+        other = subprocess.run(["runuser", "-u", "nobody", "--", _pg_bin("psql"), "-h", str(sock), "-p",
+                                str(tracking_server["pg_port"]), "-U", "postgres", "-tAc", "SELECT 1"],
+                               capture_output=True, text=True, timeout=30)
+        assert other.returncode != 0 and "Permission denied" in other.stderr, other.stdout + other.stderr
     proc = dr_train(["-m", "tracking=server", f"tracking.uri={uri}", "tracking.experiment=shared",
                      "scale=smoke", "reward=global,difference,approx_difference", "seed=0,1",
                      f"hydra.sweep.dir={tmp_path / 'sweep'}"], tmp_path)
@@ -123,6 +133,20 @@ def test_sweep_on_postgres_backed_mlflow_server(tracking_server, tmp_path):
     assert stop.returncode == 0, stop.stderr
     time.sleep(0.5)
     assert not _alive(tracking_server["pids"]["mlflow"]) and not _alive(tracking_server["pids"]["postgres"])
+
+
+def test_stop_with_a_stale_pid_record_leaves_the_process_that_reused_the_pid(tmp_path):
+    import json
+
+    from difference_rewards.tracking.server import stop
+
+    bystander = subprocess.Popen(["sleep", "60"])
+    try:  # the record names the bystander's pid, with the start time of the process it once was
+        (tmp_path / "pids.json").write_text(json.dumps({"mlflow": bystander.pid, "start": {"mlflow": "1"}}))
+        stop(tmp_path, timeout=2)
+        assert bystander.poll() is None and not (tmp_path / "pids.json").exists()
+    finally:
+        bystander.kill()
 
 
 def test_server_start_needs_the_password_from_the_environment(tmp_path):

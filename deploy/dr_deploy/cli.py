@@ -70,19 +70,16 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from dr_robot.bundle import BundleError
-
-    from .registry import DeployError
+    from difference_rewards.commands.errors import command
 
     args = _parser().parse_args(argv)
-    try:
-        return COMMANDS[args.command](args)
-    except (DeployError, BundleError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"dr-deploy {args.command}: interrupted", file=sys.stderr)
-        return 130
+    if args.command in ("promote", "history", "export"):
+        from difference_rewards.tracking.preflight import require_store
+
+        run = lambda a: (require_store(a.uri), COMMANDS[a.command](a))[1]  # noqa: E731
+    else:
+        run = COMMANDS[args.command]
+    return command(f"dr-deploy {args.command}")(run)(args)
 
 
 def _promote(args) -> int:
@@ -110,6 +107,10 @@ def _export(args) -> int:
 
     if args.key is None:
         raise DeployError("export signs the bundle: give --key (a key from `dr-deploy keygen`) or set $DR_SIGNING_KEY")
+    if not args.samples > 0:
+        raise DeployError(f"--samples must be > 0 (observations in the parity check), got {args.samples}")
+    if not args.out.parent.is_dir():
+        raise DeployError(f"--out: folder {str(args.out.parent)!r} does not exist")
     try:
         limits = Limits(args.max_step, args.max_arena)
     except ValueError as e:

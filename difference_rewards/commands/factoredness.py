@@ -17,6 +17,7 @@ import numpy as np
 from ..config import ConfigError, trial_seeds
 from ..measures.configs import MEASURE_POIS, MEASURE_STATES, READINGS, MeasureConfig
 from ..tracking.configs import add_uri_option
+from .errors import command
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 
@@ -89,13 +90,20 @@ def _summary(m, metrics) -> dict:
     return {"samples_per_trial": m.samples, **{k: np.asarray(v).tolist() for k, v in metrics.items()}}
 
 
+@command("dr-factoredness")
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     from ..runtime.checkpoints import CheckpointError
+    from ..tracking.preflight import require_store
 
+    if args.json is not None and not args.json.parent.is_dir():
+        raise ConfigError("--json", f"folder {str(args.json.parent)!r} does not exist")
+    if not args.samples > 0:
+        raise ConfigError("--samples", f"must be > 0 to measure anything, got {args.samples}")
     out, code = {}, 0
     try:
         if args.run or args.experiment:
+            require_store(args.uri)
             if args.overrides:
                 raise ConfigError("overrides", "give Hydra overrides only for a fresh setting, not with --run/--experiment")
             key = ("visited/" if args.states == "visited" else "") + "factoredness"
@@ -149,6 +157,9 @@ def _experiment_runs(uri: str, name: str, skip_measured, filter_string: str = ""
     query = " and ".join(q for q in ("attributes.status = 'FINISHED'", filter_string) if q)
     runs = c.search_runs([exp.experiment_id], query, max_results=10_000)
     runs = [r for r in runs if "mlflow.parentRunId" in r.data.tags or "config_digest" in r.data.tags]
+    if not runs:
+        raise ConfigError("--experiment", f"experiment {name!r} has no FINISHED job run"
+                          + (f" matching {filter_string!r}" if filter_string else ""))
     return [r.info.run_id for r in runs if not (skip_measured and skip_measured in r.data.metrics)]
 
 

@@ -9,11 +9,13 @@ kernel through nbclient, and is saved executed beside its outputs.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ..config import SCALES
 from ..config.resources import notebooks_dir
 from ..tracking.configs import add_uri_option
+from .errors import command
 
 NOTEBOOK = "learning_curves"  # the default notebook; a sweep spec may name another
 
@@ -38,16 +40,37 @@ def run_notebook(sweep: str, scale: str, tracking_uri: str, out_dir: str, timeou
     return path
 
 
-def main(argv: list[str] | None = None) -> None:
+def check_recorded(sweep: str, scale: str, uri: str) -> None:
+    """Refuse, before a kernel starts, a store or experiment with nothing to plot."""
+    from ..config import ConfigError
+    from ..tracking.mlflow_store import client
+    from ..tracking.preflight import require_store
+    from .sweep import experiment_name, load_spec
+
+    load_spec(sweep)  # an unknown sweep name ends here
+    require_store(uri)
+    name = experiment_name(sweep, scale)
+    c = client(uri)
+    exp = c.get_experiment_by_name(name)
+    if exp is None:
+        raise ConfigError("sweep", f"no MLflow experiment {name!r} in {uri}: run `dr-sweep {sweep} --scale {scale}` first")
+    if not c.search_runs([exp.experiment_id], "attributes.status = 'FINISHED'", max_results=1):
+        raise ConfigError("sweep", f"experiment {name!r} has no FINISHED run yet; nothing to plot")
+
+
+@command("dr-figures")
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="dr-figures", description=__doc__.splitlines()[0])
     ap.add_argument("sweep")
     ap.add_argument("--scale", default="quick", choices=SCALES)
     add_uri_option(ap)
     ap.add_argument("--out", default="analysis/out")
     args = ap.parse_args(argv)
+    check_recorded(args.sweep, args.scale, args.uri)
     path = run_notebook(args.sweep, args.scale, args.uri, args.out)
     print(f"executed {path}; figures and tables in {path.parent}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -17,8 +17,9 @@ import sys
 
 import yaml
 
-from ..config import SCALES
+from ..config import SCALES, ConfigError
 from ..config.resources import sweeps_dir
+from .errors import command
 
 
 
@@ -27,7 +28,7 @@ def load_spec(name: str) -> dict:
     path = folder / f"{name}.yaml"
     if not path.exists():
         known = sorted(p.stem for p in folder.glob("*.yaml"))
-        raise SystemExit(f"error: no sweep {name!r}; known: {known}")
+        raise ConfigError("sweep", f"no sweep {name!r}; known: {known}")
     return yaml.safe_load(path.read_text())
 
 
@@ -68,7 +69,8 @@ def dr_train_args(name: str, scale: str, extra: list[str] = (), trials: int | No
     return out
 
 
-def main(argv: list[str] | None = None) -> None:
+@command("dr-sweep")
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="dr-sweep", description=__doc__.splitlines()[0])
     ap.add_argument("name", help="figure2, figure3, figure4, factoredness (a file in sweeps/)")
     ap.add_argument("--scale", default="quick", choices=SCALES)
@@ -81,8 +83,8 @@ def main(argv: list[str] | None = None) -> None:
         print("dr-train " + " ".join(multirun), flush=True)
         if not args.dry_run:  # every multirun runs, even after one fails; resume skips done jobs
             code = subprocess.call([sys.executable, "-m", "difference_rewards", *multirun]) or code
-    sys.exit(code)
+    return code
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

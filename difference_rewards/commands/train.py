@@ -1,10 +1,12 @@
 """``dr-train``: the Hydra entry point, a thin wrapper over :func:`runtime.job.run_job`.
 
 A sweep runs every job even when some fail; it then names the failed jobs and exits
-non-zero. A bad config or an unusable store ends a single run with one line, exit 2.
+non-zero. Every error ends in one line (``HYDRA_FULL_ERROR=1`` shows the traceback):
+a bad config or an unusable store exits 2, a failed run 1.
 """
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -19,21 +21,51 @@ from ..config.resources import conf_dir
 
 def _task(cfg: DictConfig):
     from ..runtime.checkpoints import CheckpointError
-    from ..runtime.job import run_job
+    from ..runtime.job import JobFailure, LeaseError, run_job
+    from ..runtime.orphans import PARENT_GONE, watch_parent
     from ..tracking.preflight import TrackingStoreError
 
     hc = HydraConfig.get()
+    worker = hc.mode == RunMode.MULTIRUN and os.getppid() == int(os.environ.get(PARENT_ENV, "-1"))
+    if worker:
+        watch_parent()  # a joblib worker of this dr-train: it ends with its parent
     try:
         return run_job(cfg, hc)
-    except (ConfigError, TrackingStoreError, CheckpointError) as e:
-        if hc.mode == RunMode.MULTIRUN:
+    except KeyboardInterrupt:
+        if PARENT_GONE.is_set():
+            os._exit(1)  # an orphan: its run is closed KILLED; nobody is left to report to
+        if worker:  # Ctrl-C reached the whole process group: the parent reports it, once
+            return JobFailure("interrupted")
+        raise
+    except (ConfigError, TrackingStoreError, CheckpointError, LeaseError) as e:
+        message, code = str(e), 2
+    except Exception as e:  # the run is closed FAILED with the traceback (run_job)
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+        message, code = f"the job failed: {type(e).__name__}: {e}", 1
+    if hc.mode != RunMode.MULTIRUN:
+        print(f"error: {message}", file=sys.stderr)
+        sys.exit(code)
+    # returned, not raised: Hydra's sweeper re-raises a failed job's exception once its
+    # batch ends, which stops the sweep with a traceback and loses the later batches
+    print(f"job #{hc.job.num} ({' '.join(hc.overrides.task)}): error: {message}", file=sys.stderr)
+    return JobFailure(message)
+
+
+PARENT_ENV = "DR_TRAIN_PID"  # the dr-train process, as its workers see it
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM ends dr-train as Ctrl-C does: runs closed KILLED, one line
 
 
 def main() -> None:
+    import signal
+
     from ..tracking.callbacks import ACTIVE_SWEEPS, summarize_sweep
+
+    signal.signal(signal.SIGTERM, _terminate)
+    os.environ[PARENT_ENV] = str(os.getpid())
 
     try:
         register_configs()
@@ -41,12 +73,17 @@ def main() -> None:
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
     _warn_shadowed(sys.argv[1:])
-    code = 0
+    code, interrupted = 0, False
     try:
         hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="config")(_task)()
     except SystemExit as e:
         code = e.code if isinstance(e.code, int) else 1
-    failed = [f for sweep in ACTIVE_SWEEPS for f in summarize_sweep(sweep)]
+    except KeyboardInterrupt:
+        code, interrupted = 130, True
+    failed = [f for sweep in ACTIVE_SWEEPS for f in summarize_sweep(sweep, interrupted)]
+    if interrupted:
+        print("dr-train: interrupted; the runs it had open are closed KILLED (checkpoints kept). "
+              "Run the same command again to continue.", file=sys.stderr)
     if failed and not code:
         code = 1
     sys.exit(code)

@@ -1,6 +1,10 @@
 """Whole-config checks, before any compute: every value, and the groups' consistency."""
 from __future__ import annotations
 
+import difflib
+import math
+from dataclasses import fields, is_dataclass
+
 from . import checks
 from .errors import ConfigError
 from .registry import AXES, option
@@ -9,6 +13,7 @@ from .schema import SCALES, Config
 
 def validate(cfg: Config) -> Config:
     """Check every value and the groups' consistency; raise ConfigError naming the field."""
+    check_fields(cfg)
     for axis in AXES:
         node = getattr(cfg, axis)
         opt = option(axis, node.name)
@@ -61,9 +66,16 @@ def validate(cfg: Config) -> Config:
             except Exception as e:
                 raise ConfigError(opt.axis, f"option {opt.name!r}: its class {opt.target!r} cannot be loaded "
                                   f"({type(e).__name__}: {e})") from None
-    check = getattr(classes.get("domain"), "check_config", None)
-    if check is not None:
-        check(cfg)
+    for axis in ("domain", "learner"):
+        check = getattr(classes.get(axis), "check_config", None)
+        if check is not None:
+            check(cfg)
+    estimate = getattr(classes.get("learner"), "memory_bytes", None)
+    if estimate is not None:
+        need, have = estimate(cfg), machine_memory()
+        if need > have:
+            raise ConfigError("memory", f"this setting needs at least {need / 2**30:,.1f} GiB for its arrays "
+                              f"(trials x the domain's and learner's sizes); this machine has {have / 2**30:,.1f} GiB")
     available = available_devices(learner.backend)
     if cfg.device not in available:
         raise ConfigError(
@@ -82,3 +94,34 @@ def available_devices(backend: str) -> list[str]:
 
     n = torch.cuda.device_count() if torch.cuda.is_available() else 0
     return ["cpu"] + (["cuda"] if n else []) + [f"cuda:{i}" for i in range(n)]
+
+
+MAX_INT = 2**31 - 1  # counts and sizes: more would not finish, or overflows the arrays' indices
+
+
+def check_fields(obj, path: str = "") -> None:
+    """Every setting known to its schema (``+domain.n_agnets=5`` is refused, not
+    ignored), every number finite, every whole number within MAX_INT."""
+    names = {f.name for f in fields(obj)}
+    for key in vars(obj):
+        if key not in names and not key.startswith("_"):
+            close = difflib.get_close_matches(key, sorted(names), 1)
+            hint = f"did you mean {path}{close[0]}?" if close else f"{path.rstrip('.') or 'the config'} has {sorted(names)}"
+            raise ConfigError(f"{path}{key}", f"no such setting; {hint}")
+    for f in fields(obj):
+        value, where = getattr(obj, f.name), f"{path}{f.name}"
+        if is_dataclass(value):
+            check_fields(value, where + ".")
+        elif isinstance(value, bool):
+            continue
+        elif isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(where, f"must be a finite number, got {value}")
+        elif isinstance(value, int) and abs(value) > MAX_INT:
+            raise ConfigError(where, f"{value} is over the bound of {MAX_INT:,}")
+
+
+def machine_memory() -> int:
+    """Physical memory in bytes (the whole machine: a job alone may use most of it)."""
+    import os
+
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")

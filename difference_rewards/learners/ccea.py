@@ -33,6 +33,15 @@ def trial_generator(seed: int, device) -> torch.Generator:
 
 class CCEALearner:
 
+    @staticmethod
+    def memory_bytes(cfg) -> int:
+        """A lower bound of the tensors a job of ``cfg`` (a Config) holds at once: the
+        2k members of every population with their mutations, and for each of the 2k
+        teams the rover-rover and rover-POI offsets and distances and the sensors."""
+        R, N, k, P = cfg.trials, cfg.domain.n_rovers, cfg.learner.population_size, cfg.domain.n_pois
+        W = cfg.learner.hidden * 11 + 2  # 8 -> H -> 2 weights and biases
+        return 4 * R * (3 * N * 2 * k * W + 2 * k * (4 * N * N + 8 * N * P + 16 * N))
+
     def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu", approximator=None):
         self.cfg, self.domain, self.reward = cfg, domain, reward
         self.approximator = approximator

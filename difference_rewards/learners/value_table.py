@@ -36,6 +36,22 @@ def order_keys(values: np.ndarray, actions) -> np.ndarray:
 class ValueTableLearner:
     RNG_BLOCK = 64
 
+    @classmethod
+    def memory_bytes(cls, cfg) -> int:
+        """A lower bound of the arrays a job of ``cfg`` (a Config) holds at once:
+        per trial, agent and action the values, their sort keys, the policy and the
+        private table; per agent the uniforms of a block and the step's indices."""
+        T, N, K = cfg.trials, cfg.domain.n_agents, cfg.domain.n_nights
+        return T * N * (28 * K + 4 * cls.RNG_BLOCK + 48)
+
+    @staticmethod
+    def check_config(cfg) -> None:
+        """Refuse, before any record, what the action keys cannot hold."""
+        from ..config import ConfigError
+
+        if cfg.domain.n_nights > 256:
+            raise ConfigError("domain.n_nights", f"learner value_table supports at most 256 actions, got {cfg.domain.n_nights}")
+
     def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu", approximator=None):
         self.cfg, self.domain, self.reward = cfg, domain, reward
         self.approximate = approximator is not None  # the reward is D_hat

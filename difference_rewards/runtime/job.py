@@ -7,6 +7,7 @@ run FINISHED, or FAILED with the traceback.
 """
 from __future__ import annotations
 
+import hashlib
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,8 +16,18 @@ from omegaconf import DictConfig, OmegaConf
 
 from ..config import Config, to_config, trial_seeds, validate
 from .checkpoints import load_state
+from .lease import LeaseError, lease
+
+__all__ = ["Job", "JobFailure", "LeaseError", "prepare", "run_job"]
 
 GROUPS = ("domain", "reward", "learner", "approximator")
+
+
+@dataclass(frozen=True)
+class JobFailure:
+    """What a sweep job returns when it fails, with the one-line reason."""
+
+    error: str
 
 
 @dataclass
@@ -50,10 +61,17 @@ def run_job(cfg: DictConfig, hydra_cfg) -> float | None:
     """Run one job of dr-train (``hydra_cfg``: its HydraConfig); return its final mean G."""
     from hydra.types import RunMode
 
+    job = prepare(cfg)
+    t = job.cfg.tracking
+    # one holder per job and store: a second process (an orphaned worker, a concurrent sweep) refuses it
+    key = hashlib.sha256(f"{job.digest}\0{t.uri}\0{t.experiment}".encode()).hexdigest()
+    with lease(job.cfg.state_dir, key):
+        return _run(job, hydra_cfg, hydra_cfg.mode == RunMode.MULTIRUN)
+
+
+def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
     from ..experiment import Experiment
 
-    job = prepare(cfg)
-    multirun = hydra_cfg.mode == RunMode.MULTIRUN
     tracker = None
     if job.cfg.tracking.enabled:
         tracker, finished = open_run(job, hydra_cfg, multirun)
@@ -62,9 +80,9 @@ def run_job(cfg: DictConfig, hydra_cfg) -> float | None:
             return finished.data.metrics.get("G")
     try:
         result = Experiment(job.cfg, in_worker=multirun, tracker=tracker, state_path=job.state_path).run()
-    except BaseException:
-        if tracker is not None:
-            tracker.fail(traceback.format_exc())
+    except BaseException as e:
+        if tracker is not None:  # Ctrl-C, SIGTERM, a dead parent: KILLED; an error: FAILED
+            tracker.fail(traceback.format_exc(), "KILLED" if isinstance(e, KeyboardInterrupt) else "FAILED")
         raise
     if tracker is not None:
         state = result.state if job.cfg.checkpoint else {}
@@ -82,7 +100,7 @@ def open_run(job: Job, hydra_cfg, multirun: bool):
     from ..tracking.resume import finished_run, process_tags
 
     t = job.cfg.tracking
-    check_store(t.uri)
+    check_store(t.uri, thorough=not multirun)  # a sweep's parent checked the whole file
     store = client(t.uri)
     done = finished_run(store, ensure_experiment(t.uri, t.experiment), job.digest)
     if done is not None and not job.cfg.force:
@@ -92,8 +110,8 @@ def open_run(job: Job, hydra_cfg, multirun: bool):
     flush_every = 10**9 if job.state_path is not None else t.flush_every
     choices = {g: str(hydra_cfg.runtime.choices.get(g)) for g in GROUPS}
     name = t.run_name or f"{choices['domain']}-{choices['reward']}-seed{job.cfg.seed}"
-    tracker = RunTracker(t.uri, t.experiment, name, flush_every)
-    old_run = _resumable_run(store, job.resume_meta)
+    tracker = RunTracker(t.uri, t.experiment, name, flush_every, checkpointed=job.state_path is not None)
+    old_run = _resumable_run(store, job.resume_meta, ensure_experiment(t.uri, t.experiment))
     if old_run is not None:
         print(f"resuming run {old_run} from its checkpoint at step {job.resume_meta['step']}")
         tracker.reopen(old_run, job.resume_meta["rows"], process_tags())
@@ -131,12 +149,17 @@ def run_tags(job: Job, choices: dict[str, str], overrides: str) -> dict[str, str
     }
 
 
-def _resumable_run(store, meta) -> str | None:
-    """The interrupted MLflow run a checkpoint belongs to, if it can be continued."""
+def _resumable_run(store, meta, experiment_id: str) -> str | None:
+    """The interrupted MLflow run a checkpoint belongs to, if it can be continued: it
+    exists in this store, is not FINISHED, and is in the configured experiment."""
     if not meta or not meta.get("run_id"):
         return None
     try:
         run = store.get_run(meta["run_id"])
     except Exception:  # deleted, or another store
+        return None
+    if run.info.experiment_id != experiment_id:
+        print(f"checkpoint's run {run.info.run_id} is in another experiment ({run.info.experiment_id}, "
+              f"not {experiment_id}); not continuing it there")
         return None
     return run.info.run_id if run.info.status != "FINISHED" else None

@@ -27,10 +27,23 @@ def read_sweep_info(sweep_dir: str) -> dict[str, Any] | None:
 
 class MlflowSweepCallback(Callback):
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        if not config.tracking.enabled:
-            return
+        """Refuse a bad launcher setting or store in one line, exit 2 (SystemExit passes
+        Hydra's callback wrapper, which turns any Exception into a warning and goes on)."""
+        from ..config import ConfigError
+        from .preflight import TrackingStoreError
+
+        try:
+            _check_launcher(config.hydra.launcher)
+            if config.tracking.enabled:
+                self._start_sweep(config)
+        except (ConfigError, TrackingStoreError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            raise SystemExit(2) from None
+
+    def _start_sweep(self, config: DictConfig) -> None:
         from .mlflow_store import client, code_version, ensure_experiment
         from .preflight import check_store
+        from .resume import process_tags
 
         uri, name = config.tracking.uri, config.tracking.experiment
         check_store(uri)  # before any job starts
@@ -45,7 +58,8 @@ class MlflowSweepCallback(Callback):
         parent = client(uri).create_run(
             exp_id,
             run_name=f"sweep {Path(str(config.hydra.sweep.dir)).name}",
-            tags={"kind": "sweep", "overrides": " ".join(overrides), "git_commit": code_version()},
+            tags={"kind": "sweep", "overrides": " ".join(overrides), "git_commit": code_version(),
+                  **process_tags()},  # its pid: a later sweep marks it KILLED once the process is gone
         )
         sweep_dir = Path(str(config.hydra.sweep.dir))
         sweep_dir.mkdir(parents=True, exist_ok=True)
@@ -76,14 +90,26 @@ class MlflowSweepCallback(Callback):
             return
         jobs = Path(str(hc.sweep.dir)) / JOBS_DIR
         jobs.mkdir(parents=True, exist_ok=True)
-        failed = job_return.status == JobStatus.FAILED
+        from ..runtime.job import JobFailure
+
+        value = job_return._return_value
+        failed = job_return.status == JobStatus.FAILED or isinstance(value, JobFailure)
         record = {
             "num": hc.job.num,
             "overrides": list(hc.overrides.task),
             "status": "FAILED" if failed else "COMPLETED",
-            "error": repr(job_return._return_value) if failed else None,
+            "error": (value.error if isinstance(value, JobFailure) else repr(value)) if failed else None,
         }
         (jobs / f"{hc.job.num}.json").write_text(json.dumps(record))
+
+
+def _check_launcher(launcher) -> None:
+    """joblib's ``n_jobs``: a whole number, not 0 (-1: one per core)."""
+    from ..config import ConfigError
+
+    n = launcher.get("n_jobs") if launcher is not None else None
+    if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n == 0):
+        raise ConfigError("hydra.launcher.n_jobs", f"must be a whole number of workers >= 1 (or -1: one per core), got {n!r}")
 
 
 def _expected_jobs(overrides: list[str]) -> list[list[str]]:
@@ -95,9 +121,9 @@ def _expected_jobs(overrides: list[str]) -> list[list[str]]:
     return [job for batch in BasicSweeper.split_arguments(parsed, None) for job in batch]
 
 
-def summarize_sweep(sweep_dir: str) -> list[dict]:
+def summarize_sweep(sweep_dir: str, interrupted: bool = False) -> list[dict]:
     """Print which jobs of a sweep failed or never finished (a killed worker stops the
-    rest of its batch), close its parent run; return those jobs."""
+    rest of its batch), close its parent run (KILLED if ``interrupted``); return those jobs."""
     records = {
         r["num"]: r for r in (json.loads(p.read_text()) for p in (Path(sweep_dir) / JOBS_DIR).glob("*.json"))
     }
@@ -112,7 +138,12 @@ def summarize_sweep(sweep_dir: str) -> list[dict]:
     if info.get("parent_run_id"):
         from .mlflow_store import client
 
-        client(info["tracking_uri"]).set_terminated(info["parent_run_id"], "FAILED" if bad else "FINISHED")
+        status = "KILLED" if interrupted else "FAILED" if bad else "FINISHED"
+        try:
+            client(info["tracking_uri"]).set_terminated(info["parent_run_id"], status)
+        except Exception as e:  # the store went away during the sweep: say so, report the jobs anyway
+            print(f"warning: could not close the sweep's run {info['parent_run_id']} as {status}: "
+                  f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}", file=sys.stderr)
     if bad:
         lines = [f"{len(bad)} of {len(expected)} jobs failed or did not finish (sweep {sweep_dir}):"]
         lines += [f"  #{j['num']} {' '.join(j['overrides'])}: {j['status']}: {j['error']}" for j in bad]

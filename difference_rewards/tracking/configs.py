@@ -9,6 +9,7 @@ from ..config import checks
 # The store every command uses unless told otherwise: sqlite in the working directory.
 DEFAULT_URI = "sqlite:///mlflow.db"
 LOCAL_SERVER = "http://127.0.0.1:5000"  # tracking=server without $MLFLOW_TRACKING_URI
+NAME_LIMIT = 250  # characters of an experiment or run name that MLflow's stores keep
 
 
 @dataclass
@@ -29,7 +30,14 @@ class TrackingConfig:
     flush_every: int = 200
 
     def validate(self, prefix: str = "tracking") -> None:
+        from ..config.errors import ConfigError
+
         checks.positive(f"{prefix}.flush_every", self.flush_every)
+        if not self.experiment.strip():
+            raise ConfigError(f"{prefix}.experiment", "must name an MLflow experiment, got an empty name")
+        for key, limit in (("experiment", NAME_LIMIT), ("run_name", NAME_LIMIT)):
+            if len(getattr(self, key)) > limit:
+                raise ConfigError(f"{prefix}.{key}", f"is {len(getattr(self, key)):,} characters; MLflow keeps at most {limit}")
 
 
 @dataclass

@@ -22,10 +22,25 @@ os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 PARAM_LIMIT = 6000  # MLflow's longest param value; longer ones live in config.yaml
 
 
+_READY: set[str] = set()  # sqlite stores whose schema this process has seen created
+
+
 def client(uri: str):
+    """An MlflowClient. The first one per sqlite file in a process opens the store under
+    an exclusive file lock: MLflow creates and migrates the schema on first open, and
+    two processes doing that at once on a fresh file break it for good."""
     from mlflow.tracking import MlflowClient
 
-    return MlflowClient(tracking_uri=uri)
+    c = MlflowClient(tracking_uri=uri)
+    if uri.startswith("sqlite:///") and uri not in _READY:
+        import fcntl
+
+        db = uri[len("sqlite:///"):]
+        with open(f"{db}.lock", "a") as lock:  # beside the db: every process on it finds the same file
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            c.search_experiments(max_results=1)  # opens the store: schema created or migrated here
+        _READY.add(uri)
+    return c
 
 
 def ensure_experiment(uri: str, name: str) -> str:
@@ -110,22 +125,26 @@ def read_run(uri: str, run_id: str, extra: tuple[str, ...] = ()):
     from ..runtime.checkpoints import CheckpointError
     from ..config import from_yaml
 
+    from .preflight import require_store
+
+    require_store(uri)
     c = client(uri)
     try:
         run = c.get_run(run_id)
     except Exception as e:
-        raise CheckpointError(f"run {run_id}", f"no such run in the store {uri}") from e
+        raise CheckpointError(f"run {run_id}", f"no such run in the store {uri}") from None
     names = ("config.yaml", "checkpoint.npz", *extra)
     with tempfile.TemporaryDirectory() as tmp:
         try:
             paths = {n: Path(c.download_artifacts(run_id, n, tmp)) for n in names}
         except Exception as e:
-            raise CheckpointError(f"run {run_id} lacks one of {list(names)} ({e})") from e
+            state = "" if run.info.status == "FINISHED" else f" (the run is {run.info.status}, not FINISHED)"
+            raise CheckpointError(f"run {run_id}", f"lacks one of {list(names)}{state}") from None
         try:
             with np.load(paths["checkpoint.npz"], allow_pickle=False) as z:
                 state = {k: z[k] for k in z.files}
         except Exception as e:
-            raise CheckpointError(f"run {run_id}: checkpoint.npz is not a readable checkpoint ({e})") from e
+            raise CheckpointError(f"run {run_id}", f"checkpoint.npz is not a readable checkpoint ({e})") from None
         cfg = from_yaml(paths["config.yaml"].read_text())
         texts = {n: paths[n].read_text() for n in extra}
     return run, cfg, state, texts
@@ -134,9 +153,13 @@ def read_run(uri: str, run_id: str, extra: tuple[str, ...] = ()):
 class RunTracker:
     """Records one job as one MLflow run (a child of the sweep's parent run, if any)."""
 
-    def __init__(self, uri: str, experiment: str, run_name: str, flush_every: int = 200):
+    def __init__(self, uri: str, experiment: str, run_name: str, flush_every: int = 200,
+                 checkpointed: bool = False):
         self.uri, self.experiment, self.run_name = uri, experiment, run_name
         self.flush_every = flush_every
+        # checkpointed: points are sent only with each checkpoint, and a failed run drops
+        # the ones after the last, which its resume computes again (no point logged twice)
+        self.checkpointed = checkpointed
         self._buffer: list = []
         self.rows: list[dict[str, Any]] = []  # the learning curve, also saved as curve.csv
         self.run_id: str | None = None
@@ -164,7 +187,24 @@ class RunTracker:
         for k, v in tags.items():
             self._client.set_tag(run_id, k, v)
         self._client.update_run(run_id, status="RUNNING")
+        self._send_missing(rows)
         return run_id
+
+    def _send_missing(self, rows: list[dict[str, Any]]) -> None:
+        """Send the checkpoint's points that MLflow lacks (a kill between saving the
+        checkpoint and sending its points), by the last step MLflow holds per metric."""
+        seeds = sorted({r["seed"] for r in rows})
+        by_step: dict[tuple[int, str], dict[int, float]] = {}
+        for r in rows:
+            by_step.setdefault((int(r["step"]), r["metric"]), {})[r["seed"]] = r["value"]
+        last = {}
+        for name in {m for _, m in by_step}:
+            history = self._client.get_metric_history(self.run_id, name)
+            last[name] = max((h.step for h in history), default=-1)
+        for (step, name), values in sorted(by_step.items()):
+            if step > last[name]:
+                self._buffer.extend(metric_entities(step, {name: [values[s] for s in seeds]}, seeds))
+        self.flush()
 
     def log_step(self, step: int, metrics: dict[str, np.ndarray], seeds: list[int]) -> None:
         """Per-trial arrays -> ``name`` (mean over the job's trials) and, with several
@@ -202,12 +242,16 @@ class RunTracker:
             self._client.log_artifacts(self.run_id, tmp)
         self._client.set_terminated(self.run_id, status)
 
-    def fail(self, message: str) -> None:
+    def fail(self, message: str, status: str = "FAILED") -> None:
+        """Close the run ``status`` (FAILED, or KILLED when interrupted) with the traceback."""
         if self.run_id is None:
             return
         try:
-            self.flush()
+            if self.checkpointed:
+                self._buffer = []
+            else:
+                self.flush()
             self._client.set_tag(self.run_id, "error", message[-5000:])
             self._client.log_text(self.run_id, message, "error.txt")  # the full traceback
         finally:
-            self._client.set_terminated(self.run_id, "FAILED")
+            self._client.set_terminated(self.run_id, status)

@@ -21,16 +21,32 @@ class TrackingStoreError(RuntimeError):
         return type(self), (self.uri, self.problem)
 
 
-def check_store(uri: str, timeout: float = 5.0) -> None:
-    """Raise TrackingStoreError unless ``uri`` looks usable; cheap, no schema created."""
+# database URI schemes and the module SQLAlchemy needs for each (MLflow's database stores)
+DRIVERS = {"postgresql": "psycopg2", "postgresql+psycopg2": "psycopg2", "mysql": "MySQLdb", "mysql+pymysql": "pymysql",
+           "mssql": "pyodbc", "mssql+pyodbc": "pyodbc"}
+OTHER_SCHEMES = ("sqlite", "http", "https", "file", "databricks")
+
+
+def check_store(uri: str, timeout: float = 5.0, thorough: bool = True) -> None:
+    """Raise TrackingStoreError unless ``uri`` looks usable; no schema created.
+    ``thorough``: also run sqlite's quick_check over an existing file (once per
+    command: a sweep's jobs skip it, their parent did it)."""
+    import importlib.util
+
     scheme = urlparse(uri).scheme
+    if scheme not in DRIVERS and scheme not in OTHER_SCHEMES:
+        raise TrackingStoreError(uri, "not a tracking URI MLflow can use; give sqlite:///path/to/mlflow.db, "
+                                 "http(s)://host:port (a tracking server) or postgresql://user@host/db")
+    if scheme in DRIVERS and importlib.util.find_spec(DRIVERS[scheme]) is None:
+        raise TrackingStoreError(uri, f"a {scheme} store needs the Python module {DRIVERS[scheme]!r}, which is "
+                                 "not installed (PostgreSQL: pip install psycopg2-binary)")
     if scheme == "sqlite":
-        _check_sqlite(uri)
+        _check_sqlite(uri, thorough)
     elif scheme in ("http", "https"):
         _check_server(uri, timeout)
 
 
-def _check_sqlite(uri: str) -> None:
+def _check_sqlite(uri: str, thorough: bool) -> None:
     path = uri[len("sqlite:///"):] if uri.startswith("sqlite:///") else ""
     if not path or path == ":memory:":
         return
@@ -40,11 +56,31 @@ def _check_sqlite(uri: str) -> None:
         raise TrackingStoreError(uri, f"folder {str(folder)!r} does not exist")
     if not os.access(folder, os.W_OK):
         raise TrackingStoreError(uri, f"folder {str(folder)!r} is not writable")
+    if db.is_dir():
+        raise TrackingStoreError(uri, f"{str(db)!r} is a folder, not a sqlite database file")
     if db.exists():
+        if not os.access(db, os.R_OK | os.W_OK):
+            raise TrackingStoreError(uri, f"{str(db)!r} is not readable and writable by this user")
         with open(db, "rb") as f:
             head = f.read(len(SQLITE_MAGIC))
         if head and head != SQLITE_MAGIC:
             raise TrackingStoreError(uri, f"{str(db)!r} exists and is not a sqlite database")
+        if head and thorough:
+            _check_sqlite_file(uri, db)
+
+
+def _check_sqlite_file(uri: str, db: Path) -> None:
+    """A sqlite file that opens and passes sqlite's own quick check (a truncated copy,
+    say, has the right header and fails here)."""
+    import sqlite3
+
+    try:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=30) as con:
+            ok = con.execute("PRAGMA quick_check").fetchone()[0]
+    except sqlite3.DatabaseError as e:
+        raise TrackingStoreError(uri, f"{str(db)!r} is a damaged sqlite database ({e})") from None
+    if ok != "ok":
+        raise TrackingStoreError(uri, f"{str(db)!r} is a damaged sqlite database (quick_check: {ok})")
 
 
 def _check_server(uri: str, timeout: float) -> None:
@@ -55,3 +91,11 @@ def _check_server(uri: str, timeout: float) -> None:
                 raise TrackingStoreError(uri, f"{url} answered HTTP {resp.status}")
     except (urllib.error.URLError, OSError) as e:
         raise TrackingStoreError(uri, f"no answer from {url} within {timeout:g} s ({e})") from None
+
+
+def require_store(uri: str) -> None:
+    """For commands that read runs: the store must exist already (a misspelt sqlite
+    path is refused, not created empty)."""
+    check_store(uri, thorough=False)
+    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
+        raise TrackingStoreError(uri, f"no sqlite database at {uri[len('sqlite:///'):]!r} (nothing has been recorded there)")

@@ -27,19 +27,31 @@ def config_digest(cfg) -> str:
 
 
 def process_tags() -> dict[str, str]:
-    """Who runs a run: lets a later start tell a live run from a dead one."""
-    return {"host": socket.gethostname(), "pid": str(os.getpid())}
+    """Who runs a run: lets a later start tell a live run from a dead one (the start
+    time tells a reused pid from the original process)."""
+    return {"host": socket.gethostname(), "pid": str(os.getpid()), "pid_start": pid_start(os.getpid()) or ""}
 
 
-def alive(pid: int) -> bool:
-    """Whether process ``pid`` exists on this host."""
+def pid_start(pid: int) -> str | None:
+    """When process ``pid`` started (clock ticks since boot, from /proc), or None."""
+    try:
+        stat = open(f"/proc/{pid}/stat").read()
+    except OSError:
+        return None
+    return stat.rsplit(")", 1)[1].split()[19]  # field 22, counted after the command name
+
+
+def alive(pid: int, start: str | None = None) -> bool:
+    """Whether process ``pid`` exists on this host (and, given ``start``, is the
+    process that started then, not a later one that got its pid)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
-        return True
-    return True
+        pass
+    now = pid_start(pid)
+    return not (start and now and now != start)
 
 
 def mark_dead_runs(client, runs) -> int:
@@ -49,7 +61,7 @@ def mark_dead_runs(client, runs) -> int:
         tags = run.data.tags
         if run.info.status != "RUNNING" or tags.get("host") != host or not tags.get("pid", "").isdigit():
             continue
-        if not alive(int(tags["pid"])):
+        if not alive(int(tags["pid"]), tags.get("pid_start")):
             client.set_tag(run.info.run_id, "killed_detected", "process gone at next start")
             client.set_terminated(run.info.run_id, "KILLED")
             n += 1

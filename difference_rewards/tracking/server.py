@@ -31,7 +31,7 @@ import urllib.request
 from pathlib import Path
 from urllib.parse import quote
 
-from .resume import alive
+from .resume import alive, pid_start
 
 
 class ServerError(RuntimeError):
@@ -62,6 +62,7 @@ def start_postgres(folder: Path, port: int, user: str, password: str, db: str, t
     data, sock = folder / "pgdata", folder / "pgsocket"
     folder.mkdir(parents=True, exist_ok=True)
     sock.mkdir(exist_ok=True)
+    sock.chmod(0o700)  # with the socket's own 0700: only the cluster's owner reaches `local ... trust`
     if os.geteuid() == 0:
         shutil.chown(folder, "postgres")
         shutil.chown(sock, "postgres")
@@ -71,11 +72,11 @@ def start_postgres(folder: Path, port: int, user: str, password: str, db: str, t
     if not (data / "PG_VERSION").exists():
         _check(_as_postgres([_pg_bin("initdb"), "-D", str(data), "--auth-local=trust", "--auth-host=scram-sha-256", "-U", "postgres",
                              "--no-instructions"]), "initdb")
-        with open(data / "pg_hba.conf", "w") as f:  # local socket (in a private folder): admin; TCP: passwords
+        with open(data / "pg_hba.conf", "w") as f:  # local socket (0700 folder and socket): admin; TCP: passwords
             f.write("local all postgres trust\nhost all all 127.0.0.1/32 scram-sha-256\n")
     log = folder / "postgres.log"
     _check(_as_postgres([_pg_bin("pg_ctl"), "-D", str(data), "-l", str(log), "-w", "-t", str(int(timeout)), "-o",
-                         f"-p {port} -k {sock} -c listen_addresses=127.0.0.1", "start"]), "pg_ctl start")
+                         f"-p {port} -k {sock} -c unix_socket_permissions=0700 -c listen_addresses=127.0.0.1", "start"]), "pg_ctl start")
     psql = [_pg_bin("psql"), "-h", str(sock), "-p", str(port), "-U", "postgres", "-v", "ON_ERROR_STOP=1", "-tAc"]
     exists = _as_postgres([*psql, f"SELECT 1 FROM pg_roles WHERE rolname = '{user}'"])
     _check(exists, "psql")
@@ -136,6 +137,7 @@ def start(folder: Path, host: str = "127.0.0.1", port: int = 5000, pg_port: int 
     with open(log, "a") as out:
         proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
     pids["mlflow"] = proc.pid
+    pids["start"] = {k: pid_start(pids[k]) for k in ("mlflow", "postgres") if k in pids}  # tells a reused pid
     (folder / "pids.json").write_text(json.dumps(pids, indent=2))
     try:
         wait_http(f"http://127.0.0.1:{port}/health" if host in ("0.0.0.0", "127.0.0.1") else
@@ -148,7 +150,8 @@ def start(folder: Path, host: str = "127.0.0.1", port: int = 5000, pg_port: int 
 
 def status(folder: Path) -> dict:
     pids = json.loads((Path(folder) / "pids.json").read_text())
-    procs = {k: alive(pids[k]) for k in ("mlflow", "postgres") if k in pids}
+    started = pids.get("start", {})
+    procs = {k: alive(pids[k], started.get(k)) for k in ("mlflow", "postgres") if k in pids}
     return {"pids": pids, "alive": procs, "running": any(procs.values())}
 
 
@@ -158,18 +161,19 @@ def stop(folder: Path, timeout: float = 30) -> None:
     if not (folder / "pids.json").exists():
         raise ServerError(f"no {folder / 'pids.json'}: nothing recorded to stop")
     pids = json.loads((folder / "pids.json").read_text())
+    started = pids.get("start", {})
     for key, sig in (("mlflow", signal.SIGTERM), ("postgres", signal.SIGINT)):  # SIGINT: fast shutdown
         pid = pids.get(key)
-        if not pid or not alive(pid):
+        if not pid or not alive(pid, started.get(key)):  # gone, or its pid now another process's
             continue
         try:
             os.killpg(pid, sig) if key == "mlflow" else os.kill(pid, sig)
         except ProcessLookupError:
             continue
         deadline = time.monotonic() + timeout
-        while alive(pid) and time.monotonic() < deadline:
+        while alive(pid, started.get(key)) and time.monotonic() < deadline:
             time.sleep(0.2)
-        if alive(pid):
+        if alive(pid, started.get(key)):
             os.killpg(pid, signal.SIGKILL) if key == "mlflow" else os.kill(pid, signal.SIGKILL)
     (folder / "pids.json").unlink()
 

@@ -1,0 +1,44 @@
+"""A job runs at most once at a time: an exclusive lease per config digest.
+
+The lease is an ``flock`` on ``<state_dir>/leases/<digest>.lock``; the kernel drops it
+when its holder exits, however it exits, so a killed job never blocks its rerun, and
+an orphaned worker still running a job makes the rerun refuse it instead of running
+it twice.
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+from contextlib import contextmanager
+from pathlib import Path
+
+
+class LeaseError(RuntimeError):
+    """Another live process holds this job's lease."""
+
+    def __init__(self, digest: str, holder: str):
+        self.digest, self.holder = digest, holder
+        super().__init__(f"this job (config digest {digest[:12]}) is running in another process ({holder}); "
+                         "wait for it, or stop it, then run again")
+
+    def __reduce__(self):
+        return type(self), (self.digest, self.holder)
+
+
+@contextmanager
+def lease(state_dir: str | Path, digest: str):
+    """Hold the job's lease for the ``with`` block; raise LeaseError if it is held."""
+    folder = Path(state_dir) / "leases"
+    folder.mkdir(parents=True, exist_ok=True)
+    fd = os.open(folder / f"{digest}.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "pid unknown"
+            raise LeaseError(digest, holder) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # releases the flock

@@ -1,0 +1,216 @@
+"""Sweeps against bad input, concurrency and kills: real multiruns, real signals.
+
+Each sweep here is a real ``dr-train -m`` with Hydra's joblib launcher (2 workers)
+on a real sqlite MLflow store; kills are real signals to the real parent process.
+"""
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mlflow.tracking import MlflowClient
+
+from conftest import dr_train
+
+pytestmark = pytest.mark.slow
+
+
+def _runs(store, experiment, kind=None):
+    c = MlflowClient(store)
+    exp = c.get_experiment_by_name(experiment)
+    runs = c.search_runs([exp.experiment_id]) if exp else []
+    return [r for r in runs if (r.data.tags.get("kind") == "sweep") == (kind == "sweep")]
+
+
+def _one_line(stderr: str) -> str:
+    lines = [line for line in stderr.strip().splitlines() if line.strip()]
+    assert "Traceback" not in stderr and len(lines) == 1, stderr
+    return lines[0]
+
+
+def test_an_invalid_job_fails_alone_and_every_valid_job_runs(tmp_path, store):
+    proc = dr_train(["-m", "scale=smoke", "seed=0,1", "learner.epsilon=0.05,2", f"tracking.uri={store}",
+                     "tracking.experiment=bad-value", f"hydra.sweep.dir={tmp_path / 'sweep'}"], tmp_path)
+    assert proc.returncode == 1
+    assert "Traceback" not in proc.stderr, proc.stderr
+    bad = [line for line in proc.stderr.splitlines() if line.startswith("job #")]
+    assert len(bad) == 2 and all("learner.epsilon=2" in b and "must be in [0, 1], got 2" in b for b in bad), bad
+    assert "2 of 4 jobs failed or did not finish" in proc.stderr
+    runs = _runs(store, "bad-value")  # the invalid jobs recorded nothing
+    assert sorted((r.data.tags["seed"], r.data.params["learner.epsilon"], r.info.status) for r in runs) == [
+        ("0", "0.05", "FINISHED"), ("1", "0.05", "FINISHED")]
+    assert [r.info.status for r in _runs(store, "bad-value", "sweep")] == ["FAILED"]
+
+
+def test_a_bad_launcher_value_or_store_stops_the_sweep_in_one_line_before_anything(tmp_path):
+    sweep = ["-m", "scale=smoke", "seed=0,1", f"hydra.sweep.dir={tmp_path / 'sweep'}"]
+    proc = dr_train([*sweep, "hydra.launcher.n_jobs=0"], tmp_path)
+    assert proc.returncode == 2 and "hydra.launcher.n_jobs" in _one_line(proc.stderr)
+    assert not (tmp_path / "mlflow.db").exists()
+    good = tmp_path / "good.db"
+    assert dr_train(["scale=smoke", f"tracking.uri=sqlite:///{good}"], tmp_path).returncode == 0
+    truncated = tmp_path / "truncated.db"
+    truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])  # the right header, half the pages
+    before = truncated.read_bytes()
+    proc = dr_train([*sweep, f"tracking.uri=sqlite:///{truncated}"], tmp_path)
+    assert proc.returncode == 2 and "damaged sqlite database" in _one_line(proc.stderr)
+    assert truncated.read_bytes() == before  # refused, not repaired or overwritten
+
+
+def _start(args, cwd, **env):
+    """dr-train in a session of its own (so a Ctrl-C can go to its whole group)."""
+    return subprocess.Popen([sys.executable, "-m", "difference_rewards", *args], cwd=cwd, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            env={**os.environ, "CI": "true", "MLFLOW_DISABLE_TELEMETRY": "true", **env})
+
+
+def test_two_sweeps_started_together_on_a_fresh_store_both_finish(tmp_path, store):
+    sweeps = [_start(["-m", "scale=smoke", f"seed={a},{b}", f"tracking.uri={store}", "tracking.experiment=twin",
+                      f"hydra.sweep.dir={tmp_path / f'sweep{a}'}"], tmp_path) for a, b in ((0, 1), (2, 3))]
+    outs = [p.communicate(timeout=300) for p in sweeps]
+    for p, (out, err) in zip(sweeps, outs):
+        assert p.returncode == 0, err[-3000:]
+    later = dr_train(["scale=smoke", "seed=9", f"tracking.uri={store}", "tracking.experiment=twin"], tmp_path)
+    assert later.returncode == 0, later.stderr[-2000:]
+    assert sorted(r.data.tags["seed"] for r in _runs(store, "twin")) == ["0", "1", "2", "3", "9"]
+    with sqlite3.connect(store[len("sqlite:///"):]) as con:  # no half-made migration table left behind
+        assert not con.execute("SELECT name FROM sqlite_master WHERE name LIKE '_alembic_tmp%'").fetchall()
+
+
+def test_a_job_is_held_by_one_process_at_a_time(tmp_path):
+    from difference_rewards.runtime.lease import LeaseError, lease
+
+    with lease(tmp_path, "abc"):
+        with pytest.raises(LeaseError, match=f"pid {os.getpid()}"):
+            with lease(tmp_path, "abc"):
+                pass
+        with lease(tmp_path, "other"):  # another job is free
+            pass
+    with lease(tmp_path, "abc"):  # released on exit
+        pass
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from difference_rewards.runtime.lease import "
+                               f"lease\nwith lease({str(tmp_path)!r}, 'k'):\n print('held', flush=True); time.sleep(60)"],
+                              stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "held"
+    with pytest.raises(LeaseError):
+        with lease(tmp_path, "k"):
+            pass
+    holder.kill()  # SIGKILL: the kernel drops the lock with the process
+    holder.wait()
+    with lease(tmp_path, "k"):
+        pass
+
+
+LONG = ["scale=smoke", "learner.steps=400000", "log_every=2000", "learner.checkpoint_every=20000"]
+
+
+def _children(pid):
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def _wait_running(store, experiment, n, timeout=120):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            runs = [r for r in _runs(store, experiment) if r.info.status == "RUNNING"
+                    and MlflowClient(store).get_metric_history(r.info.run_id, "G")]
+            if len(runs) >= n:
+                return runs
+        except Exception:  # the store is still being created
+            pass
+        time.sleep(0.5)
+    raise AssertionError(f"{n} jobs never got going")
+
+
+@pytest.mark.parametrize("how", ["SIGKILL to the parent", "Ctrl-C (SIGINT to the process group)"])
+def test_a_killed_sweep_takes_its_workers_and_the_rerun_logs_every_point_once(tmp_path, store, how):
+    args = ["-m", *LONG, "seed=0,1", f"tracking.uri={store}", "tracking.experiment=kill",
+            f"hydra.sweep.dir={tmp_path / 'sweep'}"]
+    parent = _start(args, tmp_path)
+    _wait_running(store, "kill", 2)
+    workers = [k for k in _children(parent.pid) if "loky" in Path(f"/proc/{k}/cmdline").read_text()]
+    if how.startswith("SIGKILL"):
+        parent.kill()
+    else:
+        os.killpg(parent.pid, signal.SIGINT)
+    _, err = parent.communicate(timeout=120)
+    deadline = time.monotonic() + 30
+    while any(map(_alive, workers)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert workers and not any(map(_alive, workers)), "workers outlived their sweep"
+    if how.startswith("Ctrl-C"):
+        assert parent.returncode == 130
+        assert "Traceback" not in err and "interrupted" in err, err[-3000:]
+    killed = {r.info.run_id: r.info.status for r in _runs(store, "kill")}
+    rerun = dr_train(args, tmp_path)
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    assert rerun.stdout.count("resuming run") == 2  # from the checkpoints, into the same runs
+    c = MlflowClient(store)
+    runs = _runs(store, "kill")
+    assert {r.info.run_id for r in runs} == set(killed) and all(r.info.status == "FINISHED" for r in runs)
+    for r in runs:
+        steps = [m.step for m in c.get_metric_history(r.info.run_id, "G")]
+        assert sorted(steps) == list(range(2000, 400001, 2000)), "a point is missing or logged twice"
+    first, second = sorted(_runs(store, "kill", "sweep"), key=lambda r: r.info.start_time)
+    assert first.info.status == "KILLED" and second.info.status == "FINISHED"
+
+
+def test_every_command_refuses_bad_input_in_one_line_and_creates_nothing(tmp_path, store, capsys):
+    from difference_rewards.commands import factoredness, figures, sweep
+    from dr_deploy import cli as deploy
+
+    assert dr_train(["scale=smoke", f"tracking.uri={store}", "tracking.experiment=bar"], tmp_path).returncode == 0
+    run_id = _runs(store, "bar")[0].info.run_id
+    from dr_deploy.signing import PRIVATE, keygen
+
+    missing = f"sqlite:///{tmp_path / 'typo' / 'mlflow.db'}"
+    keygen(tmp_path / "keys")
+    key = tmp_path / "keys" / PRIVATE
+    cases = [
+        (sweep.main, ["figure9"], 2, "no sweep 'figure9'"),
+        (figures.main, ["figure2", "--scale", "smoke", "--tracking-uri", missing], 2, "does not exist"),
+        (figures.main, ["figure2", "--scale", "smoke", "--tracking-uri", f"sqlite:///{tmp_path / 'none.db'}"], 2,
+         "no sqlite database"),
+        (figures.main, ["figure2", "--scale", "smoke", "--tracking-uri", store], 2, "no MLflow experiment 'figure2-smoke'"),
+        (factoredness.main, ["--run", "0" * 32, "--tracking-uri", store], 2, "no such run"),
+        (factoredness.main, ["--run", run_id, "--tracking-uri", store, "--samples", "0"], 2, "--samples"),
+        (factoredness.main, ["--experiment", "bar", "--tracking-uri", store, "--json", str(tmp_path / "no" / "x.json")],
+         2, "does not exist"),
+        (factoredness.main, ["--experiment", "bar", "--tracking-uri", store, "--filter", "tags.seed = '99'"], 2,
+         "no FINISHED job run"),
+        (factoredness.main, ["--experiment", "bar", "--tracking-uri", store, "--filter", "this is not a filter"], 2, ""),
+        (factoredness.main, ["domain.n_agnets=3"], 2, ""),
+        (deploy.main, ["--tracking-uri", missing, "history"], 2, "does not exist"),
+        (deploy.main, ["--tracking-uri", store, "promote", "--experiment", "bar", "--filter", "not a filter"], 2, ""),
+        (deploy.main, ["--tracking-uri", store, "export", "--run", "0" * 32, "--out", str(tmp_path / "b"), "--key",
+                       str(key)], 2, "no such run"),
+        (deploy.main, ["--tracking-uri", store, "export", "--run", run_id, "--out", str(tmp_path / "no" / "b"),
+                       "--key", str(key)], 2, "does not exist"),
+        (deploy.main, ["--tracking-uri", store, "export", "--run", run_id, "--out", str(tmp_path / "b"), "--key",
+                       str(key), "--samples", "0"], 2, "--samples"),
+    ]
+    for main, argv, code, needle in cases:
+        assert main(argv) == code, argv
+        line = _one_line(capsys.readouterr().err)
+        assert line.startswith("error: ") and needle in line, (argv, line)
+    assert not (tmp_path / "typo").exists() and not (tmp_path / "none.db").exists() and not (tmp_path / "b").exists()
