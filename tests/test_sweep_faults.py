@@ -44,6 +44,7 @@ def test_an_invalid_job_fails_alone_and_every_valid_job_runs(tmp_path, store):
     assert sorted((r.data.tags["seed"], r.data.params["learner.epsilon"], r.info.status) for r in runs) == [
         ("0", "0.05", "FINISHED"), ("1", "0.05", "FINISHED")]
     assert [r.info.status for r in _runs(store, "bad-value", "sweep")] == ["FAILED"]
+    assert sum(len(MlflowClient(store).get_metric_history(r.info.run_id, "G")) for r in runs) == 12
 
 
 def test_a_bad_launcher_value_or_store_stops_the_sweep_in_one_line_before_anything(tmp_path):
@@ -105,7 +106,7 @@ def test_a_job_is_held_by_one_process_at_a_time(tmp_path):
         pass
 
 
-LONG = ["scale=smoke", "learner.steps=400000", "log_every=2000", "learner.checkpoint_every=20000"]
+LONG = ["scale=smoke", "learner.steps=40000", "log_every=1000", "learner.checkpoint_every=4000"]  # ~7 s a job
 
 
 def _children(pid):
@@ -170,7 +171,7 @@ def test_a_killed_sweep_takes_its_workers_and_the_rerun_logs_every_point_once(tm
     assert {r.info.run_id for r in runs} == set(killed) and all(r.info.status == "FINISHED" for r in runs)
     for r in runs:
         steps = [m.step for m in c.get_metric_history(r.info.run_id, "G")]
-        assert sorted(steps) == list(range(2000, 400001, 2000)), "a point is missing or logged twice"
+        assert sorted(steps) == list(range(1000, 40001, 1000)), "a point is missing or logged twice"
     first, second = sorted(_runs(store, "kill", "sweep"), key=lambda r: r.info.start_time)
     assert first.info.status == "KILLED" and second.info.status == "FINISHED"
 
