@@ -215,3 +215,58 @@ def test_every_command_refuses_bad_input_in_one_line_and_creates_nothing(tmp_pat
         line = _one_line(capsys.readouterr().err)
         assert line.startswith("error: ") and needle in line, (argv, line)
     assert not (tmp_path / "typo").exists() and not (tmp_path / "none.db").exists() and not (tmp_path / "b").exists()
+
+
+@pytest.mark.parametrize("overrides, needle", [
+    (["domain.n_agents=1000000000000"], "domain.n_agents: 1000000000000 is over the bound"),
+    (["domain.n_agents=100000000"], "memory: this setting needs at least"),
+    (["domain.n_nights=1000000000"], "domain.n_nights: learner value_table supports at most 256 actions"),
+    (["trials=100000000"], "memory: this setting needs at least"),
+    (["domain=rover", "domain.n_rovers=1000000000"], "memory: this setting needs at least"),
+    (["domain=rover", "learner.population_size=100000000"], "memory: this setting needs at least"),
+    (["domain.capacity=inf"], "domain.capacity: must be a finite number, got inf"),
+    (["learner.tie_break=inf"], "learner.tie_break: must be a finite number"),
+    (["learner.temperature=nan"], "learner.temperature: must be a finite number, got nan"),
+    (["domain=rover", "learner.mutation_std=inf"], "learner.mutation_std: must be a finite number"),
+    (["domain=rover", "learner.init_std=-inf"], "learner.init_std: must be a finite number"),
+    (["domain=rover", "domain.world_size=inf"], "domain.world_size: must be a finite number"),
+    (["domain=rover", "domain.move_limit=inf"], "domain.move_limit: must be a finite number"),
+    (["domain=rover", "domain.poi_value_high=inf"], "domain.poi_value_high: must be a finite number"),
+    (["+domain.n_agnets=5"], "domain.n_agnets: no such setting; did you mean domain.n_agents?"),
+    (["+learner.stepz=5"], "learner.stepz: no such setting; did you mean learner.steps?"),
+    (["tracking.experiment="], "tracking.experiment: must name an MLflow experiment"),
+    (["tracking.experiment=" + "x" * 70_000], "tracking.experiment: is 70,000 characters"),
+    (["learner.steps=1000000000000000000000"], "learner.steps: 1000000000000000000000 is over the bound"),
+])
+def test_values_that_would_crash_or_run_forever_are_refused_before_compute(overrides, needle):
+    from conftest import compose
+    from difference_rewards.config import ConfigError, to_config, validate
+
+    with pytest.raises(ConfigError) as e:
+        validate(to_config(compose(overrides)))
+    assert needle in str(e.value)
+
+
+def test_paper_scale_settings_pass_the_memory_estimate():
+    from conftest import compose
+    from difference_rewards.config import to_config, validate
+
+    for overrides in (["scale=paper"], ["domain=rover", "scale=paper"], ["experiment=rover100_paper", "trials=150"]):
+        validate(to_config(compose(overrides)))
+
+
+@pytest.mark.parametrize("uri, needle", [
+    ("nonsense", "not a tracking URI MLflow can use"),
+    ("mysql://u@127.0.0.1/db", "needs the Python module 'MySQLdb'"),
+    ("sqlite:////no/such/folder/m.db", "does not exist"),
+])
+def test_unusable_store_uris_are_named(uri, needle, tmp_path):
+    from difference_rewards.tracking.preflight import TrackingStoreError, check_store
+
+    with pytest.raises(TrackingStoreError, match=needle):
+        check_store(uri)
+    (tmp_path / "dir.db").mkdir()
+    (tmp_path / "text.db").write_text("not a database")
+    for bad, why in (("dir.db", "is a folder"), ("text.db", "is not a sqlite database")):
+        with pytest.raises(TrackingStoreError, match=why):
+            check_store(f"sqlite:///{tmp_path / bad}")
