@@ -270,3 +270,15 @@ def test_unusable_store_uris_are_named(uri, needle, tmp_path):
     for bad, why in (("dir.db", "is a folder"), ("text.db", "is not a sqlite database")):
         with pytest.raises(TrackingStoreError, match=why):
             check_store(f"sqlite:///{tmp_path / bad}")
+
+
+def test_a_store_deleted_mid_sweep_fails_each_job_in_one_line(tmp_path, store):
+    parent = _start(["-m", "scale=smoke", "seed=0,1", "learner.steps=30000", "log_every=1000", "tracking.flush_every=3",
+                     f"tracking.uri={store}", "tracking.experiment=gone", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
+                    tmp_path)
+    _wait_running(store, "gone", 2)
+    Path(store[len("sqlite:///"):]).unlink()
+    _, err = parent.communicate(timeout=120)
+    assert parent.returncode == 1 and "Traceback" not in err, err[-3000:]
+    assert len([line for line in err.splitlines() if line.startswith("job #")]) == 2
+    assert "2 of 2 jobs failed or did not finish" in err

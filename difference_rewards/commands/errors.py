@@ -32,9 +32,15 @@ def _mlflow_bad_input(e: BaseException) -> bool:
     return code in ("INVALID_PARAMETER_VALUE", "RESOURCE_DOES_NOT_EXIST", "BAD_REQUEST")
 
 
+def first_line(e: BaseException) -> str:
+    """The line of an error's message that says what happened (SQLAlchemy puts a
+    remark about autoflush before the database's own error)."""
+    lines = [s for s in str(e).strip().splitlines() if s.strip() and not s.startswith("(raised as a result of")]
+    return lines[0] if lines else ""
+
+
 def one_line(e: BaseException) -> str:
-    text = str(e).strip()
-    first = text.splitlines()[0] if text else type(e).__name__
+    first = first_line(e) or type(e).__name__
     return first if first.startswith(("invalid config", "tracking store", "checkpoint", "run ")) or \
         isinstance(e, bad_input_errors()) else f"{type(e).__name__}: {first}"
 

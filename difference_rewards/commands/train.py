@@ -6,6 +6,7 @@ a bad config or an unusable store exits 2, a failed run 1.
 """
 from __future__ import annotations
 
+import logging
 import os
 import sys
 from pathlib import Path
@@ -17,6 +18,7 @@ from omegaconf import DictConfig
 
 from ..config import ConfigError, register_configs
 from ..config.resources import conf_dir
+from .errors import first_line
 
 
 def _task(cfg: DictConfig):
@@ -26,6 +28,9 @@ def _task(cfg: DictConfig):
     from ..tracking.preflight import TrackingStoreError
 
     hc = HydraConfig.get()
+    # MLflow's store logs each database error with its traceback before raising it; the
+    # job reports it in one line and its FAILED run keeps the traceback
+    logging.getLogger("mlflow.store.db.utils").setLevel(logging.CRITICAL)
     worker = hc.mode == RunMode.MULTIRUN and os.getppid() == int(os.environ.get(PARENT_ENV, "-1"))
     if worker:
         watch_parent()  # a joblib worker of this dr-train: it ends with its parent
@@ -42,7 +47,7 @@ def _task(cfg: DictConfig):
     except Exception as e:  # the run is closed FAILED with the traceback (run_job)
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
-        message, code = f"the job failed: {type(e).__name__}: {e}", 1
+        message, code = f"the job failed: {type(e).__name__}: {first_line(e)}", 1
     if hc.mode != RunMode.MULTIRUN:
         print(f"error: {message}", file=sys.stderr)
         sys.exit(code)
