@@ -282,3 +282,16 @@ def test_a_store_deleted_mid_sweep_fails_each_job_in_one_line(tmp_path, store):
     assert parent.returncode == 1 and "Traceback" not in err, err[-3000:]
     assert len([line for line in err.splitlines() if line.startswith("job #")]) == 2
     assert "2 of 2 jobs failed or did not finish" in err
+
+
+def test_a_checkpoint_is_not_continued_into_another_experiment(tmp_path, store):
+    job = ["scale=smoke", "learner.steps=4000", "log_every=500", "learner.checkpoint_every=1000", f"tracking.uri={store}"]
+    killed = dr_train([*job, "tracking.experiment=first"], tmp_path, DR_INJECT_FAULT="kill@2500")
+    assert killed.returncode == -9
+    moved = dr_train([*job, "tracking.experiment=second"], tmp_path)
+    assert moved.returncode == 0, moved.stderr[-2000:]
+    assert "in another experiment" in moved.stdout and "resuming run" not in moved.stdout
+    (first,), (second,) = _runs(store, "first"), _runs(store, "second")
+    assert first.info.status != "FINISHED" and second.info.status == "FINISHED"
+    steps = sorted(m.step for m in MlflowClient(store).get_metric_history(second.info.run_id, "G"))
+    assert steps == list(range(500, 4001, 500))  # the whole curve, in the experiment asked for
