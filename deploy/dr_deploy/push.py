@@ -29,8 +29,10 @@ def checked_archive(bundle: Path) -> bytes:
     try:
         data = pack(Path(bundle))
         files = unpack(data)
-        signed_by = json.loads(files.get(MANIFEST, b"{}")).get("signature", {}).get("public_key", "")
-        verify(files, SENSOR_LAYOUT, 0, [signed_by] if signed_by else [], limits=None)
+        manifest = json.loads(files.get(MANIFEST, b"{}"))
+        signature = manifest.get("signature") if isinstance(manifest, dict) else None
+        signed_by = signature.get("public_key", "") if isinstance(signature, dict) else ""
+        verify(files, SENSOR_LAYOUT, 0, [signed_by] if isinstance(signed_by, str) and signed_by else [], limits=None)
     except (BundleError, ValueError, AttributeError) as e:
         raise DeployError(f"{bundle} is not a valid bundle: {e}") from e
     return data
