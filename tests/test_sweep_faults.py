@@ -295,3 +295,12 @@ def test_a_checkpoint_is_not_continued_into_another_experiment(tmp_path, store):
     assert first.info.status != "FINISHED" and second.info.status == "FINISHED"
     steps = sorted(m.step for m in MlflowClient(store).get_metric_history(second.info.run_id, "G"))
     assert steps == list(range(500, 4001, 500))  # the whole curve, in the experiment asked for
+
+
+def test_misspelt_overrides_end_in_one_line_with_a_suggestion(tmp_path):
+    for args, needle in ((["learner.epsilonn=3"], "learner.epsilonn: no such setting in learner; did you mean learner.epsilon?"),
+                         (["-m", "seed=0,1", "domain=nope"], "no config 'domain/nope'; available: bar, rover"),
+                         (["seed=abc"], "could not be converted to Integer")):
+        proc = dr_train(args, tmp_path)
+        assert proc.returncode == 2 and needle in _one_line(proc.stderr), proc.stderr
+    assert not (tmp_path / "mlflow.db").exists()

@@ -69,3 +69,51 @@ def command(prog: str):
         return run
 
     return wrap
+
+
+def hydra_one_line(e: BaseException) -> str:
+    """One line for Hydra's composition errors: the override and, for a misspelt
+    key, the nearest setting; for an unknown option, the options there are."""
+    import difflib
+    import re
+    from dataclasses import fields, is_dataclass
+
+    text = str(e)
+    cause = e.__cause__
+    key = getattr(cause, "full_key", None)
+    kind = getattr(cause, "object_type", None)
+    if text.startswith("Could not override") and key:
+        parent, _, name = key.rpartition(".")
+        names = sorted(f.name for f in fields(kind)) if kind is not None and is_dataclass(kind) else []
+        close = difflib.get_close_matches(name, names, 1)
+        where = parent or "the config"
+        return f"invalid override: {key}: no such setting in {where}" + (f"; did you mean {parent + '.' if parent else ''}{close[0]}?" if close else "")
+    found = re.match(r"In '[^']*': Could not find '([^']+)'", text)
+    if found:
+        options = [o.strip() for o in re.findall(r"^\t(\S+)$", text, flags=re.M) if not o.strip().startswith("schema_")]
+        return f"invalid override: no config {found.group(1)!r}" + (f"; available: {', '.join(options)}" if options else "")
+    because = f": {first_line(cause)}" if cause is not None and first_line(cause) else ""
+    return f"invalid override: {first_line(e)}{because}"
+
+
+def report_hydra_errors() -> None:
+    """Make Hydra end its errors (bad overrides, unknown options) in one line, exit 2;
+    ``HYDRA_FULL_ERROR=1`` keeps Hydra's own report."""
+    import hydra._internal.utils as hydra_utils
+    from hydra.errors import HydraException
+
+    if os.environ.get("HYDRA_FULL_ERROR") == "1" or getattr(hydra_utils.run_and_report, "_dr", False):
+        return
+    original = hydra_utils.run_and_report
+
+    def run_and_report(func):
+        try:
+            return func()
+        except (HydraException, *bad_input_errors()) as e:
+            print(f"error: {hydra_one_line(e) if isinstance(e, HydraException) else one_line(e)}", file=sys.stderr)
+            sys.exit(2)
+        except Exception:
+            return original(func)  # anything else: Hydra's own report, as before
+
+    run_and_report._dr = True
+    hydra_utils.run_and_report = run_and_report

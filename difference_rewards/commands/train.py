@@ -18,7 +18,7 @@ from omegaconf import DictConfig
 
 from ..config import ConfigError, register_configs
 from ..config.resources import conf_dir
-from .errors import first_line
+from .errors import first_line, report_hydra_errors
 
 
 def _task(cfg: DictConfig):
@@ -71,6 +71,7 @@ def main() -> None:
 
     signal.signal(signal.SIGTERM, _terminate)
     os.environ[PARENT_ENV] = str(os.getpid())
+    report_hydra_errors()
 
     try:
         register_configs()
