@@ -230,10 +230,16 @@ def test_push_refuses_bad_arguments_and_a_python_without_rclpy(trained, monkeypa
     b = str(trained["bundle"])
     for robots, timeout, needle in [("robot 1", "5", "'robot 1'"), ("1robot", "5", "'1robot'"), (",", "5", "no robot"),
                                     ("r\u00e9bot", "5", "r\u00e9bot"), ("robot1", "nan", "--timeout"),
-                                    ("robot1", "-1", "--timeout"), ("robot1", "inf", "--timeout")]:
+                                    ("robot1", "-1", "--timeout"), ("robot1", "inf", "--timeout"),
+                                    ("r" * 201, "5", "at most 200 characters")]:
         assert main(["push", b, "--robots", robots, "--timeout", timeout]) == 2
         err = capsys.readouterr().err
         assert needle in err and len(err.strip().splitlines()) == 1, err
+    for domain in ("300", "-5"):
+        assert main(["push", b, "--robots", "robot1", "--domain-id", domain]) == 2
+        assert "--domain-id must be a ROS 2 domain" in capsys.readouterr().err
+    assert main(["push", str(trained["root"] / "nothing"), "--robots", "robot1"]) == 2
+    assert "does not exist" in capsys.readouterr().err
     monkeypatch.setitem(sys.modules, "rclpy", None)  # what `import rclpy` meets where ROS 2 is absent
     assert main(["push", b, "--robots", "robot1"]) == 2
     err = capsys.readouterr().err

@@ -306,3 +306,40 @@ def test_sigint_ends_every_node_without_a_traceback(scenario):
     for name, (rc, out, err) in scenario["exits"].items():
         assert rc == 0, f"{name} exited {rc}: {err[-2000:]}"
         assert "Traceback" not in err + out, f"{name}: {err[-2000:]}"
+
+
+def test_nodes_refuse_bad_parameters_in_one_line(ros_env, tmp_path, trained_bundle):
+    key = trusted_key(trained_bundle)
+    cases = {
+        "policy rover_index -1": ("dr_robot.policy_node", {"rover_index": -1, "trusted_keys": [key]}, "rover_index"),
+        "policy max_step text": ("dr_robot.policy_node", {"max_step": "abc", "trusted_keys": [key]}, "max_step"),
+        "policy trusted_keys text": ("dr_robot.policy_node", {"trusted_keys": key}, "trusted_keys"),
+        "hub no robots": ("dr_robot.hub_node", {"robots": []}, "robots"),
+        "hub rate 0": ("dr_robot.hub_node", {"rate": 0.0}, "rate"),
+        "hub bad name": ("dr_robot.hub_node", {"robots": ["bad name"]}, "bad name"),
+    }
+    procs = {}
+    for name, (module, params, _) in cases.items():
+        f = tmp_path / f"{len(procs)}.yaml"
+        f.write_text(json.dumps({"/**": {"ros__parameters": params}}))
+        procs[name] = Proc([sys.executable, "-m", module, "--ros-args", "--params-file", str(f)], ros_env)
+    for name, p in procs.items():
+        rc, out, err = p.finish(60)
+        lines = [line for line in err.splitlines() if line.strip()]
+        assert rc == 1 and "Traceback" not in err and len(lines) == 1 and cases[name][2] in lines[0], (name, err)
+    # an integer where a float is expected is a float: max_step 5 starts
+    f = tmp_path / "int.yaml"
+    f.write_text(json.dumps({"/**": {"ros__parameters": {"max_step": 5, "trusted_keys": [key]}}}))
+    ok = Proc([sys.executable, "-m", "dr_robot.policy_node", "--ros-args", "-r", "__ns:=/robot7", "--params-file", str(f)],
+              ros_env)
+    time.sleep(3)
+    assert ok.p.poll() is None, ok.err
+    assert ok.interrupt()[0] == 0
+
+
+def test_sigterm_ends_a_waiting_push_in_one_line(ros_env, trained_bundle):
+    push = _push(ros_env, trained_bundle, "ghost", 60)
+    time.sleep(3)
+    push.p.send_signal(signal.SIGTERM)
+    rc, out, err = push.finish(30)
+    assert rc == 130 and err.strip() == "dr-deploy push: interrupted", (rc, out, err)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
+import signal
 import sys
 from pathlib import Path
 
@@ -17,7 +17,6 @@ from dr_robot.bundle import Limits
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
-ROBOT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -135,15 +134,22 @@ def _push(args) -> int:
     from .push import push
     from .registry import DeployError
 
+    from dr_robot.topics import check_robot
+
     if args.loopback:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if args.timeout <= 0 or args.timeout != args.timeout or args.timeout == float("inf"):
         raise DeployError(f"--timeout must be a finite number of seconds > 0, not {args.timeout}")
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        raise DeployError(f"--domain-id must be a ROS 2 domain, 0 to 232 (0 to 101 on most Linux hosts), not {args.domain_id}")
     robots = list(dict.fromkeys(r.strip().strip("/") for r in args.robots.split(",") if r.strip()))
-    bad = [r for r in robots if not ROBOT_NAME.fullmatch(r)]
-    if not robots or bad:
-        raise DeployError(f"--robots: {', '.join(map(repr, bad)) or 'no robot given'}; a robot is its ROS 2 "
-                          "namespace: letters, digits and _, not starting with a digit, parts joined by /")
+    if not robots:
+        raise DeployError("--robots: no robot given")
+    try:
+        robots = [check_robot(r) for r in robots]
+    except ValueError as e:
+        raise DeployError(f"--robots: {e}") from None
+    signal.signal(signal.SIGTERM, _interrupt)  # the push's own rclpy context installs no handlers
     answers = push(args.bundle, robots, args.timeout, args.domain_id,
                    on_status=lambda s: print(f"{s.robot}: {s.state} {s.reason}".rstrip(), flush=True))
     failed = [r for r, s in answers.items() if s is None or s.state != "accepted"]
@@ -156,6 +162,10 @@ def _push(args) -> int:
         return 1
     print(f"accepted by all {len(robots)} robots")
     return 0
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM ends a push as Ctrl-C does: one line, exit 130
 
 
 COMMANDS = {"promote": _promote, "history": _history, "export": _export, "keygen": _keygen, "push": _push}

@@ -26,6 +26,9 @@ NO_RCLPY = ("dr-deploy push speaks ROS 2 through rclpy, which this Python cannot
 def checked_archive(bundle: Path) -> bytes:
     """The bundle folder as the archive robots get, refused here if any robot would
     refuse it whatever its key and limits (so a broken bundle never leaves)."""
+    if not Path(bundle).is_dir():
+        raise DeployError(f"{bundle} {'is not a folder' if Path(bundle).exists() else 'does not exist'}: "
+                          "give the folder `dr-deploy export` wrote")
     try:
         data = pack(Path(bundle))
         files = unpack(data)
@@ -63,7 +66,9 @@ def push(bundle: Path, robots: list[str], timeout: float = 30.0, domain_id: int 
             status = Status.from_json(msg.data)
         except (ValueError, TypeError):
             return  # not ours
-        if status.bundle_id == bundle_id and answers[robot] is None:  # an older bundle's answer is not this one's
+        # an older bundle's answer is not this one's, nor another robot's (a status is not authenticated:
+        # any participant could publish one; SROS2 closes that, see deploy/README.md)
+        if status.bundle_id == bundle_id and status.robot == robot and answers[robot] is None:
             answers[robot] = status
             if on_status:
                 on_status(status)
@@ -86,7 +91,7 @@ def push(bundle: Path, robots: list[str], timeout: float = 30.0, domain_id: int 
                 executor.spin_once(timeout_sec=min(0.1, max(0.0, deadline - time.monotonic())))
             except ExternalShutdownException:
                 pass
-            if not context.ok():  # rclpy's SIGINT/SIGTERM handler shut the context down
+            if not context.ok():  # shut down from outside
                 raise KeyboardInterrupt
         executor.shutdown()
         node.destroy_node()

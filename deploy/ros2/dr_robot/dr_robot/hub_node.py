@@ -7,9 +7,11 @@ simulator's own sensor function.
 """
 from __future__ import annotations
 
+import math
+
 from . import topics
 from .hub import QuadrantHub
-from .ros import pose_from_odometry, spin
+from .ros import pose_from_odometry, read_parameters, spin
 
 
 def main(args=None) -> None:
@@ -21,23 +23,39 @@ def main(args=None) -> None:
     class HubNode(Node):
         def __init__(self):
             super().__init__("dr_quadrant_hub")
-            p = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
-            robots = list(p("robots", ["robot1"]))
-            radius = p("sensor_radius", 0.0)
-            self.hub = QuadrantHub(robots, p("metres_per_unit", 1.0), p("delta_min", 1.0), radius or None)
+            try:
+                p = read_parameters(self, {"robots": ["robot1"], "metres_per_unit": 1.0, "delta_min": 1.0,
+                                           "sensor_radius": 0.0, "rate": 2.0})
+                robots = [topics.check_robot(r) for r in p["robots"]]
+                if not robots:
+                    raise ValueError("parameter robots: name at least one robot")
+                for key in ("metres_per_unit", "delta_min", "rate"):
+                    if not p[key] > 0:
+                        raise ValueError(f"parameter {key}: must be > 0, got {p[key]}")
+                if p["sensor_radius"] < 0:
+                    raise ValueError(f"parameter sensor_radius: must be >= 0 (0: unlimited), got {p['sensor_radius']}")
+            except ValueError as e:
+                raise SystemExit(f"dr_quadrant_hub: {e}") from None
+            radius = p["sensor_radius"]
+            self.hub = QuadrantHub(robots, p["metres_per_unit"], p["delta_min"], radius or None)
             self.pubs = {r: self.create_publisher(Float32MultiArray, topics.scoped(r, topics.SENSORS), 10)
                          for r in robots}
             for r in robots:
                 self.create_subscription(Odometry, topics.scoped(r, topics.ODOM),
                                          lambda msg, r=r: self.on_odom(r, msg), 10)
             self.create_subscription(PoseArray, topics.POIS, self.on_pois, 10)
-            self.create_timer(1.0 / p("rate", 2.0), self.tick)
+            self.create_timer(1.0 / p["rate"], self.tick)
 
         def on_odom(self, robot, msg):
-            self.hub.update_pose(robot, *pose_from_odometry(msg))
+            pose = pose_from_odometry(msg)
+            if not all(math.isfinite(v) for v in pose):  # keep the last good pose: no NaN sensors downstream
+                self.get_logger().warning(f"non-finite odometry of {robot} ignored", throttle_duration_sec=10.0)
+                return
+            self.hub.update_pose(robot, *pose)
 
         def on_pois(self, msg):
-            self.hub.set_pois([(p.position.x, p.position.y) for p in msg.poses])
+            self.hub.set_pois([(p.position.x, p.position.y) for p in msg.poses
+                               if math.isfinite(p.position.x) and math.isfinite(p.position.y)])
 
         def tick(self):
             if not self.hub.ready():

@@ -11,10 +11,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from . import topics
-from .bundle import Limits, PolicySlot
+from .bundle import MAX_ARCHIVE, Limits, PolicySlot, Status, sha256
 from .signing import SignatureError
 from .policy import GoalPlanner, OnnxPolicy, quaternion_from_yaw
-from .ros import latched_qos, pose_from_odometry, spin
+from .ros import latched_qos, pose_from_odometry, read_parameters, spin
 
 
 def main(args=None) -> None:
@@ -22,37 +22,43 @@ def main(args=None) -> None:
     from rclpy.node import Node
     from nav2_msgs.action import NavigateToPose
     from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
     from std_msgs.msg import Float32MultiArray, String, UInt8MultiArray
 
     class PolicyNode(Node):
         def __init__(self):
             super().__init__("dr_policy")
-            p = lambda name, default: self.declare_parameter(name, default).value  # noqa: E731
-            self.robot = p("robot", self.get_namespace().strip("/") or "robot")
-            self.base_frame = p("base_frame", "base_link")
-            # this robot's own limits (metres): a bundle asking more is refused, goals never exceed them
             try:
-                self.limits = Limits(max_step=p("max_step", 1.0), max_arena=p("max_arena", 50.0))
-            except ValueError as e:
+                p = read_parameters(self, {"robot": self.get_namespace().strip("/") or "robot", "rover_index": 0,
+                                           "base_frame": "base_link", "max_step": 1.0, "max_arena": 50.0,
+                                           "bundle_dir": "", "trusted_keys": [""]})
+                self.robot = topics.check_robot(p["robot"])
+                if p["rover_index"] < 0:
+                    raise ValueError(f"parameter rover_index: must be >= 0, got {p['rover_index']}")
+                self.base_frame = p["base_frame"]
+                # this robot's own limits (metres): a bundle asking more is refused, goals never exceed them
+                self.limits = Limits(max_step=p["max_step"], max_arena=p["max_arena"])
+                trusted = p["trusted_keys"]  # Ed25519 public keys (hex) of signers
+                self.slot = PolicySlot(self.robot, p["rover_index"], OnnxPolicy, store=Path(p["bundle_dir"]) if
+                                       p["bundle_dir"] else None, trusted_keys=trusted, limits=self.limits)
+            except (ValueError, SignatureError) as e:
                 raise SystemExit(f"dr_policy: {e}") from None
-            store = p("bundle_dir", "")
-            trusted = [k for k in p("trusted_keys", [""]) if k]  # Ed25519 public keys (hex) of signers
-            try:
-                self.slot = PolicySlot(self.robot, p("rover_index", 0), OnnxPolicy,
-                                       store=Path(store) if store else None, trusted_keys=trusted, limits=self.limits)
-            except SignatureError as e:
-                raise SystemExit(f"dr_policy: trusted_keys: {e}") from None
             if not trusted:
-                self.get_logger().warn("no trusted_keys: every bundle will be refused")
+                self.get_logger().warning("no trusted_keys: every bundle will be refused")
             self.pose = None
             self.status = self.create_publisher(String, topics.STATUS, latched_qos())
-            self.create_subscription(UInt8MultiArray, topics.BUNDLE, self.on_bundle, latched_qos())
+            # raw: the message's size is checked before rclpy builds it, so a huge one costs one copy
+            self.create_subscription(UInt8MultiArray, topics.BUNDLE, self.on_bundle, latched_qos(), raw=True)
             self.create_subscription(Odometry, topics.ODOM, self.on_odom, 10)
             self.create_subscription(Float32MultiArray, topics.SENSORS, self.on_sensors, 10)
             self.nav = ActionClient(self, NavigateToPose, topics.NAVIGATE)
 
-        def on_bundle(self, msg):
-            status = self.slot.offer(bytes(msg.data))
+        def on_bundle(self, raw: bytes):
+            if len(raw) > MAX_ARCHIVE + 4096:  # the CDR header and layout take a few bytes more
+                status = Status(self.robot, sha256(raw), "rejected",
+                                f"a {len(raw)}-byte message, over the {MAX_ARCHIVE}-byte bound of an archive")
+            else:
+                status = self.slot.offer(bytes(deserialize_message(raw, UInt8MultiArray).data))
             self.get_logger().info(f"bundle {status.bundle_id[:12]}: {status.state} {status.reason}")
             self.status.publish(String(data=status.to_json()))
 
@@ -68,7 +74,7 @@ def main(args=None) -> None:
             planner = GoalPlanner(action["metres_per_unit"], step, action["arena_metres"])
             goal_xy = planner.goal(policy.displacement(list(msg.data)), *self.pose)
             if goal_xy is None:  # a non-finite sensor, action or pose: no goal this step
-                self.get_logger().warn("non-finite policy output or pose; no goal sent")
+                self.get_logger().warning("non-finite policy output or pose; no goal sent", throttle_duration_sec=10.0)
                 return
             bx, by, yaw = goal_xy
             goal = NavigateToPose.Goal()

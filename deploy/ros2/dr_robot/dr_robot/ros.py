@@ -14,6 +14,41 @@ def latched_qos():
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def read_parameters(node, defaults: dict) -> dict:
+    """Declare and read ``node``'s parameters, each converted to its default's type
+    (an integer for a float is fine; a list of strings may be given empty); raise
+    ValueError naming the parameter and what it got."""
+    import math
+
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    out = {}
+    for name, default in defaults.items():
+        value = node.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True)).value
+        try:
+            if isinstance(default, bool):
+                ok = isinstance(value, bool)
+            elif isinstance(default, float):
+                ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                value = float(value) if ok else value
+            elif isinstance(default, int):
+                ok = isinstance(value, int) and not isinstance(value, bool)
+            elif isinstance(default, list):
+                value = [] if value is None else value
+                ok = isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value)
+                value = [v for v in value if v] if ok else value
+            else:
+                ok = isinstance(value, str)
+        except TypeError:
+            ok = False
+        if not ok:
+            raise ValueError(f"parameter {name}: expected {type(default).__name__}"
+                             f"{' (finite)' if isinstance(default, float) else ''}"
+                             f"{' of strings' if isinstance(default, list) else ''}, got {value!r}")
+        out[name] = value
+    return out
+
+
 def pose_from_odometry(msg) -> tuple[float, float, float]:
     """(x, y, yaw) of a ``nav_msgs/msg/Odometry`` in its frame."""
     q, t = msg.pose.pose.orientation, msg.pose.pose.position
