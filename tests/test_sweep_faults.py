@@ -304,3 +304,27 @@ def test_misspelt_overrides_end_in_one_line_with_a_suggestion(tmp_path):
         proc = dr_train(args, tmp_path)
         assert proc.returncode == 2 and needle in _one_line(proc.stderr), proc.stderr
     assert not (tmp_path / "mlflow.db").exists()
+
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 2 MiB tmpfs to fill (root only: mount(8))."""
+    where = tmp_path / "full"
+    where.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(where)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("mounting a small tmpfs needs root")
+    yield where
+    subprocess.run(["umount", "-l", str(where)], capture_output=True)
+
+
+def test_a_full_disk_fails_each_job_in_one_line_and_closes_every_run(tmp_path, full_disk):
+    store = f"sqlite:///{full_disk / 'mlflow.db'}"
+    proc = dr_train(["-m", "scale=smoke", "seed=0,1", "learner.steps=30000", "log_every=10", "tracking.flush_every=30",
+                     f"tracking.uri={store}", "tracking.experiment=full", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
+                    tmp_path)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    jobs = [line for line in proc.stderr.splitlines() if line.startswith("job #")]
+    assert len(jobs) == 2 and all("database or disk is full" in line for line in jobs), jobs
+    runs = _runs(store, "full") + _runs(store, "full", "sweep")
+    assert len(runs) == 3 and all(r.info.status == "FAILED" for r in runs)  # none left RUNNING
