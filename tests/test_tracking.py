@@ -49,6 +49,25 @@ def test_smoke_multirun_with_two_joblib_workers(tmp_path, store):
         arts = {a.path for a in client.list_artifacts(run.info.run_id)}
         assert arts == {"config.yaml", "checkpoint.npz", "curve.csv"}
     assert seen == {(r, s) for r in ("global", "difference", "approx_difference") for s in ("0", "1")}
+    # the sweep's table: printed, in the sweep folder and on the parent run, each G as MLflow holds it
+    import csv
+
+    assert "6 of 6 jobs completed" in proc.stdout and "every job: scale=smoke" in proc.stdout
+    rows = list(csv.DictReader(open(tmp_path / "sweep" / "summary.csv")))
+    by_job = {(r.data.tags["reward"], r.data.tags["seed"]): r.data.metrics["G"] for r in children}
+    assert len(rows) == 6
+    for row in rows:
+        job = dict(o.split("=", 1) for o in row["overrides"].split())
+        assert row["status"] == "COMPLETED" and float(row["seconds"]) > 0
+        assert float(row["G"]) == pytest.approx(by_job[(job["reward"], job["seed"])], rel=1e-9)
+        assert f"{float(row['G']):.4g}" in proc.stdout
+    for reward in ("global", "difference", "approx_difference"):
+        mean = np.mean([g for (w, _), g in by_job.items() if w == reward])
+        assert f"mean final G, reward {reward}: {mean:.4g}" in proc.stdout
+    parent = parents[0]
+    assert {a.path for a in client.list_artifacts(parent.info.run_id)} == {"summary.md", "summary.csv"}
+    assert parent.data.tags["mlflow.note.content"].startswith("dr-train -m reward=global,difference,approx_difference")
+    assert exp.tags["mlflow.experimentKind"] == "custom_model_development"
 
 
 @pytest.mark.slow
@@ -71,7 +90,7 @@ def test_single_run_artifacts_load_without_pickle(tmp_path, store):
 
 @pytest.mark.slow
 def test_batched_trials_log_one_curve_per_seed(tmp_path, store):
-    dr_train(["scale=smoke", "trials=3", "seed=4", f"tracking.uri={store}"], tmp_path)
+    proc = dr_train(["scale=smoke", "trials=3", "seed=4", f"tracking.uri={store}"], tmp_path)
     client = MlflowClient(store)
     (run,) = client.search_runs([client.get_experiment_by_name("difference-rewards").experiment_id])
     assert run.data.tags["seeds"] == "4,5,6"
@@ -79,6 +98,20 @@ def test_batched_trials_log_one_curve_per_seed(tmp_path, store):
         assert len(client.get_metric_history(run.info.run_id, f"G/seed_{s}")) == 6
     mean = np.mean([client.get_metric_history(run.info.run_id, f"G/seed_{s}")[-1].value for s in (4, 5, 6)])
     assert run.data.metrics["G"] == pytest.approx(mean)
+    # the summary it printed: the run, each trial's final G and the mean +- SEM MLflow holds
+    out = proc.stdout
+    assert f"run {run.info.run_name} ({run.info.run_id}) finished in" in out
+    finals = [run.data.metrics[f"G/seed_{s}"] for s in (4, 5, 6)]
+    sem = np.std(finals, ddof=1) / np.sqrt(3)
+    import re
+
+    g, greedy = run.data.metrics["G"], run.data.metrics["G_greedy"]
+    assert re.search(r"final G +" + re.escape(f"{g:.4g} +- {sem:.2g} (mean +- SEM over 3 trials;"), out), out
+    assert all(f"seed {s}: {v:.4g}" in out for s, v in zip((4, 5, 6), finals))
+    assert re.search(r"final G_greedy +" + re.escape(f"{greedy:.4g} +- "), out), out
+    assert f"mlflow ui --backend-store-uri {store}" in out and f"/runs/{run.info.run_id}" in out
+    exp = client.get_experiment_by_name("difference-rewards")
+    assert exp.tags["mlflow.experimentKind"] == "custom_model_development"  # opens on its runs in the UI
 
 
 @pytest.mark.slow

@@ -68,7 +68,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     check_recorded(args.sweep, args.scale, args.uri)
     path = run_notebook(args.sweep, args.scale, args.uri, args.out)
-    print(f"executed {path}; figures and tables in {path.parent}")
+    print(f"executed {path}; it wrote:")
+    for written in sorted(p for p in path.parent.rglob("*") if p.is_file() and p != path):
+        print(f"  {written}")
     return 0
 
 

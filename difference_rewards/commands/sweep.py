@@ -83,6 +83,8 @@ def main(argv: list[str] | None = None) -> int:
         print("dr-train " + " ".join(multirun), flush=True)
         if not args.dry_run:  # every multirun runs, even after one fails; resume skips done jobs
             code = subprocess.call([sys.executable, "-m", "difference_rewards", *multirun]) or code
+    uri = next((o.split("=", 1)[1] for o in args.overrides if o.startswith("tracking.uri=")), None)
+    print(f"plot it: dr-figures {args.name} --scale {args.scale}" + (f" --tracking-uri {uri}" if uri else ""))
     return code
 
 

@@ -8,6 +8,7 @@ run FINISHED, or FAILED with the traceback.
 from __future__ import annotations
 
 import hashlib
+import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,7 +72,9 @@ def run_job(cfg: DictConfig, hydra_cfg) -> float | None:
 
 def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
     from ..experiment import Experiment
+    from .summary import run_summary
 
+    started = time.monotonic()
     tracker = None
     if job.cfg.tracking.enabled:
         tracker, finished = open_run(job, hydra_cfg, multirun)
@@ -89,6 +92,11 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
         tracker.finish(OmegaConf.to_yaml(job.composed, resolve=True), state, result.spec)
     if job.state_path is not None:
         job.state_path.unlink(missing_ok=True)  # finished: a rerun is skipped by its digest
+    if not multirun:  # a sweep's workers stay quiet: the sweep prints its table
+        t = job.cfg.tracking
+        print(run_summary(tracker.run_name if tracker else "untracked", getattr(tracker, "run_id", None),
+                          {k: result.final(k) for k in result.curve}, result.seeds, time.monotonic() - started,
+                          t.uri if tracker else None, getattr(tracker, "experiment_id", None)), flush=True)
     return float(result.final("G").mean())
 
 

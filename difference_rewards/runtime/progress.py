@@ -5,7 +5,7 @@ import os
 import sys
 
 
-def progress_bar(total: int, desc: str, mode: str = "auto", in_worker: bool = False):
+def progress_bar(total: int, desc: str, mode: str = "auto", in_worker: bool = False, unit: str = "step"):
     from tqdm.auto import tqdm
 
     if mode == "on":
@@ -14,4 +14,4 @@ def progress_bar(total: int, desc: str, mode: str = "auto", in_worker: bool = Fa
         disable = True
     else:
         disable = in_worker or bool(os.environ.get("CI")) or not sys.stderr.isatty()
-    return tqdm(total=total, desc=desc, disable=disable, mininterval=1.0, unit="step")
+    return tqdm(total=total, desc=desc, disable=disable, mininterval=1.0, unit=unit)

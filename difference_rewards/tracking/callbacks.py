@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +19,8 @@ from omegaconf import DictConfig
 SWEEP_FILE = "mlflow_sweep.json"
 JOBS_DIR = "jobs"  # one record per finished job: <num>.json with its status
 ACTIVE_SWEEPS: list[str] = []  # sweep dirs started in this process (for the summary)
+_PROGRESS: dict[str, "SweepProgress"] = {}  # sweep dir -> its progress bar, in the parent
+_JOB_START: list[float | None] = [None]  # when this worker's current job started
 
 
 def read_sweep_info(sweep_dir: str) -> dict[str, Any] | None:
@@ -59,6 +62,7 @@ class MlflowSweepCallback(Callback):
             exp_id,
             run_name=f"sweep {Path(str(config.hydra.sweep.dir)).name}",
             tags={"kind": "sweep", "overrides": " ".join(overrides), "git_commit": code_version(),
+                  "mlflow.note.content": "dr-train -m " + " ".join(overrides),  # the run's description in the UI
                   **process_tags()},  # its pid: a later sweep marks it KILLED once the process is gone
         )
         sweep_dir = Path(str(config.hydra.sweep.dir))
@@ -78,6 +82,10 @@ class MlflowSweepCallback(Callback):
             "overrides": overrides,
         }
         (sweep_dir / SWEEP_FILE).write_text(json.dumps(info, indent=2))
+        _PROGRESS[str(sweep_dir)] = SweepProgress(jobs, len(info["jobs"]), config.get("progress", "auto"))
+
+    def on_job_start(self, config: DictConfig, **kwargs: Any) -> None:
+        _JOB_START[0] = time.monotonic()
 
     def on_job_end(self, config: DictConfig, job_return: Any, **kwargs: Any) -> None:
         """In the worker: record how the job ended, for the sweep's summary."""
@@ -99,8 +107,61 @@ class MlflowSweepCallback(Callback):
             "overrides": list(hc.overrides.task),
             "status": "FAILED" if failed else "COMPLETED",
             "error": (value.error if isinstance(value, JobFailure) else repr(value)) if failed else None,
+            "G": value if isinstance(value, float) and not failed else None,  # the job's final mean G
+            "seconds": time.monotonic() - _JOB_START[0] if _JOB_START[0] is not None else None,
         }
         (jobs / f"{hc.job.num}.json").write_text(json.dumps(record))
+
+
+def _write_table(sweep_dir: Path, table: list[dict], text: str) -> None:
+    import csv
+
+    (sweep_dir / "summary.md").write_text(f"```\n{text}\n```\n")
+    with open(sweep_dir / "summary.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["num", "overrides", "status", "G", "seconds", "error"])
+        w.writeheader()
+        for rec in table:
+            w.writerow({**{k: rec.get(k) for k in w.fieldnames}, "overrides": " ".join(rec["overrides"])})
+
+
+class SweepProgress:
+    """A progress bar over a sweep's jobs in the parent (done, failed, total, ETA),
+    fed by the records the workers write; quiet in CI and without a terminal."""
+
+    def __init__(self, jobs_dir: Path, total: int, mode: str = "auto"):
+        import threading
+
+        from ..runtime.progress import progress_bar
+
+        self.jobs_dir, self.total = jobs_dir, total
+        self.bar = progress_bar(total, "sweep", mode, unit="job")
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._watch, name="dr-sweep-progress", daemon=True)
+        self.thread.start()
+
+    def _count(self) -> tuple[int, int]:
+        done = failed = 0
+        for p in self.jobs_dir.glob("*.json"):
+            try:
+                failed += json.loads(p.read_text())["status"] != "COMPLETED"
+                done += 1
+            except (OSError, ValueError, KeyError):
+                continue  # being written
+        return done, failed
+
+    def _watch(self) -> None:
+        while not self.stop.wait(1.0):
+            done, failed = self._count()
+            self.bar.set_postfix(failed=failed, refresh=False)
+            self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(timeout=5)
+        done, failed = self._count()
+        self.bar.set_postfix(failed=failed, refresh=False)
+        self.bar.update(done - self.bar.n)
+        self.bar.close()
 
 
 def _check_launcher(launcher) -> None:
@@ -122,19 +183,31 @@ def _expected_jobs(overrides: list[str]) -> list[list[str]]:
 
 
 def summarize_sweep(sweep_dir: str, interrupted: bool = False) -> list[dict]:
-    """Print which jobs of a sweep failed or never finished (a killed worker stops the
-    rest of its batch), close its parent run (KILLED if ``interrupted``); return those jobs."""
+    """Print the sweep's table (every job: overrides, status, final G, wall time; the
+    mean per reward) and which jobs failed or never finished (a killed worker stops
+    the rest of its batch); write it to the sweep folder as ``summary.md`` and
+    ``summary.csv`` and onto the parent run, close that run (KILLED if
+    ``interrupted``); return the failed jobs."""
+    from ..runtime.summary import sweep_table
+
+    progress = _PROGRESS.pop(sweep_dir, None)
+    if progress is not None:
+        progress.close()
     records = {
         r["num"]: r for r in (json.loads(p.read_text()) for p in (Path(sweep_dir) / JOBS_DIR).glob("*.json"))
     }
     info = read_sweep_info(sweep_dir) or {}
     expected = info.get("jobs") or [records[n]["overrides"] for n in sorted(records)]
-    bad = []
+    bad, table = [], []
     for num, overrides in enumerate(expected):
         rec = records.get(num, {"num": num, "overrides": overrides, "status": "NOT FINISHED",
                                 "error": "the job did not finish (its worker died, or the sweep stopped)"})
+        table.append(rec)
         if rec["status"] != "COMPLETED":
             bad.append(rec)
+    text = sweep_table(table)
+    print(f"\nsweep {sweep_dir}: {len(table) - len(bad)} of {len(table)} jobs completed\n{text}", flush=True)
+    _write_table(Path(sweep_dir), table, text)
     if info.get("parent_run_id"):
         from .mlflow_store import client
 
@@ -146,7 +219,10 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False) -> list[dict]:
         mlflow_log = logging.getLogger("mlflow")
         level, mlflow_log.level = mlflow_log.level, logging.CRITICAL  # its store logs a traceback first
         try:
-            client(info["tracking_uri"]).set_terminated(info["parent_run_id"], status)
+            c = client(info["tracking_uri"])
+            c.log_artifact(info["parent_run_id"], str(Path(sweep_dir) / "summary.md"))
+            c.log_artifact(info["parent_run_id"], str(Path(sweep_dir) / "summary.csv"))
+            c.set_terminated(info["parent_run_id"], status)
         except Exception as e:  # the store went away during the sweep: say so, report the jobs anyway
             print(f"warning: could not close the sweep's run {info['parent_run_id']} as {status}: "
                   f"{type(e).__name__}: {first_line(e)}", file=sys.stderr)

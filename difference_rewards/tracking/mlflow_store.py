@@ -43,19 +43,27 @@ def client(uri: str):
     return c
 
 
+# The MLflow UI (3.x) opens an experiment without this tag on its GenAI page; with it,
+# on its runs, as its own "model training" switch does.
+EXPERIMENT_KIND = {"mlflow.experimentKind": "custom_model_development"}
+
+
 def ensure_experiment(uri: str, name: str) -> str:
-    """The id of experiment ``name`` in the store at ``uri``, creating both if needed."""
+    """The id of experiment ``name`` in the store at ``uri``, creating both if needed;
+    the experiment is tagged as model training for the MLflow UI."""
     c = client(uri)
     exp = c.get_experiment_by_name(name)
-    if exp is not None:
-        return exp.experiment_id
-    try:
-        return c.create_experiment(name)
-    except Exception:  # created meanwhile by another process
-        exp = c.get_experiment_by_name(name)
-        if exp is None:
-            raise
-        return exp.experiment_id
+    if exp is None:
+        try:
+            return c.create_experiment(name, tags=EXPERIMENT_KIND)
+        except Exception:  # created meanwhile by another process
+            exp = c.get_experiment_by_name(name)
+            if exp is None:
+                raise
+    for k, v in EXPERIMENT_KIND.items():
+        if exp.tags.get(k) != v:  # made by an older version, or by hand
+            c.set_experiment_tag(exp.experiment_id, k, v)
+    return exp.experiment_id
 
 
 def code_version() -> str:
@@ -163,12 +171,13 @@ class RunTracker:
         self._buffer: list = []
         self.rows: list[dict[str, Any]] = []  # the learning curve, also saved as curve.csv
         self.run_id: str | None = None
+        self.experiment_id: str | None = None
 
     def start(self, params: dict[str, str], tags: dict[str, str], parent_run_id: str | None = None) -> str:
         from mlflow.entities import Param, RunTag
 
         self._client = client(self.uri)
-        exp_id = ensure_experiment(self.uri, self.experiment)
+        exp_id = self.experiment_id = ensure_experiment(self.uri, self.experiment)
         tags = dict(tags)
         if parent_run_id:
             tags["mlflow.parentRunId"] = parent_run_id
@@ -183,6 +192,7 @@ class RunTracker:
         """Continue an interrupted run (resumed from its checkpoint) instead of a new one."""
         self._client = client(self.uri)
         self.run_id = run_id
+        self.experiment_id = self._client.get_run(run_id).info.experiment_id
         self.rows = list(rows)
         for k, v in tags.items():
             self._client.set_tag(run_id, k, v)

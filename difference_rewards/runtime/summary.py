@@ -1,0 +1,87 @@
+"""What a user reads when a job or a sweep ends: results, where they are, how to look.
+
+``run_summary``: a finished run's final G per trial with mean +- SEM (and the other
+final metrics), wall time, and the command that opens the store in the MLflow UI.
+``sweep_table``: one row per job of a sweep (overrides, status, final G, wall time),
+the mean G per reward, the failed jobs named.
+"""
+from __future__ import annotations
+
+import math
+from urllib.parse import urlparse
+
+import numpy as np
+
+UI_PORT = 5000
+
+
+def mean_sem(values) -> tuple[float, float]:
+    """Mean and standard error of the mean (0 for one value)."""
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    return float(v.mean()), float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else 0.0
+
+
+def ui_hint(uri: str, experiment_id: str | None = None, run_id: str | None = None) -> str:
+    """The command that opens ``uri`` in the MLflow UI, and the page of the run."""
+    page = ""
+    if experiment_id is not None:
+        page = f"#/experiments/{experiment_id}" + (f"/runs/{run_id}" if run_id else "")
+    if urlparse(uri).scheme in ("http", "https"):
+        return f"open {uri.rstrip('/')}/{page}"
+    from pathlib import Path
+
+    if uri.startswith("sqlite:///"):
+        uri = "sqlite:///" + str(Path(uri[len("sqlite:///"):]).resolve())
+    return f"mlflow ui --backend-store-uri {uri} --port {UI_PORT}, then open http://127.0.0.1:{UI_PORT}/{page}"
+
+
+def run_summary(name: str, run_id: str | None, final: dict[str, np.ndarray], seeds: list[int], seconds: float,
+                uri: str | None = None, experiment_id: str | None = None) -> str:
+    """A few lines on a finished job; ``final``: metric -> per-trial final values."""
+    head = f"run {name}" + (f" ({run_id})" if run_id else "") + f" finished in {seconds:.1f} s"
+    lines = [head]
+    width = max(len(k) for k in final) + 1
+    g = np.asarray(final["G"], dtype=np.float64).reshape(-1)
+    m, s = mean_sem(g)
+    per_trial = ", ".join(f"seed {seed}: {v:.4g}" for seed, v in zip(seeds, g))
+    lines.append(f"  final {'G':<{width}}{m:.4g} +- {s:.2g} (mean +- SEM over {g.size} trial{'s' * (g.size > 1)}; "
+                 f"{per_trial})")
+    for key in sorted(k for k in final if k != "G"):
+        km, ks = mean_sem(final[key])
+        lines.append(f"  final {key:<{width}}{km:.4g} +- {ks:.2g}")
+    if uri is not None:
+        lines.append(f"  MLflow UI: {ui_hint(uri, experiment_id, run_id)}")
+    return "\n".join(lines)
+
+
+def reward_of(overrides: list[str]) -> str:
+    """The reward a job's overrides choose (``reward=...``), else ``-``."""
+    for o in overrides:
+        if o.startswith("reward="):
+            return o.split("=", 1)[1]
+    return "-"
+
+
+def sweep_table(jobs: list[dict]) -> str:
+    """A fixed-width table of a sweep's jobs (each: num, overrides, status, G, seconds),
+    then the mean final G per reward over the jobs that completed. The overrides every
+    job shares are named once, above the table."""
+    common = set.intersection(*(set(j["overrides"]) for j in jobs)) if len(jobs) > 1 else set()
+    rows = [(f"#{j['num']}", " ".join(o for o in j["overrides"] if o not in common) or "-", j["status"],
+             "" if j.get("G") is None else f"{j['G']:.4g}", "" if j.get("seconds") is None else f"{j['seconds']:.1f}")
+            for j in jobs]
+    header = ("job", "overrides", "status", "final G", "wall s")
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(5)]
+    fmt = lambda r: "  ".join(c.ljust(w) if i < 3 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))  # noqa: E731
+    lines = [f"every job: {' '.join(o for o in jobs[0]['overrides'] if o in common)}"] if common else []
+    lines += [fmt(header), fmt(tuple("-" * w for w in widths)), *map(fmt, rows)]
+    by_reward: dict[str, list[float]] = {}
+    for j in jobs:
+        if j["status"] == "COMPLETED" and j.get("G") is not None:
+            by_reward.setdefault(reward_of(j["overrides"]), []).append(j["G"])
+    if by_reward:
+        lines.append("")
+        for reward, values in sorted(by_reward.items()):
+            m, s = mean_sem(values)
+            lines.append(f"mean final G, reward {reward}: {m:.4g} +- {s:.2g} (SEM over {len(values)} jobs)")
+    return "\n".join(lines)
