@@ -81,13 +81,15 @@ def test_train_sweep_figures_and_factoredness_from_the_wheel(installed, tmp_path
     dry = run(installed, tmp_path, "dr-sweep", "figure3", "--scale", "paper", "--dry-run")
     assert "experiment=rover10_paper" in dry.stdout and "scale=paper" in dry.stdout
     # the multirun dr-sweep figure2 --scale smoke prints, run through the installed dr-train
-    (command,) = run(installed, tmp_path, "dr-sweep", "figure2", "--scale", "smoke", f"tracking.uri={uri}",
-                     "--dry-run").stdout.splitlines()
+    command, plot = run(installed, tmp_path, "dr-sweep", "figure2", "--scale", "smoke", f"tracking.uri={uri}",
+                        "--dry-run").stdout.splitlines()
     assert command.startswith("dr-train -m ")
+    assert plot == f"plot it: dr-figures figure2 --scale smoke --tracking-uri {uri}"
     run(installed, tmp_path, *command.split())
     fig = run(installed, tmp_path, "dr-figures", "figure2", "--scale", "smoke", "--tracking-uri", uri,
               "--out", str(tmp_path / "figs"))
     assert (tmp_path / "figs" / "figure2-smoke" / "figure2-smoke.png").exists(), fig.stdout
+    assert f"  {tmp_path / 'figs' / 'figure2-smoke' / 'figure2-smoke.png'}" in fig.stdout.splitlines()  # what it wrote
 
     from mlflow.tracking import MlflowClient
 
