@@ -173,7 +173,9 @@ def test_visited_states_follow_the_trained_team():
 
 def test_dr_factoredness_refuses_an_unknown_run_and_zero_samples_in_one_line(tmp_path, store, capsys):
     from difference_rewards.commands.factoredness import main
+    from difference_rewards.tracking.mlflow_store import client
 
+    client(store)  # an existing, empty store: the run is what is missing
     for args, needle in ((["--run", "deadbeef"], "no such run in the store"),
                          (["domain=rover", "--samples", "0"], "--samples: must be > 0")):
         assert main(["--uri", store, *args]) == 2

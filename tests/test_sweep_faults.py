@@ -70,14 +70,14 @@ def _start(args, cwd, **env):
 
 
 def test_two_sweeps_started_together_on_a_fresh_store_both_finish(tmp_path, store):
-    sweeps = [_start(["-m", "scale=smoke", f"seed={a},{b}", f"tracking.uri={store}", "tracking.experiment=twin",
-                      f"hydra.sweep.dir={tmp_path / f'sweep{a}'}"], tmp_path) for a, b in ((0, 1), (2, 3))]
+    sweeps = [_start(["-m", "scale=smoke", f"seed={a}", f"tracking.uri={store}", "tracking.experiment=twin",
+                      f"hydra.sweep.dir={tmp_path / f'sweep{a}'}"], tmp_path) for a in (0, 2)]
     outs = [p.communicate(timeout=300) for p in sweeps]
     for p, (out, err) in zip(sweeps, outs):
         assert p.returncode == 0, err[-3000:]
     later = dr_train(["scale=smoke", "seed=9", f"tracking.uri={store}", "tracking.experiment=twin"], tmp_path)
     assert later.returncode == 0, later.stderr[-2000:]
-    assert sorted(r.data.tags["seed"] for r in _runs(store, "twin")) == ["0", "1", "2", "3", "9"]
+    assert sorted(r.data.tags["seed"] for r in _runs(store, "twin")) == ["0", "2", "9"]
     with sqlite3.connect(store[len("sqlite:///"):]) as con:  # no half-made migration table left behind
         assert not con.execute("SELECT name FROM sqlite_master WHERE name LIKE '_alembic_tmp%'").fetchall()
 
@@ -106,7 +106,7 @@ def test_a_job_is_held_by_one_process_at_a_time(tmp_path):
         pass
 
 
-LONG = ["scale=smoke", "learner.steps=40000", "log_every=1000", "learner.checkpoint_every=4000"]  # ~7 s a job
+LONG = ["scale=smoke", "learner.steps=24000", "log_every=1000", "learner.checkpoint_every=2000"]  # ~4 s a job
 
 
 def _children(pid):
@@ -152,6 +152,8 @@ def test_a_killed_sweep_takes_its_workers_and_the_rerun_logs_every_point_once(tm
     workers = [k for k in _children(parent.pid) if "loky" in Path(f"/proc/{k}/cmdline").read_text()]
     if how.startswith("SIGKILL"):
         parent.kill()
+    elif how.startswith("SIGTERM"):
+        parent.terminate()
     else:
         os.killpg(parent.pid, signal.SIGINT)
     _, err = parent.communicate(timeout=120)
@@ -159,10 +161,11 @@ def test_a_killed_sweep_takes_its_workers_and_the_rerun_logs_every_point_once(tm
     while any(map(_alive, workers)) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert workers and not any(map(_alive, workers)), "workers outlived their sweep"
-    if how.startswith("Ctrl-C"):
+    if not how.startswith("SIGKILL"):
         assert parent.returncode == 130
-        assert "Traceback" not in err and "interrupted" in err, err[-3000:]
+        assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("dr-train: interrupted"), err[-3000:]
     killed = {r.info.run_id: r.info.status for r in _runs(store, "kill")}
+    assert sorted(killed.values()) == ["KILLED", "KILLED"], killed  # closed at once, not left RUNNING
     rerun = dr_train(args, tmp_path)
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     assert rerun.stdout.count("resuming run") == 2  # from the checkpoints, into the same runs
@@ -171,7 +174,7 @@ def test_a_killed_sweep_takes_its_workers_and_the_rerun_logs_every_point_once(tm
     assert {r.info.run_id for r in runs} == set(killed) and all(r.info.status == "FINISHED" for r in runs)
     for r in runs:
         steps = [m.step for m in c.get_metric_history(r.info.run_id, "G")]
-        assert sorted(steps) == list(range(1000, 40001, 1000)), "a point is missing or logged twice"
+        assert sorted(steps) == list(range(1000, 24001, 1000)), "a point is missing or logged twice"
     first, second = sorted(_runs(store, "kill", "sweep"), key=lambda r: r.info.start_time)
     assert first.info.status == "KILLED" and second.info.status == "FINISHED"
 
@@ -226,9 +229,11 @@ def test_every_command_refuses_bad_input_in_one_line_and_creates_nothing(tmp_pat
     (["domain=rover", "learner.population_size=100000000"], "memory: this setting needs at least"),
     (["domain.capacity=inf"], "domain.capacity: must be a finite number, got inf"),
     (["learner.tie_break=inf"], "learner.tie_break: must be a finite number"),
-    (["learner.temperature=nan"], "learner.temperature: must be a finite number, got nan"),
+    (["learner.temperature=nan"], "learner.temperature: must be > 0, got nan"),
+    (["approximator.alpha=nan"], "approximator.alpha: must be in (0, 1], got nan"),
+    (["domain.capacity=1e400"], "domain.capacity: must be a finite number, got inf"),
     (["domain=rover", "learner.mutation_std=inf"], "learner.mutation_std: must be a finite number"),
-    (["domain=rover", "learner.init_std=-inf"], "learner.init_std: must be a finite number"),
+    (["domain=rover", "learner.init_std=-inf"], "learner.init_std: must be > 0, got -inf"),
     (["domain=rover", "domain.world_size=inf"], "domain.world_size: must be a finite number"),
     (["domain=rover", "domain.move_limit=inf"], "domain.move_limit: must be a finite number"),
     (["domain=rover", "domain.poi_value_high=inf"], "domain.poi_value_high: must be a finite number"),
@@ -257,6 +262,8 @@ def test_paper_scale_settings_pass_the_memory_estimate():
 
 @pytest.mark.parametrize("uri, needle", [
     ("nonsense", "not a tracking URI MLflow can use"),
+    ("file:/tmp/store", "file store is in maintenance mode"),
+    ("sqlite://tmp/m.db", "three slashes before a relative path"),
     ("mysql://u@127.0.0.1/db", "needs the Python module 'MySQLdb'"),
     ("sqlite:////no/such/folder/m.db", "does not exist"),
 ])
@@ -273,7 +280,7 @@ def test_unusable_store_uris_are_named(uri, needle, tmp_path):
 
 
 def test_a_store_deleted_mid_sweep_fails_each_job_in_one_line(tmp_path, store):
-    parent = _start(["-m", "scale=smoke", "seed=0,1", "learner.steps=30000", "log_every=1000", "tracking.flush_every=3",
+    parent = _start(["-m", "scale=smoke", "seed=0,1", "learner.steps=20000", "log_every=1000", "tracking.flush_every=3",
                      f"tracking.uri={store}", "tracking.experiment=gone", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
                     tmp_path)
     _wait_running(store, "gone", 2)

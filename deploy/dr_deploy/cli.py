@@ -38,7 +38,7 @@ def _parser() -> argparse.ArgumentParser:
     pr.add_argument("--alias", default="hardware")
     pr.add_argument("--reason", default="", help="why (recorded on the model version)")
 
-    sub.add_parser("history", help="list the model's versions, aliases and promotion tags")
+    hi = sub.add_parser("history", help="list the model's versions, aliases and promotion tags")
 
     ex = sub.add_parser("export", help="write an ONNX bundle of the policy behind an alias (or a run)")
     ex.add_argument("--out", type=Path, required=True)
@@ -54,6 +54,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="the robots' max_step in metres: refuse a bundle they would refuse (default: %(default)s)")
     ex.add_argument("--max-arena", type=float, default=Limits.max_arena,
                     help="the robots' max_arena in metres (default: %(default)s)")
+
+    for reads_runs in (pr, hi, ex):  # --tracking-uri after the subcommand too
+        add_uri_option(reads_runs, argparse.SUPPRESS)
 
     kg = sub.add_parser("keygen", help="make the bundle signing key pair (public key for the robots' trusted_keys)")
     kg.add_argument("--out", type=Path, required=True, help="folder for bundle-signing.pem / .pub")

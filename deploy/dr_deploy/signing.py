@@ -23,6 +23,8 @@ def keygen(folder: Path) -> str:
     from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
     folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise DeployError(f"--out {folder} is a file; give a folder for the key pair")
     folder.mkdir(parents=True, exist_ok=True)
     private, public = folder / PRIVATE, folder / PUBLIC
     if private.exists() or public.exists():

@@ -78,6 +78,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dry-run", action="store_true", help="print the command only")
     ap.add_argument("overrides", nargs="*", help="extra dr-train overrides, e.g. tracking.uri=...")
     args = ap.parse_intermixed_args(argv)  # overrides may follow --scale
+    if args.trials is not None and args.trials < 1:
+        raise ConfigError("--trials", f"must be >= 1, got {args.trials}")
     code = 0
     for multirun in dr_train_args(args.name, args.scale, args.overrides, args.trials):
         print("dr-train " + " ".join(multirun), flush=True)

@@ -71,6 +71,8 @@ def main() -> None:
 
     signal.signal(signal.SIGTERM, _terminate)
     os.environ[PARENT_ENV] = str(os.getpid())
+    # the resource tracker's note on semaphores of workers stopped by an interrupt is noise
+    os.environ.setdefault("PYTHONWARNINGS", "ignore:resource_tracker:UserWarning")
     report_hydra_errors()
 
     try:

@@ -13,14 +13,15 @@ from .schema import SCALES, Config
 
 def validate(cfg: Config) -> Config:
     """Check every value and the groups' consistency; raise ConfigError naming the field."""
-    check_fields(cfg)
+    check_fields(cfg, values=False)
     for axis in AXES:
         node = getattr(cfg, axis)
         opt = option(axis, node.name)
         if not isinstance(node, opt.schema):
             raise ConfigError(axis, f"option {node.name!r} must be configured by {opt.schema.__name__}, "
                               f"got {type(node).__name__}")
-        node.validate(axis)
+        node.validate(axis)  # an option's own message first, then the checks every value gets
+    check_fields(cfg)
     cfg.measure.validate("measure")
     checks.one_of("scale", cfg.scale, SCALES)
     checks.non_negative("seed", cfg.seed)
@@ -99,9 +100,9 @@ def available_devices(backend: str) -> list[str]:
 MAX_INT = 2**31 - 1  # counts and sizes: more would not finish, or overflows the arrays' indices
 
 
-def check_fields(obj, path: str = "") -> None:
+def check_fields(obj, path: str = "", values: bool = True) -> None:
     """Every setting known to its schema (``+domain.n_agnets=5`` is refused, not
-    ignored), every number finite, every whole number within MAX_INT."""
+    ignored) and, with ``values``, every number finite, every whole number within MAX_INT."""
     names = {f.name for f in fields(obj)}
     for key in vars(obj):
         if key not in names and not key.startswith("_"):
@@ -111,8 +112,8 @@ def check_fields(obj, path: str = "") -> None:
     for f in fields(obj):
         value, where = getattr(obj, f.name), f"{path}{f.name}"
         if is_dataclass(value):
-            check_fields(value, where + ".")
-        elif isinstance(value, bool):
+            check_fields(value, where + ".", values)
+        elif not values or isinstance(value, bool):
             continue
         elif isinstance(value, float) and not math.isfinite(value):
             raise ConfigError(where, f"must be a finite number, got {value}")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import _thread
 import os
+import signal
 import threading
 import time
 
@@ -24,13 +25,20 @@ def watch_parent(interval: float = 0.5, grace: float = 20.0) -> None:
         return
     _WATCHING = True
     parent = os.getppid()
+    # loky workers ignore SIGINT (Ctrl-C is the parent's), and interrupt_main does nothing
+    # for an ignored signal: the watchdog interrupts the job through a signal of its own
+    signal.signal(signal.SIGUSR1, _interrupted)
 
     def loop():
         while os.getppid() == parent:
             time.sleep(interval)
         PARENT_GONE.set()
-        _thread.interrupt_main()  # KeyboardInterrupt in the job: its run is closed KILLED
+        _thread.interrupt_main(signal.SIGUSR1)  # KeyboardInterrupt in the job: its run is closed KILLED
         time.sleep(grace)
         os._exit(1)  # the job did not stop in time
 
     threading.Thread(target=loop, name="dr-parent-watchdog", daemon=True).start()
+
+
+def _interrupted(signum, frame):
+    raise KeyboardInterrupt

@@ -78,7 +78,7 @@ def sweep_table(jobs: list[dict]) -> str:
     by_reward: dict[str, list[float]] = {}
     for j in jobs:
         if j["status"] == "COMPLETED" and j.get("G") is not None:
-            by_reward.setdefault(reward_of(j["overrides"]), []).append(j["G"])
+            by_reward.setdefault(j.get("reward") or reward_of(j["overrides"]), []).append(j["G"])
     if by_reward:
         lines.append("")
         for reward, values in sorted(by_reward.items()):

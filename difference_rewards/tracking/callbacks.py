@@ -107,10 +107,26 @@ class MlflowSweepCallback(Callback):
             "overrides": list(hc.overrides.task),
             "status": "FAILED" if failed else "COMPLETED",
             "error": (value.error if isinstance(value, JobFailure) else repr(value)) if failed else None,
+            "reward": str(hc.runtime.choices.get("reward")),
             "G": value if isinstance(value, float) and not failed else None,  # the job's final mean G
             "seconds": time.monotonic() - _JOB_START[0] if _JOB_START[0] is not None else None,
         }
         (jobs / f"{hc.job.num}.json").write_text(json.dumps(record))
+
+
+def _close_dead_children(c, info: dict, wait: float = 10.0) -> None:
+    """After an interrupt, the job runs whose workers were stopped (joblib ends them
+    without a word) are closed KILLED as their processes go."""
+    from .resume import mark_dead_runs
+
+    query = f"tags.mlflow.parentRunId = '{info['parent_run_id']}' and attributes.status = 'RUNNING'"
+    deadline = time.monotonic() + wait
+    while True:
+        running = c.search_runs([info["experiment_id"]], filter_string=query)
+        if not running or time.monotonic() > deadline:
+            return
+        mark_dead_runs(c, running)
+        time.sleep(0.3)
 
 
 def _write_table(sweep_dir: Path, table: list[dict], text: str) -> None:
@@ -220,6 +236,8 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False) -> list[dict]:
         level, mlflow_log.level = mlflow_log.level, logging.CRITICAL  # its store logs a traceback first
         try:
             c = client(info["tracking_uri"])
+            if interrupted:
+                _close_dead_children(c, info)
             c.log_artifact(info["parent_run_id"], str(Path(sweep_dir) / "summary.md"))
             c.log_artifact(info["parent_run_id"], str(Path(sweep_dir) / "summary.csv"))
             c.set_terminated(info["parent_run_id"], status)

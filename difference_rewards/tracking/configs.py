@@ -60,7 +60,8 @@ class ServerTrackingConfig(TrackingConfig):
             raise ConfigError(f"{prefix}.uri", f"tracking=server needs an http(s) server URI, got {self.uri!r}")
 
 
-def add_uri_option(parser) -> None:
-    """``--tracking-uri`` (alias ``--uri``), the one spelling every command takes."""
-    parser.add_argument("--tracking-uri", "--uri", dest="uri", default=DEFAULT_URI,
-                        help="MLflow tracking URI (default: %(default)s)")
+def add_uri_option(parser, default: str = DEFAULT_URI) -> None:
+    """``--tracking-uri`` (alias ``--uri``), the one spelling every command takes
+    (a subcommand passes ``argparse.SUPPRESS``: given there, it wins; else the main one)."""
+    parser.add_argument("--tracking-uri", "--uri", dest="uri", default=default,
+                        help=f"MLflow tracking URI (default: {DEFAULT_URI})")

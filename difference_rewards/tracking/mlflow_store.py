@@ -31,15 +31,16 @@ def client(uri: str):
     two processes doing that at once on a fresh file break it for good."""
     from mlflow.tracking import MlflowClient
 
-    c = MlflowClient(tracking_uri=uri)
-    if uri.startswith("sqlite:///") and uri not in _READY:
-        import fcntl
+    if not uri.startswith("sqlite:///") or uri in _READY:
+        return MlflowClient(tracking_uri=uri)
+    import fcntl
 
-        db = uri[len("sqlite:///"):]
-        with open(f"{db}.lock", "a") as lock:  # beside the db: every process on it finds the same file
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            c.search_experiments(max_results=1)  # opens the store: schema created or migrated here
-        _READY.add(uri)
+    db = uri[len("sqlite:///"):]
+    with open(f"{db}.lock", "a") as lock:  # beside the db: every process on it finds the same file
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        c = MlflowClient(tracking_uri=uri)  # opens the store: the schema is created or migrated here
+        c.search_experiments(max_results=1)
+    _READY.add(uri)
     return c
 
 
@@ -261,7 +262,15 @@ class RunTracker:
                 self._buffer = []
             else:
                 self.flush()
-            self._client.set_tag(self.run_id, "error", message[-5000:])
-            self._client.log_text(self.run_id, message, "error.txt")  # the full traceback
+            c = client(self.uri)
+            c.set_tag(self.run_id, "error", message[-5000:])
+            c.log_text(self.run_id, message, "error.txt")  # the full traceback
         finally:
-            self._client.set_terminated(self.run_id, status)
+            for attempt in range(4):  # an interrupt inside a store call can leave that session unusable
+                try:
+                    client(self.uri).set_terminated(self.run_id, status)
+                    break
+                except Exception:
+                    if attempt == 3:
+                        raise
+                    time.sleep(0.5)

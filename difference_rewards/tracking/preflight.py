@@ -15,7 +15,7 @@ class TrackingStoreError(RuntimeError):
 
     def __init__(self, uri: str, problem: str):
         self.uri, self.problem = uri, problem
-        super().__init__(f"tracking store {uri!r} cannot be used: {problem} (set tracking.uri=...)")
+        super().__init__(f"tracking store {uri!r} cannot be used: {problem}")
 
     def __reduce__(self):  # rebuilt from both arguments when it crosses processes
         return type(self), (self.uri, self.problem)
@@ -24,7 +24,7 @@ class TrackingStoreError(RuntimeError):
 # database URI schemes and the module SQLAlchemy needs for each (MLflow's database stores)
 DRIVERS = {"postgresql": "psycopg2", "postgresql+psycopg2": "psycopg2", "mysql": "MySQLdb", "mysql+pymysql": "pymysql",
            "mssql": "pyodbc", "mssql+pyodbc": "pyodbc"}
-OTHER_SCHEMES = ("sqlite", "http", "https", "file", "databricks")
+OTHER_SCHEMES = ("sqlite", "http", "https", "databricks")
 
 
 def check_store(uri: str, timeout: float = 5.0, thorough: bool = True) -> None:
@@ -34,6 +34,12 @@ def check_store(uri: str, timeout: float = 5.0, thorough: bool = True) -> None:
     import importlib.util
 
     scheme = urlparse(uri).scheme
+    if scheme == "file":
+        raise TrackingStoreError(uri, "MLflow's file store is in maintenance mode and not used here; give "
+                                 "sqlite:///path/to/mlflow.db (or a tracking server's http(s):// address)")
+    if scheme == "sqlite" and not uri.startswith("sqlite:///"):
+        raise TrackingStoreError(uri, "a sqlite URI has three slashes before a relative path, four before an "
+                                 "absolute one: sqlite:///mlflow.db, sqlite:////abs/path/mlflow.db")
     if scheme not in DRIVERS and scheme not in OTHER_SCHEMES:
         raise TrackingStoreError(uri, "not a tracking URI MLflow can use; give sqlite:///path/to/mlflow.db, "
                                  "http(s)://host:port (a tracking server) or postgresql://user@host/db")
