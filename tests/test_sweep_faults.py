@@ -307,10 +307,11 @@ def test_a_checkpoint_is_not_continued_into_another_experiment(tmp_path, store):
 def test_misspelt_overrides_end_in_one_line_with_a_suggestion(tmp_path):
     for args, needle in ((["learner.epsilonn=3"], "learner.epsilonn: no such setting in learner; did you mean learner.epsilon?"),
                          (["-m", "seed=0,1", "domain=nope"], "no config 'domain/nope'; available: bar, rover"),
-                         (["seed=abc"], "could not be converted to Integer")):
+                         (["seed=abc"], "could not be converted to Integer"),
+                         (["+domain.n_agnets=5"], "did you mean domain.n_agents?")):
         proc = dr_train(args, tmp_path)
         assert proc.returncode == 2 and needle in _one_line(proc.stderr), proc.stderr
-    assert not (tmp_path / "mlflow.db").exists()
+    assert not (tmp_path / "mlflow.db").exists() and not (tmp_path / "outputs").exists()  # nothing created
 
 
 @pytest.fixture

@@ -50,11 +50,28 @@ def _task(cfg: DictConfig):
         message, code = f"the job failed: {type(e).__name__}: {first_line(e)}", 1
     if hc.mode != RunMode.MULTIRUN:
         print(f"error: {message}", file=sys.stderr)
+        if code == 2:
+            _remove_run_dir(hc)
         sys.exit(code)
     # returned, not raised: Hydra's sweeper re-raises a failed job's exception once its
     # batch ends, which stops the sweep with a traceback and loses the later batches
     print(f"job #{hc.job.num} ({' '.join(hc.overrides.task)}): error: {message}", file=sys.stderr)
     return JobFailure(message)
+
+
+def _remove_run_dir(hc) -> None:
+    """A refused run leaves nothing: Hydra made its output folder (``.hydra/`` and the
+    job's log) before the task could refuse; remove it, and its parents once empty."""
+    import shutil
+
+    out = Path(str(hc.runtime.output_dir))
+    if not out.is_dir() or not {p.name for p in out.iterdir()} <= {".hydra", f"{hc.job.name}.log"}:
+        return  # something else is in there: leave it
+    shutil.rmtree(out, ignore_errors=True)
+    for parent in out.parents:
+        if parent == Path.cwd() or not parent.is_dir() or any(parent.iterdir()):
+            break
+        parent.rmdir()
 
 
 PARENT_ENV = "DR_TRAIN_PID"  # the dr-train process, as its workers see it
