@@ -109,7 +109,8 @@ def test_batched_trials_log_one_curve_per_seed(tmp_path, store):
     assert re.search(r"final G +" + re.escape(f"{g:.4g} +- {sem:.2g} (mean +- SEM over 3 trials;"), out), out
     assert all(f"seed {s}: {v:.4g}" in out for s, v in zip((4, 5, 6), finals))
     assert re.search(r"final G_greedy +" + re.escape(f"{greedy:.4g} +- "), out), out
-    assert f"mlflow ui --backend-store-uri {store}" in out and f"/runs/{run.info.run_id}" in out
+    assert f"mlflow ui --backend-store-uri {store}" in out
+    assert f"/runs/{run.info.run_id}?workflowType=machine_learning" in out  # the UI's runs view, not GenAI
     exp = client.get_experiment_by_name("difference-rewards")
     assert exp.tags["mlflow.experimentKind"] == "custom_model_development"  # opens on its runs in the UI
 

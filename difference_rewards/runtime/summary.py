@@ -13,6 +13,9 @@ from urllib.parse import urlparse
 import numpy as np
 
 UI_PORT = 5000
+# MLflow 3.18's UI opens an experiment by its own GenAI / Model training switch (kept in
+# the browser), not by the experiment's tag; this query flips it to the runs.
+UI_VIEW = "?workflowType=machine_learning"
 
 
 def mean_sem(values) -> tuple[float, float]:
@@ -25,7 +28,7 @@ def ui_hint(uri: str, experiment_id: str | None = None, run_id: str | None = Non
     """The command that opens ``uri`` in the MLflow UI, and the page of the run."""
     page = ""
     if experiment_id is not None:
-        page = f"#/experiments/{experiment_id}" + (f"/runs/{run_id}" if run_id else "")
+        page = f"#/experiments/{experiment_id}" + (f"/runs/{run_id}" if run_id else "") + UI_VIEW
     if urlparse(uri).scheme in ("http", "https"):
         return f"open {uri.rstrip('/')}/{page}"
     from pathlib import Path
