@@ -55,7 +55,7 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--max-arena", type=float, default=Limits.max_arena,
                     help="the robots' max_arena in metres (default: %(default)s)")
 
-    for reads_runs in (pr, hi, ex):  # --tracking-uri after the subcommand too
+    for reads_runs in (pr, hi, ex):  # READS_RUNS; --tracking-uri after the subcommand too
         add_uri_option(reads_runs, argparse.SUPPRESS)
 
     kg = sub.add_parser("keygen", help="make the bundle signing key pair (public key for the robots' trusted_keys)")
@@ -75,13 +75,15 @@ def main(argv=None) -> int:
     from difference_rewards.commands.errors import command
 
     args = _parser().parse_args(argv)
-    if args.command in ("promote", "history", "export"):
+    return command(f"dr-deploy {args.command}")(_run)(args)
+
+
+def _run(args) -> int:
+    if args.command in READS_RUNS:  # a misspelt store is refused, not created empty
         from difference_rewards.tracking.preflight import require_store
 
-        run = lambda a: (require_store(a.uri), COMMANDS[a.command](a))[1]  # noqa: E731
-    else:
-        run = COMMANDS[args.command]
-    return command(f"dr-deploy {args.command}")(run)(args)
+        require_store(args.uri)
+    return COMMANDS[args.command](args)
 
 
 def _promote(args) -> int:
@@ -171,6 +173,7 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt  # SIGTERM ends a push as Ctrl-C does: one line, exit 130
 
 
+READS_RUNS = ("promote", "history", "export")
 COMMANDS = {"promote": _promote, "history": _history, "export": _export, "keygen": _keygen, "push": _push}
 
 if __name__ == "__main__":

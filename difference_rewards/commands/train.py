@@ -6,7 +6,6 @@ a bad config or an unusable store exits 2, a failed run 1.
 """
 from __future__ import annotations
 
-import logging
 import os
 import sys
 from pathlib import Path
@@ -28,9 +27,6 @@ def _task(cfg: DictConfig):
     from ..tracking.preflight import TrackingStoreError
 
     hc = HydraConfig.get()
-    # MLflow's store logs each database error with its traceback before raising it; the
-    # job reports it in one line and its FAILED run keeps the traceback
-    logging.getLogger("mlflow.store.db.utils").setLevel(logging.CRITICAL)
     worker = hc.mode == RunMode.MULTIRUN and os.getppid() == int(os.environ.get(PARENT_ENV, "-1"))
     if worker:
         watch_parent()  # a joblib worker of this dr-train: it ends with its parent

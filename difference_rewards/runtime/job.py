@@ -110,7 +110,8 @@ def open_run(job: Job, hydra_cfg, multirun: bool):
     t = job.cfg.tracking
     check_store(t.uri, thorough=not multirun)  # a sweep's parent checked the whole file
     store = client(t.uri)
-    done = finished_run(store, ensure_experiment(t.uri, t.experiment), job.digest)
+    experiment_id = ensure_experiment(t.uri, t.experiment)
+    done = finished_run(store, experiment_id, job.digest)
     if done is not None and not job.cfg.force:
         return None, done
     # with checkpoints, metrics reach MLflow only with each checkpoint, so a resumed
@@ -119,7 +120,7 @@ def open_run(job: Job, hydra_cfg, multirun: bool):
     choices = {g: str(hydra_cfg.runtime.choices.get(g)) for g in GROUPS}
     name = t.run_name or f"{choices['domain']}-{choices['reward']}-seed{job.cfg.seed}"
     tracker = RunTracker(t.uri, t.experiment, name, flush_every, checkpointed=job.state_path is not None)
-    old_run = _resumable_run(store, job.resume_meta, ensure_experiment(t.uri, t.experiment))
+    old_run = _resumable_run(store, job.resume_meta, experiment_id)
     if old_run is not None:
         print(f"resuming run {old_run} from its checkpoint at step {job.resume_meta['step']}")
         tracker.reopen(old_run, job.resume_meta["rows"], process_tags())

@@ -225,15 +225,10 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False) -> list[dict]:
     print(f"\nsweep {sweep_dir}: {len(table) - len(bad)} of {len(table)} jobs completed\n{text}", flush=True)
     _write_table(Path(sweep_dir), table, text)
     if info.get("parent_run_id"):
+        from ..commands.errors import first_line
         from .mlflow_store import client
 
-        import logging
-
-        from ..commands.errors import first_line
-
         status = "KILLED" if interrupted else "FAILED" if bad else "FINISHED"
-        mlflow_log = logging.getLogger("mlflow")
-        level, mlflow_log.level = mlflow_log.level, logging.CRITICAL  # its store logs a traceback first
         try:
             c = client(info["tracking_uri"])
             if interrupted:
@@ -244,8 +239,6 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False) -> list[dict]:
         except Exception as e:  # the store went away during the sweep: say so, report the jobs anyway
             print(f"warning: could not close the sweep's run {info['parent_run_id']} as {status}: "
                   f"{type(e).__name__}: {first_line(e)}", file=sys.stderr)
-        finally:
-            mlflow_log.setLevel(level)
     if bad:
         lines = [f"{len(bad)} of {len(expected)} jobs failed or did not finish (sweep {sweep_dir}):"]
         lines += [f"  #{j['num']} {' '.join(j['overrides'])}: {j['status']}: {j['error']}" for j in bad]

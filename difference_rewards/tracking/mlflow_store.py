@@ -29,8 +29,13 @@ def client(uri: str):
     """An MlflowClient. The first one per sqlite file in a process opens the store under
     an exclusive file lock: MLflow creates and migrates the schema on first open, and
     two processes doing that at once on a fresh file break it for good."""
+    import logging
+
     from mlflow.tracking import MlflowClient
 
+    # MLflow's store logs each database error with its traceback before raising it: every
+    # command reports it in one line (a job's FAILED run keeps the traceback)
+    logging.getLogger("mlflow.store.db.utils").setLevel(logging.CRITICAL)
     if not uri.startswith("sqlite:///") or uri in _READY:
         return MlflowClient(tracking_uri=uri)
     import fcntl
