@@ -124,7 +124,7 @@ def _push(env, bundle, robots, timeout):
                  "--timeout", str(timeout)], env)
 
 
-def _publish(env, data: bytes):
+def _publish(env, data: bytes, oversize: bool = False):
     """Publish ``data`` as a bundle archive to robot1 from a node of the test's own
     (no checks on this side, as an attacker on the domain); return the robot's
     answer (a Status dict) or None."""
@@ -147,7 +147,8 @@ def _publish(env, data: bytes):
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         node.create_subscription(String, "/robot1/dr_policy/status",
-                                 lambda m: answer.extend(s for s in [json.loads(m.data)] if s["bundle_id"] == digest),
+                                 lambda m: answer.extend(s for s in [json.loads(m.data)] if s["bundle_id"] == digest
+                                                         or oversize and "over the" in s["reason"]),
                                  latched_qos())
         msg = UInt8MultiArray()
         msg.data = array.array("B", data)
@@ -215,6 +216,8 @@ def scenario(trained_bundle, ros_env, tmp_path_factory):
         rss_before = _peak_rss_mib(robot1.p.pid)
         r["junk"] = _publish(env, os.urandom(2**20))
         r["junk_rss_mib"] = (rss_before, _peak_rss_mib(robot1.p.pid))
+        # over the archive bound: refused before rclpy builds it (its id is the raw message's sha256)
+        r["huge"] = _publish(env, os.urandom(33 * 2**20), oversize=True)
         r["after_junk"] = time.monotonic()
         world.wait_for(lambda: any(g["t"] > r["after_junk"] + 0.5 for g in world.events("goal")), 20)
     finally:
@@ -253,6 +256,8 @@ def test_a_hostile_message_is_rejected_without_growing_the_robot(scenario):
     before, after = scenario["junk_rss_mib"]
     assert after - before < 64, f"peak RSS grew {before:.0f} -> {after:.0f} MiB on a 1 MiB message"
     assert any(g["t"] > scenario["after_junk"] + 0.5 for g in scenario["goals"])
+    huge = scenario["huge"]
+    assert huge is not None and huge["state"] == "rejected" and "-byte message, over the 33554432-byte bound" in huge["reason"], huge
 
 
 def _simulator(scenario):
