@@ -28,6 +28,8 @@ class Result:
     spec: dict = field(default_factory=dict)
     resumed_from: int | None = None  # the checkpoint step a resumed run continued from
     measured: dict[str, np.ndarray] = field(default_factory=dict)  # factoredness etc., if measured
+    engine: str = ""  # what ran the learner's inner loop, e.g. "fused" or "eager (<why>)"
+    threads: str = ""  # torch threads and why (runtime/threads.py)
 
     def final(self, name: str) -> np.ndarray:
         return self.curve[name][-1]
@@ -98,11 +100,20 @@ class Experiment:
                 if self.tracker is not None:
                     self.tracker.flush()
 
-        if option("learner", self.cfg.learner.name).backend == "torch" and self.in_worker:
+        if option("learner", self.cfg.learner.name).backend == "torch":
             import torch
 
-            torch.set_num_threads(1)  # one core per joblib worker
+            from .runtime import threads
+
+            n, why = threads.choose(lambda: self.build()[3], learner, self.in_worker, learner.budget)
+            torch.set_num_threads(n)
+            result.threads = f"{n} ({why})"
+            if self.tracker is not None:
+                self.tracker.set_tag("threads", result.threads)
         self.spec = getattr(learner, "policy_spec", dict)()
+        result.engine = getattr(learner, "engine", "numpy" if option("learner", self.cfg.learner.name).backend != "torch" else "eager")
+        if self.tracker is not None:
+            self.tracker.set_tag("engine", result.engine)
         budget = learner.budget
         with progress_bar(budget, self.cfg.reward.name, self.cfg.progress, self.in_worker) as bar:
             learner.run(budget, self.cfg.log_every, on_log, progress=bar, on_checkpoint=on_checkpoint)

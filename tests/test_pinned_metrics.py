@@ -16,9 +16,12 @@ CASES = {
     'bar-global': ['reward=global', 'approximator=none'],
     'bar-difference': ['reward=difference', 'approximator=none'],
     'bar-approx_difference': ['reward=approx_difference', 'measure.samples=3000'],
-    'rover-global': ['domain=rover', 'reward=global', 'approximator=none'],
-    'rover-difference': ['domain=rover', 'reward=difference', 'approximator=none', 'domain.aggregate=max'],
-    'rover-approx_difference': ['domain=rover', 'reward=approx_difference', 'measure.samples=3000'],
+    # the eager engine: the reference the fused kernel is checked against (tests/test_fused.py)
+    'rover-global': ['domain=rover', 'reward=global', 'approximator=none', 'learner.engine=eager'],
+    'rover-difference': ['domain=rover', 'reward=difference', 'approximator=none', 'domain.aggregate=max',
+                         'learner.engine=eager'],
+    'rover-approx_difference': ['domain=rover', 'reward=approx_difference', 'measure.samples=3000',
+                                'learner.engine=eager'],
 }
 PINNED = {
     'bar-global': {

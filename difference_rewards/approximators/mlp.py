@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import torch
 
-from ..nets import MLPShape, layers_forward, layers_sgd_step, to_flat, to_layers
+from ..nets import MLPShape, layers_forward, layers_sgd_step, take_rows, to_flat, to_layers
 
 
 class MLPApproximator:
@@ -25,8 +25,10 @@ class MLPApproximator:
         self.device, self.dtype = domain.device, domain.dtype
         self.params = None  # per member or per population; set by init()
         self.team = None  # Layers, per team [R, B, N] (or per population) during a generation
+        # tensors, not floats: no device sync per step, and a compiled step sees no
+        # Python number change between calls (which would recompile it)
         self.sq_err_sum = torch.zeros((), device=self.device, dtype=torch.float64)
-        self.sq_err_count = 0
+        self.sq_err_count = torch.zeros((), device=self.device, dtype=torch.float64)
 
     @property
     def per_individual(self) -> bool:
@@ -43,14 +45,12 @@ class MLPApproximator:
     def extend(self, parent_index: torch.Tensor) -> None:
         """Successors start from a copy of their parent's network: ``[R, N, k]`` -> 2k."""
         if self.per_individual:
-            idx = parent_index.unsqueeze(-1).expand(-1, -1, -1, self.shape.n_params)
-            self.params = torch.cat([self.params, torch.gather(self.params, 2, idx)], dim=2)
+            self.params = torch.cat([self.params, take_rows(self.params, parent_index)], dim=2)
 
     def gather(self, members: torch.Tensor) -> None:
         """Lay the networks out per team, ``members [R, B, N]``, in compute layout."""
         if self.per_individual:
-            idx = members.permute(0, 2, 1).unsqueeze(-1).expand(-1, -1, -1, self.shape.n_params)
-            self.team = to_layers(self.shape, torch.gather(self.params, 2, idx).permute(0, 2, 1, 3))
+            self.team = to_layers(self.shape, take_rows(self.params, members.permute(0, 2, 1)).permute(0, 2, 1, 3))
         else:
             self.team = to_layers(self.shape, self.params)
 
@@ -67,8 +67,7 @@ class MLPApproximator:
     def select(self, keep: torch.Tensor) -> None:
         """Keep the survivors' networks: ``keep [R, N, k]`` indices into 2k."""
         if self.per_individual:
-            idx = keep.unsqueeze(-1).expand(-1, -1, -1, self.shape.n_params)
-            self.params = torch.gather(self.params, 2, idx)
+            self.params = take_rows(self.params, keep)
 
     # -- the reward's two calls ---------------------------------------------------
     def observe(self, outcome) -> None:
@@ -79,7 +78,7 @@ class MLPApproximator:
         shared = None if self.per_individual else 1
         pred = layers_sgd_step(self.team, x, target, self.cfg.lr, shared_dim=shared)
         err = pred - target
-        self.sq_err_sum += (err * err).sum()  # a tensor: no device sync per step
+        self.sq_err_sum += (err * err).sum()
         self.sq_err_count += err.numel()
 
     def counterfactual(self, outcome) -> torch.Tensor:
@@ -94,9 +93,9 @@ class MLPApproximator:
 
     def take_mse(self) -> float:
         """Mean squared error of the predictions (before each step) since the last call."""
-        mse = float(self.sq_err_sum) / max(self.sq_err_count, 1)
+        mse = float(self.sq_err_sum) / max(float(self.sq_err_count), 1.0)
         self.sq_err_sum.zero_()
-        self.sq_err_count = 0
+        self.sq_err_count.zero_()
         return mse
 
     def state_dict(self) -> dict[str, torch.Tensor]:

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from dr_robot import rover_core
 
-from ..nets import MLPShape, layers_forward, to_layers
+from ..nets import MLPShape, layers_forward, take_rows, to_layers
 
 
 def trial_generator(seed: int, device) -> torch.Generator:
@@ -42,6 +42,17 @@ class CCEALearner:
         W = cfg.learner.hidden * 11 + 2  # 8 -> H -> 2 weights and biases
         return 4 * R * (3 * N * 2 * k * W + 2 * k * (4 * N * N + 8 * N * P + 16 * N))
 
+    @staticmethod
+    def check_config(cfg) -> None:
+        """``learner.engine=fused`` where the kernel cannot run is refused before compute
+        (the compiler itself is found only when the learner is built)."""
+        from ..config import ConfigError
+        from ..fused.rover import static_reason
+
+        why = static_reason(cfg) if cfg.learner.engine == "fused" else None
+        if why:
+            raise ConfigError("learner.engine", f"learner.engine=fused cannot run with {why}; use auto or eager")
+
     def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu", approximator=None):
         self.cfg, self.domain, self.reward = cfg, domain, reward
         self.approximator = approximator
@@ -55,6 +66,10 @@ class CCEALearner:
             approximator.init(self.gens, N, k)
         self.champion = self.pop[:, :, 0].clone()  # [R, N, n_params]
         self.generation = 0
+        from ..fused.rover import fused_or_reason
+
+        # episodes and selection in C where supported; the eager torch code is the reference
+        self.fused, self.engine = fused_or_reason(self, cfg.engine)
 
     @property
     def budget(self) -> int:
@@ -76,7 +91,8 @@ class CCEALearner:
         if m == 0:
             return children
         R, N, k, P = parents.shape
-        idx = self._uniform(N, k, P).topk(m, dim=-1).indices
+        u = self._uniform(N, k, P)
+        idx = self.fused.top_m(u, m) if self.fused is not None else u.topk(m, dim=-1).indices
         noise = self._normal(N, k, m) * self.cfg.mutation_std
         return children.scatter_add_(-1, idx, noise)
 
@@ -90,6 +106,8 @@ class CCEALearner:
         R, N, two_k = fitness.shape
         greedy = self._uniform(N, k) >= self.cfg.epsilon
         random_keys = self._uniform(N, k, two_k)
+        if self.fused is not None:
+            return self.fused.select(fitness, greedy, random_keys)
         taken = torch.zeros_like(fitness, dtype=torch.bool)
         picks = []
         for slot in range(k):
@@ -107,6 +125,21 @@ class CCEALearner:
         ``team``: the team's networks in compute layout (``nets.to_layers``)."""
         return layers_forward(team, states, out_tanh=True) * self.domain.cfg.move_limit
 
+    def step(self, team, pos: torch.Tensor, states: torch.Tensor, train: bool, last: bool):
+        """One step of every team: move, evaluate, reward, sense.
+
+        Returns the new positions, the sensors there (``states`` unchanged on the
+        ``last`` step), G_t ``[R, B]`` and the rewards (None unless ``train``)."""
+        dom = self.domain
+        new_pos = dom.move(pos, self.act(team, states))
+        poi_pairs = dom.poi_pairs(new_pos, self.pois)  # shared by G_t and the next sensors
+        outcome = dom.evaluate(new_pos, self.pois, actions=new_pos - pos, states=states, poi_pairs=poi_pairs)
+        self._outcome = outcome
+        r = self.reward(outcome) if train else None
+        if not last:
+            states = dom.observe(new_pos, self.pois, poi_pairs)
+        return new_pos, states, outcome.G, r
+
     def episode(self, team_params: torch.Tensor, train: bool, measure: bool = False):
         """Run every team ``[R, B, N, P]`` for one episode from fresh starts.
 
@@ -120,20 +153,15 @@ class CCEALearner:
         trajectory, d_err = [], []
         states = dom.observe(pos, self.pois)
         for t in range(dom.cfg.steps):
-            new_pos = dom.move(pos, self.act(team, states))
-            poi_pairs = dom.poi_pairs(new_pos, self.pois)  # shared by G_t and the next sensors
-            outcome = dom.evaluate(new_pos, self.pois, actions=new_pos - pos, states=states, poi_pairs=poi_pairs)
-            pos = new_pos
-            if t + 1 < dom.cfg.steps:
-                states = dom.observe(pos, self.pois, poi_pairs)
-            G_sum += outcome.G
+            last = t + 1 == dom.cfg.steps
+            pos, states, G_t, r = self.step(team, pos, states, train, last)
+            G_sum += G_t
             if dom.cfg.aggregate == "max":
                 trajectory.append(pos)
             if train:
-                r = self.reward(outcome)
                 fitness += r
                 if measure and self.approximator is not None:
-                    d_err.append((r - dom.difference(outcome)).abs().mean((-1, -2)))
+                    d_err.append((r - dom.difference(self._outcome)).abs().mean((-1, -2)))
         extras = {}
         if d_err:
             extras["D_hat_error"] = torch.stack(d_err).mean(0)
@@ -152,21 +180,24 @@ class CCEALearner:
             self.approximator.extend(torch.arange(k, device=self.device).expand(R, N, k))
         perm = torch.argsort(self._uniform(N, 2 * k), dim=-1)  # team b <- member perm[..., b]
         members = perm.permute(0, 2, 1)  # [R, B, N]
-        team_params = torch.gather(pop2, 2, perm.unsqueeze(-1).expand(-1, -1, -1, P)).permute(0, 2, 1, 3)
-        if self.approximator is not None:
-            self.approximator.gather(members)
-        team_fitness, G_team, extras = self.episode(team_params, train=True, measure=measure)
-        if self.approximator is not None:
-            self.approximator.scatter(members)
+        if self.fused is not None:
+            team_fitness, G_team, extras = self.fused.generation(pop2, perm, measure)
+        else:
+            team_params = take_rows(pop2, perm).permute(0, 2, 1, 3)
+            if self.approximator is not None:
+                self.approximator.gather(members)
+            team_fitness, G_team, extras = self.episode(team_params, train=True, measure=measure)
+            if self.approximator is not None:
+                self.approximator.scatter(members)
         fitness = torch.empty(R, N, 2 * k, device=self.device, dtype=self.dtype)
         fitness.scatter_(2, perm, team_fitness.permute(0, 2, 1))
         keep = self.select(fitness)
-        self.pop = torch.gather(pop2, 2, keep.unsqueeze(-1).expand(-1, -1, -1, P))
+        self.pop = take_rows(pop2, keep)
         if self.approximator is not None:
             self.approximator.select(keep)
         self.last = {"perm": perm, "fitness": fitness, "team_fitness": team_fitness, "G_team": G_team, "keep": keep}
         best = fitness.argmax(-1)  # [R, N]
-        self.champion = torch.gather(pop2, 2, best[..., None, None].expand(-1, -1, 1, P)).squeeze(2)
+        self.champion = take_rows(pop2, best.unsqueeze(-1)).squeeze(2)
         self.generation += 1
         metrics = {"G_best_team": G_team.max(-1).values, "fitness_mean": fitness.mean((1, 2))}
         metrics.update(extras)
@@ -174,6 +205,8 @@ class CCEALearner:
 
     def evaluate_champion(self) -> torch.Tensor:
         """G of the team of each population's fittest member on a fresh episode, ``[R]``."""
+        if self.fused is not None:
+            return self.fused.evaluate(self.champion)
         _, G, _ = self.episode(self.champion.unsqueeze(1), train=False)
         return G[:, 0]
 

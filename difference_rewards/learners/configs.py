@@ -64,6 +64,10 @@ class CCEAConfig(LearnerConfig):
     probability 1 - epsilon, else a random remaining one (paper-notes rows 11-12).
     Policies are 8 -> ``hidden`` tanh -> 2 tanh networks scaled to the move limit
     (row 10), initialised N(0, ``init_std``).
+
+    ``engine``: ``auto`` runs episodes and selection in the fused C kernel
+    (difference_rewards/fused) where the setting and machine allow, else the eager
+    torch code; ``fused`` requires the kernel; ``eager`` the torch code, the reference.
     """
 
     name: str = "ccea"
@@ -75,6 +79,7 @@ class CCEAConfig(LearnerConfig):
     mutation_std: float = 1.0
     epsilon: float = 0.1
     checkpoint_every: int = 0
+    engine: str = "auto"
 
     def validate(self, prefix: str = "learner") -> None:
         checks.positive(f"{prefix}.generations", self.generations)
@@ -85,6 +90,7 @@ class CCEAConfig(LearnerConfig):
         checks.positive(f"{prefix}.mutation_std", self.mutation_std)
         checks.probability(f"{prefix}.epsilon", self.epsilon)
         checks.non_negative(f"{prefix}.checkpoint_every", self.checkpoint_every)
+        checks.one_of(f"{prefix}.engine", self.engine, ("auto", "fused", "eager"))
         n_weights = rover_core.n_params(self.hidden)
         if not 0 <= self.mutation_count <= n_weights:
             raise ConfigError(

@@ -96,7 +96,8 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
         t = job.cfg.tracking
         print(run_summary(tracker.run_name if tracker else "untracked", getattr(tracker, "run_id", None),
                           {k: result.final(k) for k in result.curve}, result.seeds, time.monotonic() - started,
-                          t.uri if tracker else None, getattr(tracker, "experiment_id", None)), flush=True)
+                          t.uri if tracker else None, getattr(tracker, "experiment_id", None), result.engine,
+                          result.threads), flush=True)
     return float(result.final("G").mean())
 
 

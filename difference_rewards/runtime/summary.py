@@ -39,10 +39,10 @@ def ui_hint(uri: str, experiment_id: str | None = None, run_id: str | None = Non
 
 
 def run_summary(name: str, run_id: str | None, final: dict[str, np.ndarray], seeds: list[int], seconds: float,
-                uri: str | None = None, experiment_id: str | None = None) -> str:
+                uri: str | None = None, experiment_id: str | None = None, engine: str = "", threads: str = "") -> str:
     """A few lines on a finished job; ``final``: metric -> per-trial final values."""
     head = f"run {name}" + (f" ({run_id})" if run_id else "") + f" finished in {seconds:.1f} s"
-    lines = [head]
+    lines = [head + (f", engine {engine}" if engine else "") + (f", threads {threads}" if threads else "")]
     width = max(len(k) for k in final) + 1
     g = np.asarray(final["G"], dtype=np.float64).reshape(-1)
     m, s = mean_sem(g)

@@ -206,6 +206,9 @@ class RunTracker:
         self._send_missing(rows)
         return run_id
 
+    def set_tag(self, key: str, value: str) -> None:
+        self._client.set_tag(self.run_id, key, value)
+
     def _send_missing(self, rows: list[dict[str, Any]]) -> None:
         """Send the checkpoint's points that MLflow lacks (a kill between saving the
         checkpoint and sending its points), by the last step MLflow holds per metric."""

@@ -23,6 +23,10 @@ def config_digest(cfg) -> str:
 
     container = OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True)
     kept = {k: v for k, v in container.items() if k not in NOT_IN_DIGEST}
+    # how the learner computes (fused C or eager torch), not what: a finished run
+    # counts whichever engine ran it, and a checkpoint continues on either
+    if isinstance(kept.get("learner"), dict):
+        kept["learner"] = {k: v for k, v in kept["learner"].items() if k != "engine"}
     return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 

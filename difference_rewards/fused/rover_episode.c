@@ -1,0 +1,490 @@
+/* One CCEA generation's rover episodes, fused: the same math as the eager torch
+ * path (difference_rewards/domains/rover.py, nets.py, approximators/mlp.py,
+ * learners/ccea.py), written as loops over the teams of a trial so the compiler
+ * vectorises across teams. tests/test_fused.py checks it against the eager path.
+ *
+ * Layouts are "lane-last": the B teams of a trial are the innermost axis.
+ *   policy  [R][N][NP][B]   flat 8 -> H tanh -> 2 tanh networks (nets.py layout)
+ *   approx  [R][N][NA][B]   individual scope, or [R][N][NA] population scope;
+ *                           10 -> HA tanh -> 1 networks
+ *   pos     [R][N][2][B]    starts in, final positions out
+ *   pois    [R][P][2], values [R][P]
+ *   fitness [R][N][B], g_sum [R][B], d_err [T][R] (measure only)
+ */
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* glibc's libmvec has SIMD tanhf; without -DDR_NO_MVEC the loops call it. */
+#ifndef DR_NO_MVEC
+#pragma omp declare simd notinbranch
+#endif
+extern float tanhf(float);
+
+#define OBS 8
+#define ACT 2
+#define XIN (OBS + ACT)
+
+typedef struct {
+    int32_t R, B, Bv, N, P, T, H, HA; /* B lanes (padded to whole vectors), Bv of them real teams */
+    int32_t reward;         /* -1 none (evaluation), 0 G, 1 D, 2 D_hat */
+    int32_t clip_axis;      /* 0: clip the move's norm, 1: each coordinate */
+    int32_t population;     /* approximator scope: 1 one network per population */
+    int32_t cf_actual;      /* counterfactual state: 0 zero, 1 the agent's sensors */
+    int32_t measure;        /* write d_err */
+    float world, move_limit, delta_min, radius, sensor_radius; /* radius <= 0: none */
+    float lr;
+} Params;
+
+/* add value / max(d2, delta_min^2) of the objects at (ox, oy) [B] to rover quadrants q [4][B] */
+static inline void sense_one(int B, const float *restrict xi, const float *restrict yi, const float *restrict ox,
+                             const float *restrict oy, int shared, float val, float dmin2, int limit, float r2,
+                             float *restrict q) {
+#pragma omp simd
+    for (int b = 0; b < B; b++) {
+        float dx = ox[shared ? 0 : b] - xi[b];
+        float dy = oy[shared ? 0 : b] - yi[b];
+        float d2 = dx * dx + dy * dy;
+        float c = val / (d2 > dmin2 ? d2 : dmin2);
+        c = (limit && !(d2 <= r2)) ? 0.0f : c;
+        float sx = (float)(dx > 0) - (float)(dx < 0), sy = (float)(dy > 0) - (float)(dy < 0);
+        int up = sx + 2.0f * sy >= 0.0f, right = 2.0f * sx - sy >= 0.0f;
+        float cu = up ? c : 0.0f, cd = c - cu;
+        q[0 * B + b] += right ? cu : 0.0f;
+        q[1 * B + b] += right ? 0.0f : cu;
+        q[2 * B + b] += right ? 0.0f : cd;
+        q[3 * B + b] += right ? cd : 0.0f;
+    }
+}
+
+/* sensors of every rover at (x, y) [N][B] -> s [N][OBS][B] (POI quadrants, then rover ones) */
+static void sense(const Params *p, const float *x, const float *y, const float *px, const float *py,
+                  const float *pv, float *s) {
+    const int B = p->B, N = p->N, P = p->P;
+    const float dmin2 = p->delta_min * p->delta_min;
+    const int limit = p->sensor_radius > 0;
+    const float r2 = p->sensor_radius * p->sensor_radius;
+    memset(s, 0, sizeof(float) * (size_t)N * OBS * B);
+    for (int i = 0; i < N; i++) {
+        const float *xi = x + (size_t)i * B, *yi = y + (size_t)i * B;
+        float *si = s + (size_t)i * OBS * B;
+        for (int j = 0; j < P; j++) sense_one(B, xi, yi, px + j, py + j, 1, pv[j], dmin2, limit, r2, si);
+        for (int j = 0; j < N; j++) /* a rover does not sense itself */
+            if (j != i) sense_one(B, xi, yi, x + (size_t)j * B, y + (size_t)j * B, 0, 1.0f, dmin2, limit, r2, si + 4 * B);
+    }
+}
+
+/* G_t [B] and, if d != NULL, D_i,t [N][B] at (x, y) */
+static void evaluate(const Params *p, const float *x, const float *y, const float *px, const float *py,
+                     const float *pv, float *g, float *d, float *first, float *second, int32_t *near) {
+    const int B = p->B, N = p->N, P = p->P;
+    const float dmin2 = p->delta_min * p->delta_min;
+    const int limit = p->radius > 0;
+    const float r2 = p->radius * p->radius;
+    memset(g, 0, sizeof(float) * B);
+    if (d) memset(d, 0, sizeof(float) * (size_t)N * B);
+    for (int j = 0; j < P; j++) {
+        for (int b = 0; b < B; b++) { first[b] = INFINITY; second[b] = INFINITY; near[b] = 0; }
+        for (int i = 0; i < N; i++) {
+            const float *xi = x + (size_t)i * B, *yi = y + (size_t)i * B;
+#pragma omp simd
+            for (int b = 0; b < B; b++) {
+                float dx = px[j] - xi[b], dy = py[j] - yi[b];
+                float d2 = dx * dx + dy * dy;
+                float v = d2 > dmin2 ? d2 : dmin2;
+                if (limit && d2 > r2) v = INFINITY;
+                int closer = v < first[b];
+                second[b] = closer ? first[b] : (v < second[b] ? v : second[b]);
+                near[b] = closer ? i : near[b];
+                first[b] = closer ? v : first[b];
+            }
+        }
+#pragma omp simd
+        for (int b = 0; b < B; b++) g[b] += pv[j] / first[b];
+        if (d)
+            for (int b = 0; b < B; b++) d[(size_t)near[b] * B + b] += pv[j] / first[b] - pv[j] / second[b];
+    }
+}
+
+#define V 8 /* lanes per block: the Python side pads B to a multiple */
+/* V floats as one value: GCC and clang map it to whatever vectors the CPU has */
+typedef float vf __attribute__((vector_size(4 * V), aligned(4)));
+#define LD(ptr) (*(const vf *)(ptr))
+#define ST(ptr) (*(vf *)(ptr))
+
+
+/* tanh of n blocks in place. One loop of calls: a call clobbers every vector
+ * register, so calling per unit would spill the inputs each time. */
+static void vtanh_n(vf *x, int n) {
+    float *t = (float *)x;
+#pragma omp simd
+    for (int l = 0; l < n * V; l++) t[l] = tanhf(t[l]);
+}
+
+/* policy of rover i: s [OBS][B] -> move [ACT][B] (tanh, times the move limit),
+ * V lanes at a time so each unit's sum stays in a register */
+static void act(const Params *p, const float *w, const float *s, float *out) {
+    const int B = p->B, H = p->H;
+    const float *W1 = w, *b1 = w + (size_t)OBS * H * B, *W2 = b1 + (size_t)H * B, *b2 = W2 + (size_t)H * ACT * B;
+    for (int b0 = 0; b0 < B; b0 += V) {
+        vf x[OBS];
+        for (int k = 0; k < OBS; k++) x[k] = LD(s + (size_t)k * B + b0);
+        vf hid[H], o[ACT];
+        for (int h = 0; h < H; h++) {
+            vf acc = LD(b1 + (size_t)h * B + b0);
+            for (int k = 0; k < OBS; k++) acc += x[k] * LD(W1 + ((size_t)k * H + h) * B + b0);
+            hid[h] = acc;
+        }
+        vtanh_n(hid, H);
+        o[0] = LD(b2 + b0);
+        o[1] = LD(b2 + B + b0);
+        for (int h = 0; h < H; h++) {
+            o[0] += hid[h] * LD(W2 + ((size_t)h * ACT) * B + b0);
+            o[1] += hid[h] * LD(W2 + ((size_t)h * ACT + 1) * B + b0);
+        }
+        vtanh_n(o, ACT);
+        ST(out + b0) = o[0] * p->move_limit;
+        ST(out + B + b0) = o[1] * p->move_limit;
+    }
+}
+
+static void move(const Params *p, float *x, float *y, float *ax, float *ay) {
+    const int B = p->B;
+    const float lim = p->move_limit, w = p->world;
+#pragma omp simd
+    for (int b = 0; b < B; b++) {
+        float mx = ax[b], my = ay[b];
+        if (p->clip_axis) {
+            mx = mx < -lim ? -lim : (mx > lim ? lim : mx);
+            my = my < -lim ? -lim : (my > lim ? lim : my);
+        } else {
+            float norm = sqrtf(mx * mx + my * my);
+            float scale = lim / (norm > 1e-12f ? norm : 1e-12f);
+            scale = scale < 1.0f ? scale : 1.0f;
+            mx *= scale;
+            my *= scale;
+        }
+        float nx = x[b] + mx, ny = y[b] + my;
+        nx = nx < 0.0f ? 0.0f : (nx > w ? w : nx);
+        ny = ny < 0.0f ? 0.0f : (ny > w ? w : ny);
+        ax[b] = nx - x[b]; /* the displacement the approximator sees */
+        ay[b] = ny - y[b];
+        x[b] = nx;
+        y[b] = ny;
+    }
+}
+
+/* approx_step for one network per lane (individual scope), V lanes at a time */
+static void approx_step_lanes(const Params *p, float *w, const float *s, const float *a, const float *g,
+                              float *r, double *sq_err) {
+    const int B = p->B, Bv = p->Bv, H = p->HA;
+    float *W1 = w, *b1 = w + (size_t)XIN * H * B, *W2 = b1 + (size_t)H * B, *b2 = W2 + (size_t)H * B;
+    const float lr = p->lr;
+    double sq = 0.0;
+    vf hid[H], pre[H];
+    for (int b0 = 0; b0 < B; b0 += V) {
+        vf x[XIN];
+        for (int k = 0; k < XIN; k++) x[k] = LD((k < OBS ? s + (size_t)k * B : a + (size_t)(k - OBS) * B) + b0);
+        vf y = LD(b2 + b0);
+        for (int j = 0; j < H; j++) {
+            vf acc = LD(b1 + (size_t)j * B + b0);
+            for (int k = 0; k < XIN; k++) acc += x[k] * LD(W1 + ((size_t)k * H + j) * B + b0);
+            hid[j] = acc;
+        }
+        vtanh_n(hid, H);
+        for (int j = 0; j < H; j++) y += hid[j] * LD(W2 + (size_t)j * B + b0);
+        vf err = y - LD(g + b0);
+        for (int l = 0; l < V && b0 + l < Bv; l++) sq += (double)err[l] * err[l];
+        /* backpropagation (dh with W2 before its update), then G_hat(c) with the updated net */
+        vf c2 = LD(b2 + b0) - lr * err;
+        ST(b2 + b0) = c2;
+        vf y0 = c2;
+        for (int j = 0; j < H; j++) {
+            float *wj = W2 + (size_t)j * B + b0, *bj = b1 + (size_t)j * B + b0;
+            vf w2 = LD(wj);
+            vf dh = err * w2 * (1.0f - hid[j] * hid[j]);
+            w2 -= lr * err * hid[j];
+            ST(wj) = w2;
+            vf bias = LD(bj) - lr * dh;
+            ST(bj) = bias;
+            vf acc = bias;
+            for (int k = 0; k < XIN; k++) {
+                float *wk = W1 + ((size_t)k * H + j) * B + b0;
+                vf wv = LD(wk) - lr * x[k] * dh;
+                ST(wk) = wv;
+                if (k < OBS) acc += x[k] * wv;
+            }
+            pre[j] = p->cf_actual ? acc : bias;
+        }
+        vtanh_n(pre, H);
+        for (int j = 0; j < H; j++) y0 += pre[j] * LD(W2 + (size_t)j * B + b0);
+        ST(r + b0) = LD(g + b0) - y0;
+    }
+    *sq_err += sq;
+}
+
+/* One SGD step of rover i's approximator towards G_t on (s, a), then D_hat_i = G_t - G_hat(c).
+ * Individual scope: one network per lane (w [NA][B]); population: one shared (w [NA]). */
+static void approx_step(const Params *p, float *w, const float *s, const float *a, const float *g,
+                        float *r, float *scratch, double *sq_err) {
+    const int B = p->B, Bv = p->Bv, H = p->HA, pop = p->population;
+    const size_t L = pop ? 0 : (size_t)B; /* a weight's stride over lanes */
+    const size_t st = pop ? 1 : (size_t)B; /* stride between weights */
+    float *W1 = w, *b1 = w + (size_t)XIN * H * st, *W2 = b1 + (size_t)H * st, *b2 = W2 + (size_t)H * st;
+    float *h = scratch, *err = scratch + (size_t)H * B, *y = err + B;
+    const float lr = p->lr;
+    for (int b = 0; b < B; b++) y[b] = b2[0];
+    if (!pop) memcpy(y, b2, sizeof(float) * B);
+    for (int j = 0; j < H; j++) {
+        float *hj = h + (size_t)j * B;
+        for (int b = 0; b < B; b++) hj[b] = b1[j * st + (L ? b : 0)];
+        for (int k = 0; k < XIN; k++) {
+            const float *xk = k < OBS ? s + (size_t)k * B : a + (size_t)(k - OBS) * B;
+            const float *wk = W1 + ((size_t)k * H + j) * st;
+            if (pop) {
+                float wv = wk[0];
+#pragma omp simd
+                for (int b = 0; b < B; b++) hj[b] += xk[b] * wv;
+            } else {
+#pragma omp simd
+                for (int b = 0; b < B; b++) hj[b] += xk[b] * wk[b];
+            }
+        }
+#pragma omp simd
+        for (int b = 0; b < B; b++) hj[b] = tanhf(hj[b]);
+    }
+    for (int j = 0; j < H; j++) {
+        const float *hj = h + (size_t)j * B;
+        if (pop) {
+            float wv = W2[j];
+#pragma omp simd
+            for (int b = 0; b < B; b++) y[b] += hj[b] * wv;
+        } else {
+            const float *wj = W2 + (size_t)j * B;
+#pragma omp simd
+            for (int b = 0; b < B; b++) y[b] += hj[b] * wj[b];
+        }
+    }
+    double sq = 0.0;
+    for (int b = 0; b < B; b++) err[b] = y[b] - g[b];
+    for (int b = 0; b < Bv; b++) sq += (double)err[b] * err[b];
+    *sq_err += sq;
+    /* backpropagation: dh_j = err * W2_j * (1 - h_j^2), with W2 before its update */
+    for (int j = 0; j < H; j++) {
+        float *hj = h + (size_t)j * B; /* overwritten by dh_j once W2_j is updated */
+        if (pop) {
+            float w2 = W2[j], gw2 = 0.0f;
+            for (int b = 0; b < Bv; b++) gw2 += err[b] * hj[b];
+            for (int b = 0; b < B; b++) hj[b] = err[b] * w2 * (1.0f - hj[b] * hj[b]);
+            W2[j] -= lr * (gw2 / Bv);
+        } else {
+            float *w2 = W2 + (size_t)j * B;
+#pragma omp simd
+            for (int b = 0; b < B; b++) {
+                float dh = err[b] * w2[b] * (1.0f - hj[b] * hj[b]);
+                w2[b] -= lr * err[b] * hj[b];
+                hj[b] = dh;
+            }
+        }
+    }
+    for (int j = 0; j < H; j++) {
+        const float *dh = h + (size_t)j * B;
+        for (int k = 0; k < XIN; k++) {
+            const float *xk = k < OBS ? s + (size_t)k * B : a + (size_t)(k - OBS) * B;
+            float *wk = W1 + ((size_t)k * H + j) * st;
+            if (pop) {
+                float gsum = 0.0f;
+                for (int b = 0; b < Bv; b++) gsum += xk[b] * dh[b];
+                wk[0] -= lr * (gsum / Bv);
+            } else {
+#pragma omp simd
+                for (int b = 0; b < B; b++) wk[b] -= lr * xk[b] * dh[b];
+            }
+        }
+        if (pop) {
+            float gsum = 0.0f;
+            for (int b = 0; b < Bv; b++) gsum += dh[b];
+            b1[j] -= lr * (gsum / Bv);
+        } else {
+            float *bj = b1 + (size_t)j * B;
+#pragma omp simd
+            for (int b = 0; b < B; b++) bj[b] -= lr * dh[b];
+        }
+    }
+    if (pop) {
+        float gsum = 0.0f;
+        for (int b = 0; b < Bv; b++) gsum += err[b];
+        b2[0] -= lr * (gsum / Bv);
+    } else {
+#pragma omp simd
+        for (int b = 0; b < B; b++) b2[b] -= lr * err[b];
+    }
+    /* G_hat(c_s, 0) with the updated network */
+    for (int b = 0; b < B; b++) y[b] = b2[L ? b : 0];
+    for (int j = 0; j < H; j++) {
+        float *hj = h + (size_t)j * B;
+        for (int b = 0; b < B; b++) hj[b] = b1[j * st + (L ? b : 0)];
+        if (p->cf_actual)
+            for (int k = 0; k < OBS; k++) {
+                const float *xk = s + (size_t)k * B, *wk = W1 + ((size_t)k * H + j) * st;
+#pragma omp simd
+                for (int b = 0; b < B; b++) hj[b] += xk[b] * wk[L ? b : 0];
+            }
+        const float *w2 = W2 + (size_t)j * st;
+#pragma omp simd
+        for (int b = 0; b < B; b++) y[b] += tanhf(hj[b]) * w2[L ? b : 0];
+    }
+#pragma omp simd
+    for (int b = 0; b < B; b++) r[b] = g[b] - y[b];
+}
+
+/* Run T steps of every team of every trial; B is the lane count (Bv teams, padded).
+ *   members [R][N][M][NP]  the populations' policies; team b of trial r takes member
+ *                          perm[r][i][b] of population i (perm [R][N][Bv], int64)
+ *   approx  [R][N][M][NA]  individual scope, the same members, trained in place; or
+ *                          [R][N][NA] population scope
+ *   starts  [R][Bv][N][2]
+ *   fitness [R][N][Bv] (NULL for evaluation), g_sum [R][Bv], d_err [T][R]
+ * Returns 0, or -1 if scratch memory could not be allocated. */
+int dr_rover_episode(const Params *p, const float *members, int32_t M, const int64_t *perm, float *approx,
+                     const float *starts, const float *pois, const float *poi_val, float *fitness, float *g_sum,
+                     double *sq_err, float *d_err) {
+    const int R = p->R, B = p->B, Bv = p->Bv, N = p->N, P = p->P, T = p->T;
+    const int H = p->H > p->HA ? p->H : p->HA;
+    const size_t NP = (size_t)OBS * p->H + p->H + (size_t)p->H * ACT + ACT;
+    const size_t NA = (size_t)XIN * p->HA + 2 * (size_t)p->HA + 1;
+    const size_t NB = (size_t)N * B;
+    const int lanes_approx = p->reward == 2 && !p->population;
+    /* s, a, g, d, r, first, second, near, hidden/scratch, X, Y, PX, PY, f, policy and approximator lanes */
+    size_t n_float = NB * OBS + NB * ACT + B + NB + B + 2 * (size_t)B + (size_t)B + (size_t)(H + 2) * B
+                     + 2 * NB + 2 * (size_t)P + NB + NB * NP + (lanes_approx ? NB * NA : 0);
+    float *buf = calloc(n_float, sizeof(float)); /* padded lanes stay zero: finite, and never read out */
+    if (!buf) return -1;
+    float *s = buf, *a = s + NB * OBS, *g = a + NB * ACT, *d = g + B, *r = d + NB, *first = r + B,
+          *second = first + B, *scratch = second + B + B, *X = scratch + (size_t)(H + 2) * B, *Y = X + NB,
+          *PX = Y + NB, *PY = PX + P, *f = PY + P, *PL = f + NB, *AL = PL + NB * NP;
+    int32_t *near = (int32_t *)(second + B);
+    const int want_d = p->reward == 1 || (p->reward == 2 && p->measure);
+    for (int rr = 0; rr < R; rr++) {
+        const int64_t *pr = perm + (size_t)rr * N * Bv;
+        /* the teams' networks, lane-last */
+        for (int i = 0; i < N; i++)
+            for (int b = 0; b < Bv; b++) {
+                const float *src = members + (((size_t)rr * N + i) * M + pr[(size_t)i * Bv + b]) * NP;
+                float *dst = PL + (size_t)i * NP * B + b;
+                for (size_t q = 0; q < NP; q++) dst[q * B] = src[q];
+                if (lanes_approx) {
+                    const float *sa = approx + (((size_t)rr * N + i) * M + pr[(size_t)i * Bv + b]) * NA;
+                    float *da = AL + (size_t)i * NA * B + b;
+                    for (size_t q = 0; q < NA; q++) da[q * B] = sa[q];
+                }
+            }
+        for (int i = 0; i < N; i++)
+            for (int b = 0; b < Bv; b++) {
+                const float *st = starts + (((size_t)rr * Bv + b) * N + i) * 2;
+                X[(size_t)i * B + b] = st[0];
+                Y[(size_t)i * B + b] = st[1];
+            }
+        const float *px = pois + (size_t)rr * P * 2, *pv = poi_val + (size_t)rr * P;
+        for (int j = 0; j < P; j++) { PX[j] = px[2 * j]; PY[j] = px[2 * j + 1]; }
+        float *gs = g_sum + (size_t)rr * Bv;
+        memset(f, 0, sizeof(float) * NB);
+        memset(gs, 0, sizeof(float) * Bv);
+        sense(p, X, Y, PX, PY, pv, s);
+        for (int t = 0; t < T; t++) {
+            for (int i = 0; i < N; i++)
+                act(p, PL + (size_t)i * NP * B, s + (size_t)i * OBS * B, a + (size_t)i * ACT * B);
+            for (int i = 0; i < N; i++)
+                move(p, X + (size_t)i * B, Y + (size_t)i * B, a + (size_t)i * ACT * B, a + (size_t)i * ACT * B + B);
+            evaluate(p, X, Y, PX, PY, pv, g, want_d ? d : NULL, first, second, near);
+            for (int b = 0; b < Bv; b++) gs[b] += g[b];
+            double err_abs = 0.0;
+            for (int i = 0; i < N && p->reward >= 0; i++) {
+                float *fi = f + (size_t)i * B;
+                const float *ri = g;
+                if (p->reward == 1) ri = d + (size_t)i * B;
+                if (p->reward == 2) {
+                    const float *si = s + (size_t)i * OBS * B, *ai = a + (size_t)i * ACT * B;
+                    if (p->population)
+                        approx_step(p, approx + ((size_t)rr * N + i) * NA, si, ai, g, r, scratch, sq_err);
+                    else
+                        approx_step_lanes(p, AL + (size_t)i * NA * B, si, ai, g, r, sq_err);
+                    ri = r;
+                    if (p->measure)
+                        for (int b = 0; b < Bv; b++) err_abs += fabsf(r[b] - d[(size_t)i * B + b]);
+                }
+#pragma omp simd
+                for (int b = 0; b < B; b++) fi[b] += ri[b];
+            }
+            if (p->reward == 2 && p->measure) d_err[(size_t)t * R + rr] = (float)(err_abs / ((double)N * Bv));
+            if (t + 1 < T) sense(p, X, Y, PX, PY, pv, s);
+        }
+        if (fitness)
+            for (int i = 0; i < N; i++) memcpy(fitness + ((size_t)rr * N + i) * Bv, f + (size_t)i * B, sizeof(float) * Bv);
+        if (lanes_approx) /* the trained networks back to their members */
+            for (int i = 0; i < N; i++)
+                for (int b = 0; b < Bv; b++) {
+                    float *da = approx + (((size_t)rr * N + i) * M + pr[(size_t)i * Bv + b]) * NA;
+                    const float *sa = AL + (size_t)i * NA * B + b;
+                    for (size_t q = 0; q < NA; q++) da[q] = sa[q * B];
+                }
+    }
+    free(buf);
+    return 0;
+}
+
+/* Epsilon-greedy survival (CCEALearner.select): for each of R*N populations pick k of
+ * 2k members in order; a pick takes the best remaining (NaN counts as best, ties the
+ * lowest index, as torch.argmax) if greedy, else the remaining member with the largest
+ * random key. fitness [M][2k], greedy [M][k] (0/1), keys [M][k][2k] (one row per
+ * pick), keep [M][k] out. */
+void dr_select(int32_t M, int32_t k, const float *fitness, const uint8_t *greedy, const float *keys, int64_t *keep) {
+    const int K2 = 2 * k;
+    uint8_t *taken = malloc((size_t)K2);
+    if (!taken) return;
+    for (int m = 0; m < M; m++) {
+        const float *f = fitness + (size_t)m * K2;
+        const float *kk = keys + (size_t)m * K2 * k;
+        memset(taken, 0, (size_t)K2);
+        for (int slot = 0; slot < k; slot++) {
+            const int greedy_pick = greedy[(size_t)m * k + slot];
+            const float *key = kk + (size_t)slot * K2;
+            int pick = 0;
+            float best = greedy_pick ? (taken[0] ? -INFINITY : f[0]) : (taken[0] ? -1.0f : key[0]);
+            for (int j = 1; j < K2; j++) {
+                if (greedy_pick) {
+                    float v = taken[j] ? -INFINITY : f[j];
+                    if ((isnan(v) && !isnan(best)) || (!isnan(best) && v > best)) { best = v; pick = j; }
+                } else {
+                    float v = taken[j] ? -1.0f : key[j];
+                    if (v > best) { best = v; pick = j; }
+                }
+            }
+            taken[pick] = 1;
+            keep[(size_t)m * k + slot] = pick;
+        }
+    }
+    free(taken);
+}
+
+/* The mutation's weights (CCEALearner.mutate): per row of u [rows][P], the indices of
+ * its m largest values, largest first (torch.topk's order; ties, which torch leaves
+ * unspecified, to the lower index). idx [rows][m] out. */
+void dr_top_m(int64_t rows, int32_t P, int32_t m, const float *u, int64_t *idx) {
+    if (m <= 0 || m > P) return;
+    for (int64_t row = 0; row < rows; row++) {
+        const float *v = u + row * P;
+        int64_t *out = idx + row * m;
+        float top[m > 0 ? m : 1];
+        int n = 0;
+        for (int j = 0; j < P; j++) {
+            float x = v[j];
+            if (n == m && !(x > top[m - 1])) continue;
+            int pos = n < m ? n++ : m - 1;
+            while (pos > 0 && x > top[pos - 1]) { top[pos] = top[pos - 1]; out[pos] = out[pos - 1]; pos--; }
+            top[pos] = x;
+            out[pos] = j;
+        }
+    }
+}

@@ -1,0 +1,149 @@
+"""The fused rover kernel (difference_rewards/fused) against the eager torch reference.
+
+Both engines draw every random number from the same torch generators, so from one
+seed they run the same teams from the same starts; what may differ is float32
+rounding (tanh, sums in another order), so values agree to a tolerance and the
+picks are equal. Rounding differences grow along an episode (a policy's tanh and
+the 1/d^2 terms amplify them): measured as the largest relative fitness difference
+of 12 teams of 10 rovers, 8e-6 after 1 step, 3.5e-5 after 8, 2.2e-3 after 25. So
+the strict checks run 6-step episodes, and the paper's 25 steps are checked on the
+generation's mean fitness. Over many generations the two trajectories drift apart at that
+rounding level (selection is chaotic), which is why the pinned metrics of
+test_pinned_metrics.py name the eager engine.
+"""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import compose
+from difference_rewards import Experiment
+from difference_rewards.config import ConfigError, to_config, validate
+from difference_rewards.fused import build
+
+BASE = ["experiment=rover10_paper", "trials=2", "seed=5", "tracking.enabled=false", "progress=off",
+        "learner.population_size=6", "domain.steps=6"]
+SETTINGS = {
+    "G": ["reward=global", "approximator=none"],
+    "D": ["reward=difference", "approximator=none"],
+    "D_hat": ["reward=approx_difference"],
+    "D_hat population, actual state": ["reward=approx_difference", "approximator.scope=population",
+                                       "approximator.counterfactual_state=actual"],
+    "D_hat radius, axis clip, 3 rovers": ["reward=approx_difference", "domain.radius=6", "domain.sensor_radius=4",
+                                          "domain.move_clip=axis", "domain.n_rovers=3", "domain.n_pois=5"],
+    "D 1 rover, 17 teams": ["reward=difference", "approximator=none", "domain.n_rovers=1",
+                            "learner.population_size=17"],
+}
+
+
+def learners(over):
+    out = []
+    for engine in ("eager", "fused"):
+        cfg = to_config(compose(BASE + over + [f"learner.engine={engine}"]))
+        out.append(Experiment(cfg).build())
+    return out
+
+
+@pytest.mark.parametrize("name", list(SETTINGS))
+def test_a_generation_matches_the_eager_reference(name):
+    (_, ae, _, le), (_, af, _, lf) = learners(SETTINGS[name])
+    assert le.engine.startswith("eager") and lf.engine == "fused"
+    for gen in range(2):
+        me, mf = le.generation_step(measure=True), lf.generation_step(measure=True)
+        for key in ("fitness", "team_fitness", "G_team"):
+            torch.testing.assert_close(lf.last[key], le.last[key], rtol=1e-4, atol=1e-4, msg=f"{name}: {key}")
+        assert torch.equal(lf.last["keep"], le.last["keep"]), f"{name}: survivors differ in generation {gen}"
+        assert me.keys() == mf.keys()
+        for key in me:
+            torch.testing.assert_close(mf[key], me[key], rtol=1e-4, atol=1e-4, msg=f"{name}: {key}")
+        if ae is not None:
+            torch.testing.assert_close(af.params, ae.params, rtol=1e-3, atol=1e-4)
+            assert af.take_mse() == pytest.approx(ae.take_mse(), rel=1e-4)
+        torch.testing.assert_close(lf.pop, le.pop)  # survivors and mutations: identical
+        torch.testing.assert_close(lf.evaluate_champion(), le.evaluate_champion(), rtol=1e-4, atol=1e-4)
+
+
+def test_full_length_episodes_agree_on_average():
+    base = [o for o in BASE if not o.startswith("domain.steps")] + ["learner.population_size=25"]
+    runs = [Experiment(to_config(compose(base + ["reward=approx_difference", f"learner.engine={e}"]))).build()[3]
+            for e in ("eager", "fused")]
+    (me, mf) = (learner.generation_step(measure=True) for learner in runs)
+    for key in ("fitness_mean", "D_hat_error"):
+        torch.testing.assert_close(mf[key], me[key], rtol=1e-3, atol=0)
+
+
+def test_selection_and_mutation_indices_equal_torch():
+    (_, _, _, le), (_, _, _, lf) = learners(SETTINGS["G"])
+    g = torch.Generator().manual_seed(0)
+    for trial in range(20):
+        fitness = torch.randn(2, 3, 12, generator=g).round()  # many ties
+        if trial % 3 == 0:
+            fitness[0, 1, 4] = float("nan")
+            fitness[1, 0, :5] = float("-inf")
+        greedy = torch.rand(2, 3, 6, generator=g) > 0.3
+        keys = torch.rand(2, 3, 6, 12, generator=g)
+        # the eager loop, with the same draws
+        taken = torch.zeros_like(fitness, dtype=torch.bool)
+        picks = []
+        for slot in range(6):
+            best = fitness.masked_fill(taken, float("-inf")).argmax(-1)
+            rand = keys[:, :, slot].masked_fill(taken, -1.0).argmax(-1)
+            pick = torch.where(greedy[:, :, slot], best, rand)
+            taken.scatter_(-1, pick.unsqueeze(-1), True)
+            picks.append(pick)
+        assert torch.equal(lf.fused.select(fitness, greedy, keys), torch.stack(picks, -1))
+    for shape, m in (((3, 7, 25, 178), 10), ((2, 5, 1), 1), ((4, 178), 178)):
+        u = torch.rand(*shape, generator=g)
+        assert torch.equal(lf.fused.top_m(u, m), u.topk(m, dim=-1).indices)
+
+
+def test_the_engine_is_chosen_and_reported():
+    auto = Experiment(to_config(compose(BASE + ["domain.aggregate=max", "reward=global", "approximator=none"])))
+    assert auto.build()[3].engine == "eager (domain.aggregate=max)"
+    with pytest.raises(ConfigError, match="learner.engine=fused.*domain.aggregate=max"):
+        validate(to_config(compose(BASE + ["domain.aggregate=max", "learner.engine=fused"])))
+    with pytest.raises(ConfigError, match="learner.engine"):
+        validate(to_config(compose(BASE + ["learner.engine=turbo"])))
+    result = Experiment(to_config(compose(BASE + ["learner.generations=2", "log_every=1"]))).run()
+    assert result.engine == "fused" and result.threads.startswith("1 (")
+
+
+def test_no_compiler_falls_back_to_eager_and_says_why(tmp_path):
+    """A fresh cache and no compiler: the run goes on, eager, and names the reason."""
+    code = ("from conftest import compose; from difference_rewards import Experiment; "
+            "from difference_rewards.config import to_config; "
+            f"r = Experiment(to_config(compose({BASE + ['learner.generations=2', 'log_every=1']!r}))).run(); "
+            "print(r.engine); print(r.curve['G'][-1])")
+    outs = {}
+    for name, env in (("none", {"CC": "/nonexistent-cc", "PATH": str(tmp_path)}), ("off", {"DR_FUSED": "0"})):
+        full = {**os.environ, "DR_KERNEL_CACHE": str(tmp_path / "cache"), **env}
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=full,
+                              cwd=os.path.dirname(__file__), timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        outs[name] = proc.stdout.splitlines()
+    assert outs["none"][0] == "eager (no C compiler (set CC, or install gcc))"
+    assert outs["off"][0] == "eager (disabled by DR_FUSED=0)"
+    assert outs["none"][1] == outs["off"][1]  # the eager path is deterministic
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").iterdir())
+
+
+def test_concurrent_first_builds_leave_one_library(tmp_path):
+    env = {**os.environ, "DR_KERNEL_CACHE": str(tmp_path)}
+    code = "from difference_rewards.fused.build import load; load('rover_episode'); print('ok')"
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True)
+             for _ in range(3)]
+    assert [p.communicate(timeout=300)[0].strip() for p in procs] == ["ok"] * 3
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert len(files) == 1 and files[0].startswith("rover_episode-") and files[0].endswith(".so"), files
+
+
+def test_same_seed_same_metrics_on_the_fused_engine():
+    over = BASE + ["reward=approx_difference", "learner.generations=6", "log_every=2"]
+    a, b = (Experiment(to_config(compose(over))).run() for _ in range(2))
+    assert a.engine == b.engine == "fused"
+    for key in a.curve:
+        np.testing.assert_array_equal(np.stack(a.curve[key]), np.stack(b.curve[key]))
+    assert build.cache_dir().exists()
