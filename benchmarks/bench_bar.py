@@ -2,7 +2,8 @@
 
 One agent choosing a night, being rewarded and updating its table is one
 agent-step. Runs whole Experiments (logging every 1000 steps, as a job does, no
-MLflow), first one process at a time for each reward and trial batch size, then two
+MLflow), on the fused kernel and on the numpy reference (the eager engine),
+first one process at a time for each reward and trial batch size, then two
 processes at once (this machine's 2 cores) to project the full Figure 2 experiment
 (3 rewards x 100 trials x 500,000 steps x 1000 agents).
 
@@ -38,13 +39,13 @@ def rewards() -> list[str]:
     return list(options("reward"))
 
 
-def rate(reward: str, trials: int, steps: int) -> float:
+def rate(reward: str, trials: int, steps: int, engine: str = "auto") -> float:
     from difference_rewards import Experiment
     from difference_rewards.config import compose
 
     # the pinned Figure 2 setting, `steps` long, no tracking
     cfg = compose(["experiment=bar_paper", f"reward={reward}", f"trials={trials}", f"learner.steps={steps}",
-                   "tracking.enabled=false", "progress=off"])
+                   "tracking.enabled=false", "progress=off", f"learner.engine={engine}"])
     exp = Experiment(cfg)
     t0 = time.perf_counter()
     exp.run()
@@ -58,16 +59,17 @@ def main() -> None:
     args = ap.parse_args()
     batches = [int(b) for b in args.batches.split(",")]
     print(f"# bar benchmark: 1000 agents, 10 nights, {args.steps} steps, {platform.processor() or platform.machine()}, {os.cpu_count()} cores\n")
-    print("| reward | trials batched | 1 process (M agent-steps/s) |")
-    print("|---|---|---|")
+    print("| reward | trials batched | fused, 1 process (M agent-steps/s) | eager (numpy) | fused / eager |")
+    print("|---|---|---|---|---|")
     best = {}
-    rate("global", 1, 200)  # warm up
+    rate("global", 1, 200)  # warm up: the kernel's build
     for reward in rewards():
         for t in batches:
             r = rate(reward, t, args.steps)
+            e = rate(reward, t, args.steps, "eager")
             best[reward] = max(best.get(reward, (0, 0)), (r, t))
-            print(f"| {reward} | {t} | {r / 1e6:.1f} |", flush=True)
-    print("\n| reward | trials batched | 2 processes together (M agent-steps/s) | Figure 2 share (min) |")
+            print(f"| {reward} | {t} | {r / 1e6:.1f} | {e / 1e6:.1f} | {r / e:.1f}x |", flush=True)
+    print("\n| reward | trials batched | 2 processes together, fused (M agent-steps/s) | Figure 2 share (min) |")
     print("|---|---|---|---|")
     total_s = 0.0
     for reward in rewards():

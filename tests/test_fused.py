@@ -147,3 +147,36 @@ def test_same_seed_same_metrics_on_the_fused_engine():
     for key in a.curve:
         np.testing.assert_array_equal(np.stack(a.curve[key]), np.stack(b.curve[key]))
     assert build.cache_dir().exists()
+
+
+BAR = ["experiment=bar_paper", "trials=3", "seed=11", "learner.steps=700", "log_every=100",
+       "tracking.enabled=false", "progress=off"]
+BAR_SETTINGS = {
+    "G": ["reward=global", "approximator=none"],
+    "D": ["reward=difference", "approximator=none", "learner.ema=algorithm2", "learner.alpha=0.9"],
+    "D_hat default": ["reward=approx_difference"],
+    "D_hat taken": ["reward=approx_difference", "approximator.counterfactual=taken", "approximator.ema=algorithm2",
+                    "approximator.alpha=0.9"],
+    "D_hat expected, no exploration": ["reward=approx_difference", "approximator.counterfactual=expected",
+                                       "learner.epsilon=0", "domain.n_agents=37", "domain.n_nights=3"],
+}
+
+
+@pytest.mark.parametrize("name", list(BAR_SETTINGS))
+def test_bar_steps_match_the_numpy_reference_exactly(name):
+    """The bar kernel rounds as numpy does: equal tables, and G to float64 rounding
+    (numpy sums the nights pairwise, the kernel in order)."""
+    runs = {e: Experiment(to_config(compose(BAR + BAR_SETTINGS[name] + [f"learner.engine={e}"]))).run()
+            for e in ("eager", "fused")}
+    assert runs["fused"].engine == "fused" and runs["eager"].engine.startswith("eager")
+    np.testing.assert_array_equal(runs["fused"].state["learner/V"], runs["eager"].state["learner/V"])
+    for key in runs["eager"].curve:
+        np.testing.assert_allclose(np.stack(runs["fused"].curve[key]), np.stack(runs["eager"].curve[key]),
+                                   rtol=1e-6, atol=1e-12, err_msg=f"{name}: {key}")
+
+
+def test_bar_softmax_runs_eager_and_fused_is_refused():
+    over = BAR + ["reward=global", "approximator=none", "learner.exploration=softmax"]
+    assert Experiment(to_config(compose(over))).build()[3].engine == "eager (learner.exploration=softmax)"
+    with pytest.raises(ConfigError, match="learner.engine=fused cannot run with learner.exploration=softmax"):
+        validate(to_config(compose(over + ["learner.engine=fused"])))

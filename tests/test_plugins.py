@@ -67,7 +67,10 @@ def test_an_outside_reward_registers_and_trains_through_dr_train(tmp_path):
     mine = dr_train(["--config-dir", conf, "reward=scaled_global", "reward.scale=1.0",
                      "tracking.experiment=plugin", *common], tmp_path, **env)
     assert mine.returncode == 0, mine.stderr[-3000:]
-    ref = dr_train(["reward=global", "tracking.experiment=ref", *common], tmp_path)
+    # a plugin reward runs on the numpy engine (the fused kernel knows only the built-in
+    # rewards), so the reference does too: equal step for step
+    assert "engine eager (reward ScaledGlobal" in mine.stdout
+    ref = dr_train(["reward=global", "tracking.experiment=ref", "learner.engine=eager", *common], tmp_path)
     assert ref.returncode == 0, ref.stderr[-3000:]
     run, curve = final_G(uri, "plugin")
     assert run.info.status == "FINISHED" and run.data.tags["reward"] == "scaled_global"

@@ -106,7 +106,8 @@ def test_a_job_is_held_by_one_process_at_a_time(tmp_path):
         pass
 
 
-LONG = ["scale=smoke", "learner.steps=24000", "log_every=1000", "learner.checkpoint_every=2000"]  # ~4 s a job
+# ~4 s a job on the numpy engine (the fused one would finish before a test can kill it)
+LONG = ["scale=smoke", "learner.steps=24000", "log_every=1000", "learner.checkpoint_every=2000", "learner.engine=eager"]
 
 
 def _children(pid):
@@ -280,7 +281,7 @@ def test_unusable_store_uris_are_named(uri, needle, tmp_path):
 
 
 def test_a_store_deleted_mid_sweep_fails_each_job_in_one_line(tmp_path, store):
-    parent = _start(["-m", "scale=smoke", "seed=0,1", "learner.steps=20000", "log_every=1000", "tracking.flush_every=3",
+    parent = _start(["-m", "scale=smoke", "seed=0,1", "learner.steps=20000", "learner.engine=eager", "log_every=1000", "tracking.flush_every=3",
                      f"tracking.uri={store}", "tracking.experiment=gone", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
                     tmp_path)
     _wait_running(store, "gone", 2)

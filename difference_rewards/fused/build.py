@@ -29,6 +29,11 @@ FLAG_SETS = (
 )
 
 
+# a kernel's own flags, added to each set: the bar's float32 updates must round as
+# numpy's do, so no fused multiply-adds there
+KERNEL_FLAGS = {"bar_steps": ["-ffp-contract=off"]}
+
+
 class KernelUnavailable(RuntimeError):
     """No fused kernel on this machine; the eager path runs instead."""
 
@@ -79,6 +84,7 @@ def load(name: str) -> ctypes.CDLL:
     source = (HERE / f"{name}.c").read_bytes()
     errors = []
     for flags in FLAG_SETS:
+        flags = [*flags[:1], *KERNEL_FLAGS.get(name, []), *flags[1:]]
         key = hashlib.sha256(b"\0".join([source, " ".join(flags).encode(), _version(cc).encode(),
                                          _cpu_id().encode()])).hexdigest()[:20]
         target = cache_dir() / f"{name}-{key}.so"

@@ -28,7 +28,10 @@ class ValueTableConfig(LearnerConfig):
     printed Algorithm 2 form, V <- alpha V + (1-alpha) r (paper-notes row 1).
     ``tie_break``: tables start at 0 plus a uniform jitter in [0, tie_break), so the
     first greedy choices are broken at random instead of all agents taking action 0;
-    0 gives the literal all-zero start.
+    0 gives the literal all-zero start. ``engine``: ``auto`` runs the steps in the
+    fused C kernel (difference_rewards/fused) where the setting and machine allow,
+    else the numpy code; ``fused`` requires the kernel; ``eager`` the numpy code, the
+    reference.
     """
 
     name: str = "value_table"
@@ -40,6 +43,7 @@ class ValueTableConfig(LearnerConfig):
     temperature: float = 0.1
     tie_break: float = 1e-6
     checkpoint_every: int = 0  # steps between full-state checkpoints; 0: none
+    engine: str = "auto"
 
     def validate(self, prefix: str = "learner") -> None:
         checks.positive(f"{prefix}.steps", self.steps)
@@ -50,6 +54,7 @@ class ValueTableConfig(LearnerConfig):
         checks.positive(f"{prefix}.temperature", self.temperature)
         checks.non_negative(f"{prefix}.tie_break", self.tie_break)
         checks.non_negative(f"{prefix}.checkpoint_every", self.checkpoint_every)
+        checks.one_of(f"{prefix}.engine", self.engine, ("auto", "fused", "eager"))
 
 
 @dataclass

@@ -51,6 +51,9 @@ class ValueTableLearner:
 
         if cfg.domain.n_nights > 256:
             raise ConfigError("domain.n_nights", f"learner value_table supports at most 256 actions, got {cfg.domain.n_nights}")
+        if cfg.learner.engine == "fused" and cfg.learner.exploration != "epsilon_greedy":
+            raise ConfigError("learner.engine", f"learner.engine=fused cannot run with learner.exploration="
+                              f"{cfg.learner.exploration}; use auto or eager")
 
     def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu", approximator=None):
         self.cfg, self.domain, self.reward = cfg, domain, reward
@@ -71,6 +74,10 @@ class ValueTableLearner:
         # the same whatever the batch.
         self._u = np.empty((T, self.RNG_BLOCK, N), dtype=np.float32)
         self.step = 0
+        from ..fused.bar import fused_or_reason
+
+        # runs of steps in C where supported; this numpy code is the reference
+        self.fused, self.engine = fused_or_reason(self, cfg.engine)
 
     @property
     def budget(self) -> int:
@@ -129,6 +136,21 @@ class ValueTableLearner:
         self.step += 1
         return outcome, r
 
+    def train_steps(self, n: int):
+        """``n`` steps (within one uniform block) in the fused kernel; returns the last
+        step's (outcome, rewards) and each step's G ``[n, T]``."""
+        pos = self.step % self.RNG_BLOCK
+        if pos == 0:
+            for j, rng in enumerate(self.rngs):
+                rng.random(out=self._u[j], dtype=np.float32)
+        g, actions, r = self.fused.steps(pos, n)
+        K = self.V.shape[-1]
+        self._keys[...] = order_keys(self.V, np.arange(K)).transpose(0, 2, 1)  # greedy keys of the new V
+        self.step += n
+        outcome = self.domain.evaluate(actions)
+        outcome.G = g[-1]
+        return outcome, r, g
+
     def run(self, steps: int, log_every: int, on_log: Callable[[int, dict], None], progress=None,
             on_checkpoint=None):
         """Train for ``steps`` steps, calling ``on_log(step, metrics)`` every ``log_every``.
@@ -141,9 +163,17 @@ class ValueTableLearner:
         window = np.zeros(T)  # checkpoints fall on logged steps, where this is empty
         count = 0
         while self.step < steps:
-            outcome, r = self.train_step()
-            window += outcome.G
-            count += 1
+            if self.fused is not None:  # up to the next log, block end or budget
+                n = min(log_every - self.step % log_every, self.RNG_BLOCK - self.step % self.RNG_BLOCK,
+                        steps - self.step)
+                outcome, r, g = self.train_steps(n)
+                for g_t in g:  # step by step, so the mean rounds as the numpy path's
+                    window += g_t
+                count += n
+            else:
+                outcome, r = self.train_step()
+                window += outcome.G
+                count += 1
             if self.step % log_every == 0 or self.step == steps:
                 metrics = {"G": window / count, "G_greedy": self.domain.evaluate(self.greedy_actions()).G}
                 if self.approximate:

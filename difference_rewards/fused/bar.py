@@ -1,0 +1,105 @@
+"""The fused bar steps (``bar_steps.c``) behind the value-table learner.
+
+:class:`FusedBar` runs a run of steps of every trial in C: epsilon-greedy choice
+from the learner's uniforms (drawn by its numpy streams, as before), attendance, G,
+the reward (G, D, or D_hat with the table approximator) and the table updates. The
+numpy code stays the reference: tests/test_fused.py checks both against each other.
+"""
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+
+from .build import KernelUnavailable, load
+
+_COUNTERFACTUALS = {"default": 0, "taken": 1, "expected": 2}
+_EMA = {"eq": 0, "algorithm2": 1}
+
+
+class _Params(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_int32) for n in ("T", "N", "K", "block", "first", "n", "reward", "counterfactual",
+                                               "default_action", "ema", "approx_ema")] + \
+               [(n, ctypes.c_float) for n in ("epsilon", "scale", "alpha", "approx_alpha", "alpha_c",
+                                                "approx_alpha_c", "p_other", "p_greedy")] + \
+               [("capacity", ctypes.c_double)]
+
+
+def unsupported(learner) -> str | None:
+    from ..approximators.table import TableApproximator
+    from ..domains.bar import BarDomain
+    from ..rewards.evaluations import ApproxDifferenceReward, DifferenceReward, GlobalReward
+
+    if learner.cfg.exploration != "epsilon_greedy":
+        return f"learner.exploration={learner.cfg.exploration}"
+    if type(learner.domain) is not BarDomain:
+        return f"domain {type(learner.domain).__name__}"
+    if type(learner.reward) not in (GlobalReward, DifferenceReward, ApproxDifferenceReward):
+        return f"reward {type(learner.reward).__name__} (a plugin)"
+    approx = getattr(learner.reward, "approximator", None)
+    if approx is not None and type(approx) is not TableApproximator:
+        return f"approximator {type(approx).__name__}"
+    return None
+
+
+def _ptr(a: np.ndarray | None, kind):
+    return None if a is None else a.ctypes.data_as(ctypes.POINTER(kind))
+
+
+class FusedBar:
+    def __init__(self, learner):
+        self.lib = load("bar_steps")
+        self.lib.dr_bar_steps.restype = ctypes.c_int
+        f32, f64, i64 = (ctypes.POINTER(t) for t in (ctypes.c_float, ctypes.c_double, ctypes.c_int64))
+        self.lib.dr_bar_steps.argtypes = [ctypes.POINTER(_Params), f32, f32, f32, f64, i64, f32]
+        self.learner = learner
+        c, dom = learner.cfg, learner.domain
+        approx = getattr(learner.reward, "approximator", None)
+        self.approx = approx
+        K, eps = dom.n_actions, float(c.epsilon)
+        code = {"GlobalReward": 0, "DifferenceReward": 1, "ApproxDifferenceReward": 2}[type(learner.reward).__name__]
+        self.base = dict(
+            K=K, reward=code, block=learner.RNG_BLOCK,
+            counterfactual=_COUNTERFACTUALS[approx.cfg.counterfactual] if approx is not None else 0,
+            default_action=approx.cfg.default_action if approx is not None else 0,
+            ema=_EMA[c.ema], approx_ema=_EMA[approx.cfg.ema] if approx is not None else 0,
+            epsilon=eps, scale=float(np.float32(K / eps)) if eps > 0 else 0.0, alpha=c.alpha,
+            approx_alpha=approx.cfg.alpha if approx is not None else 0.0,
+            alpha_c=1.0 - c.alpha, approx_alpha_c=1.0 - approx.cfg.alpha if approx is not None else 0.0,
+            p_other=float(np.float32(eps / K)), p_greedy=float(np.float32((1 - eps) + eps / K)),
+            capacity=float(dom.capacity),
+        )
+
+    def steps(self, first: int, n: int):
+        """Steps ``first..first+n-1`` of the current uniform block -> (G ``[n, T]``, the
+        last step's actions ``[T, N]`` and rewards ``[T, N]``)."""
+        L = self.learner
+        T, N, _ = L.V.shape
+        p = _Params(T=T, N=N, first=first, n=n, **self.base)
+        g = np.empty((n, T), dtype=np.float64)
+        actions = np.empty((T, N), dtype=np.int64)
+        r = np.empty((T, N), dtype=np.float32)
+        G_hat = self.approx.G_hat if self.approx is not None else None
+        for a in (L.V, L._u) + ((G_hat,) if G_hat is not None else ()):
+            assert a.flags.c_contiguous and a.dtype == np.float32
+        rc = self.lib.dr_bar_steps(ctypes.byref(p), _ptr(L.V, ctypes.c_float), _ptr(G_hat, ctypes.c_float),
+                                   _ptr(L._u, ctypes.c_float), _ptr(g, ctypes.c_double),
+                                   _ptr(actions, ctypes.c_int64), _ptr(r, ctypes.c_float))
+        if rc != 0:
+            raise MemoryError("the fused bar steps could not allocate their scratch memory")
+        return g, actions, r
+
+
+def fused_or_reason(learner, engine: str):
+    """A FusedBar for ``learner`` and ``"fused"``, or None and ``"eager (<why>)"``."""
+    if engine == "eager":
+        return None, "eager (learner.engine=eager)"
+    why = unsupported(learner)
+    if why is None:
+        try:
+            return FusedBar(learner), "fused"
+        except KernelUnavailable as e:
+            why = str(e)
+    if engine == "fused":
+        raise KernelUnavailable(f"learner.engine=fused cannot run: {why}")
+    return None, f"eager ({why})"
