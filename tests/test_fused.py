@@ -164,8 +164,10 @@ BAR_SETTINGS = {
 
 @pytest.mark.parametrize("name", list(BAR_SETTINGS))
 def test_bar_steps_match_the_numpy_reference_exactly(name):
-    """The bar kernel rounds as numpy does: equal tables, and G to float64 rounding
-    (numpy sums the nights pairwise, the kernel in order)."""
+    """The bar kernel rounds as numpy does: equal tables, and G to an ulp (numpy's
+    SIMD exp). Not covered bitwise: the ``expected`` counterfactual of an exploring
+    policy sums K float32 products in another order than numpy's einsum (equal to
+    1e-8 per step, then the greedy choices drift apart), so its case has epsilon 0."""
     runs = {e: Experiment(to_config(compose(BAR + BAR_SETTINGS[name] + [f"learner.engine={e}"]))).run()
             for e in ("eager", "fused")}
     assert runs["fused"].engine == "fused" and runs["eager"].engine.startswith("eager")

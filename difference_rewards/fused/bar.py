@@ -51,7 +51,8 @@ class FusedBar:
         self.lib = load("bar_steps")
         self.lib.dr_bar_steps.restype = ctypes.c_int
         f32, f64, i64 = (ctypes.POINTER(t) for t in (ctypes.c_float, ctypes.c_double, ctypes.c_int64))
-        self.lib.dr_bar_steps.argtypes = [ctypes.POINTER(_Params), f32, f32, f32, f64, i64, f32]
+        i32 = ctypes.POINTER(ctypes.c_int32)
+        self.lib.dr_bar_steps.argtypes = [ctypes.POINTER(_Params), f32, f32, f32, i32, f64, f64, i64, f32]
         self.learner = learner
         c, dom = learner.cfg, learner.domain
         approx = getattr(learner.reward, "approximator", None)
@@ -70,20 +71,23 @@ class FusedBar:
             capacity=float(dom.capacity),
         )
 
-    def steps(self, first: int, n: int):
-        """Steps ``first..first+n-1`` of the current uniform block -> (G ``[n, T]``, the
-        last step's actions ``[T, N]`` and rewards ``[T, N]``)."""
+    def steps(self, first: int, n: int, greedy: np.ndarray, window: np.ndarray):
+        """Steps ``first..first+n-1`` of the current uniform block; each step's G is
+        added to ``window [T]`` and ``greedy [T, N]`` (int32) is kept current. Returns
+        the last step's G ``[T]``, actions ``[T, N]`` and rewards ``[T, N]``."""
         L = self.learner
         T, N, _ = L.V.shape
         p = _Params(T=T, N=N, first=first, n=n, **self.base)
-        g = np.empty((n, T), dtype=np.float64)
+        g = np.empty(T, dtype=np.float64)
         actions = np.empty((T, N), dtype=np.int64)
         r = np.empty((T, N), dtype=np.float32)
         G_hat = self.approx.G_hat if self.approx is not None else None
         for a in (L.V, L._u) + ((G_hat,) if G_hat is not None else ()):
             assert a.flags.c_contiguous and a.dtype == np.float32
+        assert greedy.dtype == np.int32 and window.dtype == np.float64 and greedy.flags.c_contiguous
         rc = self.lib.dr_bar_steps(ctypes.byref(p), _ptr(L.V, ctypes.c_float), _ptr(G_hat, ctypes.c_float),
-                                   _ptr(L._u, ctypes.c_float), _ptr(g, ctypes.c_double),
+                                   _ptr(L._u, ctypes.c_float), _ptr(greedy, ctypes.c_int32),
+                                   _ptr(window, ctypes.c_double), _ptr(g, ctypes.c_double),
                                    _ptr(actions, ctypes.c_int64), _ptr(r, ctypes.c_float))
         if rc != 0:
             raise MemoryError("the fused bar steps could not allocate their scratch memory")

@@ -7,7 +7,9 @@
  *
  *   V, G_hat [T][N][K] float32, updated in place (G_hat NULL unless D_hat)
  *   u        the learner's uniform block [T][block][N]; steps use rows first..first+n-1
- *   g_out    [n][T] G of each step (float64); actions [T][N], r [T][N]: the last step's
+ *   greedy   [T][N] int32: argmax_a V (ties to the lowest action), kept current here
+ *   window   [T] float64: each step's G is added to it, in step order
+ *   actions [T][N], r [T][N]: the last step's
  */
 #include <math.h>
 #include <stdint.h>
@@ -57,27 +59,29 @@ static double pairwise_sum(const double *a, int n) {
 }
 
 /* Returns 0, or -1 if scratch memory could not be allocated. */
-int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, double *g_out, int64_t *actions,
-                 float *r_out) {
+static inline int argmax(const float *v, int K) {
+    int best = 0;
+    float bv = v[0];
+    for (int k = 1; k < K; k++)
+        if (v[k] > bv) { bv = v[k]; best = k; } /* ties: the lowest action */
+    return best;
+}
+
+int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, int32_t *greedy_tab, double *window,
+                 double *g_last, int64_t *actions, float *r_out) {
     const int T = p->T, N = p->N, K = p->K;
-    int32_t *a = malloc(sizeof(int32_t) * 2 * (size_t)N);
+    int32_t *a = malloc(sizeof(int32_t) * (size_t)N);
     double *x = malloc(sizeof(double) * 2 * (size_t)K);
     if (!a || !x) { free(a); free(x); return -1; }
-    int32_t *greedy = a + N;
     double *d = x + K;
     for (int s = 0; s < p->n; s++) {
         for (int t = 0; t < T; t++) {
             float *Vt = V + (size_t)t * N * K;
             const float *ut = u + ((size_t)t * p->block + p->first + s) * N;
+            int32_t *greedy = greedy_tab + (size_t)t * N;
             for (int k = 0; k < K; k++) x[k] = 0.0;
             for (int i = 0; i < N; i++) {
-                const float *v = Vt + (size_t)i * K;
-                int best = 0;
-                float bv = v[0];
-                for (int k = 1; k < K; k++)
-                    if (v[k] > bv) { bv = v[k]; best = k; } /* ties: the lowest action */
-                greedy[i] = best;
-                int act = best;
+                int act = greedy[i];
                 if (p->epsilon > 0 && ut[i] < p->epsilon) {
                     int64_t ra = (int64_t)(ut[i] * p->scale);
                     act = ra < K - 1 ? (int)ra : K - 1;
@@ -91,7 +95,8 @@ int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, dou
                 x[k] = f; /* x now holds each night's share of G */
             }
             double g = pairwise_sum(x, K);
-            g_out[(size_t)s * T + t] = g;
+            window[t] += g;
+            if (s == p->n - 1) g_last[t] = g;
             const float gf = (float)g;
             float *Ht = G_hat ? G_hat + (size_t)t * N * K : NULL;
             for (int i = 0; i < N; i++) {
@@ -115,8 +120,17 @@ int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, dou
                     }
                     r = (float)(g - (double)cf);
                 }
-                float *v = Vt + (size_t)i * K + a[i];
-                *v = ema(*v, r, p->alpha, p->alpha_c, p->ema);
+                float *vi = Vt + (size_t)i * K;
+                const int ai = a[i], gi = greedy[i];
+                const float old = vi[ai];
+                const float nv = ema(old, r, p->alpha, p->alpha_c, p->ema);
+                vi[ai] = nv;
+                /* the greedy action after this one change: a rescan only if the greedy entry fell */
+                if (ai == gi) {
+                    if (nv < old) greedy[i] = argmax(vi, K);
+                } else if (nv > vi[gi] || (nv == vi[gi] && ai < gi)) {
+                    greedy[i] = ai;
+                }
                 if (s == p->n - 1) {
                     actions[(size_t)t * N + i] = a[i];
                     r_out[(size_t)t * N + i] = r;

@@ -74,6 +74,8 @@ class ValueTableLearner:
         # the same whatever the batch.
         self._u = np.empty((T, self.RNG_BLOCK, N), dtype=np.float32)
         self.step = 0
+        self._keys_stale = False
+        self._greedy = None  # the fused kernel's greedy actions [T, N], kept current by it
         from ..fused.bar import fused_or_reason
 
         # runs of steps in C where supported; this numpy code is the reference
@@ -86,6 +88,9 @@ class ValueTableLearner:
     # -- acting ------------------------------------------------------------------
     def greedy_actions(self) -> np.ndarray:
         """argmax_a V_i(a) for every agent, ``[T, N]`` (ties: the lowest action)."""
+        if self._keys_stale:  # the fused kernel updated V
+            self._keys[...] = order_keys(self.V, np.arange(self.V.shape[-1])).transpose(0, 2, 1)
+            self._keys_stale = False
         return 255 - (self._keys.max(axis=1) & 0xFF)
 
     def act(self, u: np.ndarray):
@@ -136,20 +141,19 @@ class ValueTableLearner:
         self.step += 1
         return outcome, r
 
-    def train_steps(self, n: int):
-        """``n`` steps (within one uniform block) in the fused kernel; returns the last
-        step's (outcome, rewards) and each step's G ``[n, T]``."""
+    def train_steps(self, n: int, window: np.ndarray):
+        """``n`` steps (within one uniform block) in the fused kernel, adding each step's
+        G to ``window``; returns the last step's (G, actions, rewards)."""
         pos = self.step % self.RNG_BLOCK
         if pos == 0:
             for j, rng in enumerate(self.rngs):
                 rng.random(out=self._u[j], dtype=np.float32)
-        g, actions, r = self.fused.steps(pos, n)
-        K = self.V.shape[-1]
-        self._keys[...] = order_keys(self.V, np.arange(K)).transpose(0, 2, 1)  # greedy keys of the new V
+        if self._greedy is None:
+            self._greedy = self.greedy_actions().astype(np.int32)
+        last = self.fused.steps(pos, n, self._greedy, window)
+        self._keys_stale = True
         self.step += n
-        outcome = self.domain.evaluate(actions)
-        outcome.G = g[-1]
-        return outcome, r, g
+        return last
 
     def run(self, steps: int, log_every: int, on_log: Callable[[int, dict], None], progress=None,
             on_checkpoint=None):
@@ -166,10 +170,11 @@ class ValueTableLearner:
             if self.fused is not None:  # up to the next log, block end or budget
                 n = min(log_every - self.step % log_every, self.RNG_BLOCK - self.step % self.RNG_BLOCK,
                         steps - self.step)
-                outcome, r, g = self.train_steps(n)
-                for g_t in g:  # step by step, so the mean rounds as the numpy path's
-                    window += g_t
+                g_last, actions, r = self.train_steps(n, window)
                 count += n
+                if self.step % log_every == 0 or self.step == steps:
+                    outcome = self.domain.evaluate(actions)  # the last step's, for D_hat_error
+                    outcome.G = g_last
             else:
                 outcome, r = self.train_step()
                 window += outcome.G
@@ -211,6 +216,7 @@ class ValueTableLearner:
         if V.shape != self.V.shape:
             raise ValueError(f"value tables of shape {V.shape} do not fit {self.V.shape}")
         self.V[...] = V
+        self._greedy = None
         K = V.shape[-1]
         self._keys[...] = order_keys(self.V, np.arange(K)).transpose(0, 2, 1)
         if step is not None:
