@@ -124,13 +124,13 @@ static void vtanh_n(vf *x, int n) {
 
 /* policy of rover i: s [OBS][B] -> move [ACT][B] (tanh, times the move limit),
  * V lanes at a time so each unit's sum stays in a register */
-static void act(const Params *p, const float *w, const float *s, float *out) {
+static void act(const Params *p, const float *w, const float *s, float *out, vf *hid) {
     const int B = p->B, H = p->H;
     const float *W1 = w, *b1 = w + (size_t)OBS * H * B, *W2 = b1 + (size_t)H * B, *b2 = W2 + (size_t)H * ACT * B;
     for (int b0 = 0; b0 < B; b0 += V) {
         vf x[OBS];
         for (int k = 0; k < OBS; k++) x[k] = LD(s + (size_t)k * B + b0);
-        vf hid[H], o[ACT];
+        vf o[ACT];
         for (int h = 0; h < H; h++) {
             vf acc = LD(b1 + (size_t)h * B + b0);
             for (int k = 0; k < OBS; k++) acc += x[k] * LD(W1 + ((size_t)k * H + h) * B + b0);
@@ -177,12 +177,11 @@ static void move(const Params *p, float *x, float *y, float *ax, float *ay) {
 
 /* approx_step for one network per lane (individual scope), V lanes at a time */
 static void approx_step_lanes(const Params *p, float *w, const float *s, const float *a, const float *g,
-                              float *r, double *sq_err) {
+                              float *r, double *sq_err, vf *hid, vf *pre) {
     const int B = p->B, Bv = p->Bv, H = p->HA;
     float *W1 = w, *b1 = w + (size_t)XIN * H * B, *W2 = b1 + (size_t)H * B, *b2 = W2 + (size_t)H * B;
     const float lr = p->lr;
     double sq = 0.0;
-    vf hid[H], pre[H];
     for (int b0 = 0; b0 < B; b0 += V) {
         vf x[XIN];
         for (int k = 0; k < XIN; k++) x[k] = LD((k < OBS ? s + (size_t)k * B : a + (size_t)(k - OBS) * B) + b0);
@@ -360,7 +359,8 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
     size_t n_float = NB * OBS + NB * ACT + B + NB + B + 2 * (size_t)B + (size_t)B + (size_t)(H + 2) * B
                      + 2 * NB + 2 * (size_t)P + NB + NB * NP + (lanes_approx ? NB * NA : 0);
     float *buf = calloc(n_float, sizeof(float)); /* padded lanes stay zero: finite, and never read out */
-    if (!buf) return -1;
+    vf *units = malloc(sizeof(vf) * 2 * (size_t)H); /* hidden units of one block (heap: H is the user's) */
+    if (!buf || !units) { free(buf); free(units); return -1; }
     float *s = buf, *a = s + NB * OBS, *g = a + NB * ACT, *d = g + B, *r = d + NB, *first = r + B,
           *second = first + B, *scratch = second + B + B, *X = scratch + (size_t)(H + 2) * B, *Y = X + NB,
           *PX = Y + NB, *PY = PX + P, *f = PY + P, *PL = f + NB, *AL = PL + NB * NP;
@@ -394,7 +394,7 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
         sense(p, X, Y, PX, PY, pv, s);
         for (int t = 0; t < T; t++) {
             for (int i = 0; i < N; i++)
-                act(p, PL + (size_t)i * NP * B, s + (size_t)i * OBS * B, a + (size_t)i * ACT * B);
+                act(p, PL + (size_t)i * NP * B, s + (size_t)i * OBS * B, a + (size_t)i * ACT * B, units);
             for (int i = 0; i < N; i++)
                 move(p, X + (size_t)i * B, Y + (size_t)i * B, a + (size_t)i * ACT * B, a + (size_t)i * ACT * B + B);
             evaluate(p, X, Y, PX, PY, pv, g, want_d ? d : NULL, first, second, near);
@@ -409,7 +409,7 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
                     if (p->population)
                         approx_step(p, approx + ((size_t)rr * N + i) * NA, si, ai, g, r, scratch, sq_err);
                     else
-                        approx_step_lanes(p, AL + (size_t)i * NA * B, si, ai, g, r, sq_err);
+                        approx_step_lanes(p, AL + (size_t)i * NA * B, si, ai, g, r, sq_err, units, units + H);
                     ri = r;
                     if (p->measure)
                         for (int b = 0; b < Bv; b++) err_abs += fabsf(r[b] - d[(size_t)i * B + b]);
@@ -431,6 +431,7 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
                 }
     }
     free(buf);
+    free(units);
     return 0;
 }
 
