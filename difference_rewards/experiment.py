@@ -121,6 +121,8 @@ class Experiment:
         if approximator is not None:
             result.state.update({k: _numpy(v) for k, v in approximator.state_dict().items()})
         result.spec = self.spec
+        if self.cfg.measure.selection_teams > 0 and hasattr(learner, "candidates"):
+            self._measure_selection(learner, approximator, result)
         if self.cfg.measure.samples > 0:  # factoredness / learnability of what was trained
             from .measures.run import measure
 
@@ -130,6 +132,29 @@ class Experiment:
                 self.tracker.log_step(result.steps[-1], result.measured, self.seeds)
         return result
 
+
+    def _measure_selection(self, learner, approximator, result) -> None:
+        """Selection quality of G, D and (if this run's reward is D_hat) its reading, on
+        the trained populations (measures/selection.py), logged at the last step."""
+        import dataclasses
+
+        from .measures.selection import selection_quality
+
+        def build(reward):  # this config with another reward (and no approximator), or as it is
+            cfg = self.cfg
+            if reward is not None:
+                cfg = dataclasses.replace(cfg, reward=option("reward", reward).schema(),
+                                          approximator=option("approximator", "none").schema())
+            return Experiment(cfg).build()[3]
+
+        readings = {"G": "global", "D": "difference"}
+        if option("reward", self.cfg.reward.name).needs_approximator:
+            readings["D_hat"] = None
+        measured = selection_quality(build, readings, self._full_state(learner, approximator),
+                                     self.cfg.measure.selection_teams)
+        result.measured.update(measured)
+        if self.tracker is not None and result.steps:
+            self.tracker.log_step(result.steps[-1], measured, self.seeds)
 
     @staticmethod
     def _full_state(learner, approximator) -> dict[str, np.ndarray]:

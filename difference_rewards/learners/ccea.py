@@ -173,7 +173,11 @@ class CCEALearner:
             return fitness, G_team, extras
         return fitness, G_sum, extras
 
-    def generation_step(self, measure: bool = False) -> dict[str, torch.Tensor]:
+    def candidates(self, measure: bool = False):
+        """Steps 1-3 of a generation: the 2k members of every population, their teams
+        ``perm [R, N, 2k]`` (team b <- member perm[..., b]) and one episode of each team.
+        Returns pop2 ``[R, N, 2k, P]``, perm, fitness ``[R, N, 2k]``, team fitness
+        ``[R, B, N]``, team G ``[R, B]`` and the extra metrics."""
         R, N, k, P = self.pop.shape
         pop2 = torch.cat([self.pop, self.mutate(self.pop)], dim=2)  # [R, N, 2k, P]
         if self.approximator is not None:  # successor j + k starts from parent j's network
@@ -191,6 +195,19 @@ class CCEALearner:
                 self.approximator.scatter(members)
         fitness = torch.empty(R, N, 2 * k, device=self.device, dtype=self.dtype)
         fitness.scatter_(2, perm, team_fitness.permute(0, 2, 1))
+        return pop2, perm, fitness, team_fitness, G_team, extras
+
+    def team_G(self, pop2: torch.Tensor, perm: torch.Tensor) -> torch.Tensor:
+        """G of one evaluation episode (no reward, no learning) of teams ``perm`` of
+        ``pop2``, ``[R, B]``."""
+        if self.fused is not None:
+            return self.fused._run(pop2, perm, False, False)[1]
+        _, G, _ = self.episode(take_rows(pop2, perm).permute(0, 2, 1, 3), train=False)
+        return G
+
+    def generation_step(self, measure: bool = False) -> dict[str, torch.Tensor]:
+        R, N, k, P = self.pop.shape
+        pop2, perm, fitness, team_fitness, G_team, extras = self.candidates(measure)
         keep = self.select(fitness)
         self.pop = take_rows(pop2, keep)
         if self.approximator is not None:

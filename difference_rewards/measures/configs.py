@@ -24,7 +24,9 @@ class MeasureConfig:
     the world (Sec. 5.4); ``visited`` takes the positions the trained champion team
     passes through in episodes from the usual starts (rover runs; implies the trial's
     POIs; metrics then carry a ``visited/`` prefix). ``chunk``: samples evaluated at
-    once (memory bound).
+    once (memory bound). ``selection_teams``: after a CCEA run, the selection quality
+    of G, D and the run's D_hat reading (measures/selection.py), with each candidate's
+    merit from this many further random-team episodes; 0: not measured.
     """
 
     samples: int = 0
@@ -33,10 +35,12 @@ class MeasureConfig:
     pois: str = "random"
     states: str = "uniform"
     chunk: int = 50_000
+    selection_teams: int = 0
 
     def validate(self, prefix: str = "measure") -> None:
         checks.non_negative(f"{prefix}.samples", self.samples)
         checks.positive(f"{prefix}.chunk", self.chunk)
+        checks.non_negative(f"{prefix}.selection_teams", self.selection_teams)
         checks.one_of(f"{prefix}.reading", self.reading, READINGS)
         checks.one_of(f"{prefix}.pois", self.pois, MEASURE_POIS)
         checks.one_of(f"{prefix}.states", self.states, MEASURE_STATES)

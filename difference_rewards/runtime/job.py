@@ -95,7 +95,7 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
     if not multirun:  # a sweep's workers stay quiet: the sweep prints its table
         t = job.cfg.tracking
         print(run_summary(tracker.run_name if tracker else "untracked", getattr(tracker, "run_id", None),
-                          {k: result.final(k) for k in result.curve}, result.seeds, time.monotonic() - started,
+                          {**{k: result.final(k) for k in result.curve}, **result.measured}, result.seeds, time.monotonic() - started,
                           t.uri if tracker else None, getattr(tracker, "experiment_id", None), result.engine,
                           result.threads), flush=True)
     return float(result.final("G").mean())
