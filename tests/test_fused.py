@@ -34,6 +34,13 @@ SETTINGS = {
                                        "approximator.counterfactual_state=actual"],
     "D_hat radius, axis clip, 3 rovers": ["reward=approx_difference", "domain.radius=6", "domain.sensor_radius=4",
                                           "domain.move_clip=axis", "domain.n_rovers=3", "domain.n_pois=5"],
+    "D_hat local, before": ["reward=approx_difference", "approximator.signal=local", "approximator.subtract=before"],
+    "D_hat local, after, population": ["reward=approx_difference", "approximator.signal=local",
+                                       "approximator.scope=population"],
+    "D_hat before, population, actual": ["reward=approx_difference", "approximator.subtract=before",
+                                          "approximator.scope=population", "approximator.counterfactual_state=actual"],
+    "D_hat local, after, actual": ["reward=approx_difference", "approximator.signal=local",
+                                   "approximator.counterfactual_state=actual"],
     "D 1 rover, 17 teams": ["reward=difference", "approximator=none", "domain.n_rovers=1",
                             "learner.population_size=17"],
 }

@@ -59,6 +59,12 @@ class MLPApproximatorConfig(ApproximatorConfig):
     parent's), ``population`` one per rover population (Alg. 1; paper-notes row 4).
     ``counterfactual_state``: the c_s of D_hat = G - G_hat(c_s, c_a), ``zero``
     sensors or the agent's ``actual`` state; c_a is the zero move (row 3).
+
+    Readings beyond the paper's Eq. 3 (issue 17): ``signal``: D_hat's first term,
+    ``broadcast`` G_t (Eq. 3) or ``local`` the agent's own prediction
+    G_hat_i(s_i, a_i), the fully local reading of Sec. 5.2 ("D_hat is simply a noisy
+    version of G_hat"); ``subtract``: both G_hat terms from the network ``after``
+    this step's update (Alg. 3) or ``before`` it.
     """
 
     name: str = "mlp"
@@ -67,8 +73,12 @@ class MLPApproximatorConfig(ApproximatorConfig):
     init_std: float = 0.1
     scope: str = "individual"
     counterfactual_state: str = "zero"
+    signal: str = "broadcast"
+    subtract: str = "after"
 
     def validate(self, prefix: str = "approximator") -> None:
+        checks.one_of(f"{prefix}.signal", self.signal, ("broadcast", "local"))
+        checks.one_of(f"{prefix}.subtract", self.subtract, ("after", "before"))
         checks.positive(f"{prefix}.hidden", self.hidden)
         checks.rate(f"{prefix}.lr", self.lr)
         checks.positive(f"{prefix}.init_std", self.init_std)

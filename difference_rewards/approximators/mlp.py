@@ -91,6 +91,14 @@ class MLPApproximator:
             L = type(L)(L.W1.unsqueeze(2), L.b1.unsqueeze(1), L.W2.unsqueeze(2), L.b2.unsqueeze(1))
         return layers_forward(L, s, out_tanh=False, n_inputs=s.shape[-1]).squeeze(-1)
 
+    def predict(self, outcome) -> torch.Tensor:
+        """G_hat_i(s_i, a_i) for every agent, ``[R, B, N]``, with the networks as they are now."""
+        L = self.team
+        x = torch.cat([outcome.states, outcome.actions], dim=-1)
+        if not self.per_individual:
+            L = type(L)(L.W1.unsqueeze(2), L.b1.unsqueeze(1), L.W2.unsqueeze(2), L.b2.unsqueeze(1))
+        return layers_forward(L, x, out_tanh=False).squeeze(-1)
+
     def take_mse(self) -> float:
         """Mean squared error of the predictions (before each step) since the last call."""
         mse = float(self.sq_err_sum) / max(float(self.sq_err_count), 1.0)

@@ -20,7 +20,7 @@ _f64 = ctypes.POINTER(ctypes.c_double)
 
 class _Params(ctypes.Structure):
     _fields_ = [(n, ctypes.c_int32) for n in ("R", "B", "Bv", "N", "P", "T", "H", "HA", "reward", "clip_axis",
-                                               "population", "cf_actual", "measure")] + \
+                                               "population", "cf_actual", "measure", "local", "before")] + \
                [(n, ctypes.c_float) for n in ("world", "move_limit", "delta_min", "radius", "sensor_radius", "lr")]
 
 
@@ -90,6 +90,8 @@ class FusedRover:
             clip_axis=int(c.move_clip == "axis"),
             population=int(approx is not None and not approx.per_individual),
             cf_actual=int(approx is not None and approx.cfg.counterfactual_state == "actual"),
+            local=int(approx is not None and approx.cfg.signal == "local"),
+            before=int(approx is not None and approx.cfg.subtract == "before"),
             world=c.world_size, move_limit=c.move_limit, delta_min=c.delta_min,
             radius=c.radius if c.radius is not None else -1.0,
             sensor_radius=c.sensor_radius if c.sensor_radius is not None else -1.0,

@@ -33,6 +33,8 @@ typedef struct {
     int32_t population;     /* approximator scope: 1 one network per population */
     int32_t cf_actual;      /* counterfactual state: 0 zero, 1 the agent's sensors */
     int32_t measure;        /* write d_err */
+    int32_t local;          /* D_hat's first term: 0 the broadcast G_t, 1 the agent's own G_hat(s_i, a_i) */
+    int32_t before;         /* G_hat terms from the network before this step's update (1) or after (0) */
     float world, move_limit, delta_min, radius, sensor_radius; /* radius <= 0: none */
     float lr;
 } Params;
@@ -175,6 +177,21 @@ static void move(const Params *p, float *x, float *y, float *ax, float *ay) {
     }
 }
 
+/* G_hat of one block of V lanes on the first n_in inputs (the rest 0); pre: H blocks */
+static vf forward_lanes(const Params *p, const float *w, const vf *x, int n_in, int b0, vf *pre) {
+    const int B = p->B, H = p->HA;
+    const float *W1 = w, *b1 = w + (size_t)XIN * H * B, *W2 = b1 + (size_t)H * B, *b2 = W2 + (size_t)H * B;
+    for (int j = 0; j < H; j++) {
+        vf acc = LD(b1 + (size_t)j * B + b0);
+        for (int k = 0; k < n_in; k++) acc += x[k] * LD(W1 + ((size_t)k * H + j) * B + b0);
+        pre[j] = acc;
+    }
+    vtanh_n(pre, H);
+    vf y = LD(b2 + b0);
+    for (int j = 0; j < H; j++) y += pre[j] * LD(W2 + (size_t)j * B + b0);
+    return y;
+}
+
 /* approx_step for one network per lane (individual scope), V lanes at a time */
 static void approx_step_lanes(const Params *p, float *w, const float *s, const float *a, const float *g,
                               float *r, double *sq_err, vf *hid, vf *pre) {
@@ -195,6 +212,9 @@ static void approx_step_lanes(const Params *p, float *w, const float *s, const f
         for (int j = 0; j < H; j++) y += hid[j] * LD(W2 + (size_t)j * B + b0);
         vf err = y - LD(g + b0);
         for (int l = 0; l < V && b0 + l < Bv; l++) sq += (double)err[l] * err[l];
+        const int n_cf = p->cf_actual ? OBS : 0;
+        vf first = p->local ? y : LD(g + b0), cf_before = y;
+        if (p->before) cf_before = forward_lanes(p, w, x, n_cf, b0, pre);
         /* backpropagation (dh with W2 before its update), then G_hat(c) with the updated net */
         vf c2 = LD(b2 + b0) - lr * err;
         ST(b2 + b0) = c2;
@@ -216,11 +236,38 @@ static void approx_step_lanes(const Params *p, float *w, const float *s, const f
             }
             pre[j] = p->cf_actual ? acc : bias;
         }
+        if (p->before) {
+            ST(r + b0) = first - cf_before;
+            continue;
+        }
         vtanh_n(pre, H);
         for (int j = 0; j < H; j++) y0 += pre[j] * LD(W2 + (size_t)j * B + b0);
-        ST(r + b0) = LD(g + b0) - y0;
+        if (p->local) first = forward_lanes(p, w, x, XIN, b0, pre);
+        ST(r + b0) = first - y0;
     }
     *sq_err += sq;
+}
+
+/* G_hat on the first n_in inputs (the rest 0), any scope: y [B]; h: H*B scratch */
+static void forward_generic(const Params *p, const float *w, const float *s, const float *a, int n_in, float *y,
+                            float *h) {
+    const int B = p->B, H = p->HA, pop = p->population;
+    const size_t L = pop ? 0 : (size_t)B, st = pop ? 1 : (size_t)B;
+    const float *W1 = w, *b1 = w + (size_t)XIN * H * st, *W2 = b1 + (size_t)H * st, *b2 = W2 + (size_t)H * st;
+    for (int b = 0; b < B; b++) y[b] = b2[L ? b : 0];
+    for (int j = 0; j < H; j++) {
+        float *hj = h + (size_t)j * B;
+        for (int b = 0; b < B; b++) hj[b] = b1[j * st + (L ? b : 0)];
+        for (int k = 0; k < n_in; k++) {
+            const float *xk = k < OBS ? s + (size_t)k * B : a + (size_t)(k - OBS) * B;
+            const float *wk = W1 + ((size_t)k * H + j) * st;
+#pragma omp simd
+            for (int b = 0; b < B; b++) hj[b] += xk[b] * wk[L ? b : 0];
+        }
+        const float *w2 = W2 + (size_t)j * st;
+#pragma omp simd
+        for (int b = 0; b < B; b++) y[b] += tanhf(hj[b]) * w2[L ? b : 0];
+    }
 }
 
 /* One SGD step of rover i's approximator towards G_t on (s, a), then D_hat_i = G_t - G_hat(c).
@@ -269,6 +316,10 @@ static void approx_step(const Params *p, float *w, const float *s, const float *
     for (int b = 0; b < B; b++) err[b] = y[b] - g[b];
     for (int b = 0; b < Bv; b++) sq += (double)err[b] * err[b];
     *sq_err += sq;
+    /* D_hat's two terms: first (G_t, or G_hat(s, a)) and cf = G_hat(c_s, 0) */
+    float *first = y + B, *cf = first + B, *h2 = cf + B;
+    for (int b = 0; b < B; b++) first[b] = p->local ? y[b] : g[b];
+    if (p->before) forward_generic(p, w, s, a, p->cf_actual ? OBS : 0, cf, h2);
     /* backpropagation: dh_j = err * W2_j * (1 - h_j^2), with W2 before its update */
     for (int j = 0; j < H; j++) {
         float *hj = h + (size_t)j * B; /* overwritten by dh_j once W2_j is updated */
@@ -319,23 +370,14 @@ static void approx_step(const Params *p, float *w, const float *s, const float *
 #pragma omp simd
         for (int b = 0; b < B; b++) b2[b] -= lr * err[b];
     }
-    /* G_hat(c_s, 0) with the updated network */
-    for (int b = 0; b < B; b++) y[b] = b2[L ? b : 0];
-    for (int j = 0; j < H; j++) {
-        float *hj = h + (size_t)j * B;
-        for (int b = 0; b < B; b++) hj[b] = b1[j * st + (L ? b : 0)];
-        if (p->cf_actual)
-            for (int k = 0; k < OBS; k++) {
-                const float *xk = s + (size_t)k * B, *wk = W1 + ((size_t)k * H + j) * st;
-#pragma omp simd
-                for (int b = 0; b < B; b++) hj[b] += xk[b] * wk[L ? b : 0];
-            }
-        const float *w2 = W2 + (size_t)j * st;
-#pragma omp simd
-        for (int b = 0; b < B; b++) y[b] += tanhf(hj[b]) * w2[L ? b : 0];
+    if (p->before) { /* the terms were taken before the update */
+        for (int b = 0; b < B; b++) r[b] = first[b] - cf[b];
+        return;
     }
+    forward_generic(p, w, s, a, p->cf_actual ? OBS : 0, cf, h);
+    if (p->local) forward_generic(p, w, s, a, XIN, first, h);
 #pragma omp simd
-    for (int b = 0; b < B; b++) r[b] = g[b] - y[b];
+    for (int b = 0; b < B; b++) r[b] = first[b] - cf[b];
 }
 
 /* Run T steps of every team of every trial; B is the lane count (Bv teams, padded).
@@ -356,13 +398,13 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
     const size_t NB = (size_t)N * B;
     const int lanes_approx = p->reward == 2 && !p->population;
     /* s, a, g, d, r, first, second, near, hidden/scratch, X, Y, PX, PY, f, policy and approximator lanes */
-    size_t n_float = NB * OBS + NB * ACT + B + NB + B + 2 * (size_t)B + (size_t)B + (size_t)(H + 2) * B
+    size_t n_float = NB * OBS + NB * ACT + B + NB + B + 2 * (size_t)B + (size_t)B + (size_t)(2 * H + 5) * B
                      + 2 * NB + 2 * (size_t)P + NB + NB * NP + (lanes_approx ? NB * NA : 0);
     float *buf = calloc(n_float, sizeof(float)); /* padded lanes stay zero: finite, and never read out */
     vf *units = malloc(sizeof(vf) * 2 * (size_t)H); /* hidden units of one block (heap: H is the user's) */
     if (!buf || !units) { free(buf); free(units); return -1; }
     float *s = buf, *a = s + NB * OBS, *g = a + NB * ACT, *d = g + B, *r = d + NB, *first = r + B,
-          *second = first + B, *scratch = second + B + B, *X = scratch + (size_t)(H + 2) * B, *Y = X + NB,
+          *second = first + B, *scratch = second + B + B, *X = scratch + (size_t)(2 * H + 5) * B, *Y = X + NB,
           *PX = Y + NB, *PY = PX + P, *f = PY + P, *PL = f + NB, *AL = PL + NB * NP;
     int32_t *near = (int32_t *)(second + B);
     const int want_d = p->reward == 1 || (p->reward == 2 && p->measure);

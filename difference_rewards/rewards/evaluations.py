@@ -39,5 +39,14 @@ class ApproxDifferenceReward:
         self.approximator = approximator
 
     def __call__(self, outcome):
-        self.approximator.observe(outcome)
-        return outcome.G[..., None] - self.approximator.counterfactual(outcome)
+        a = self.approximator
+        cfg = a.cfg
+        local = getattr(cfg, "signal", "broadcast") == "local"
+        if getattr(cfg, "subtract", "after") == "before":  # both terms from the network before the update
+            cf = a.counterfactual(outcome)
+            first = a.predict(outcome) if local else outcome.G[..., None]
+            a.observe(outcome)
+            return first - cf
+        a.observe(outcome)
+        first = a.predict(outcome) if local else outcome.G[..., None]
+        return first - a.counterfactual(outcome)
