@@ -1,0 +1,62 @@
+# %% [markdown]
+# # Readings with their selection quality
+#
+# Per finished run of an experiment: converged G (mean of the last 10% of logged
+# points per trial) with a 95% interval over trials, D_hat's ratio to the G and D
+# runs of the same domain setting, and the selection quality (measures/selection.py)
+# of the run's reward reading and of G and D on the same trained populations. Run with
+# `python analysis/selection_table.py <store uri> <experiment>`.
+
+# %%
+import sys
+
+import numpy as np
+from mlflow.tracking import MlflowClient
+
+uri, experiment = sys.argv[1], sys.argv[2]
+c = MlflowClient(uri)
+runs = [r for r in c.search_runs([c.get_experiment_by_name(experiment).experiment_id])
+        if r.info.status == "FINISHED" and "reward.name" in r.data.params]
+
+READING = ("approximator.scope", "approximator.counterfactual_state", "approximator.signal", "approximator.subtract",
+           "approximator.hidden", "approximator.lr")
+
+
+def per_seed(run, name):
+    """Each trial's converged value of ``name``: mean of its last 10% of points."""
+    out = {}
+    for key in run.data.metrics:
+        if key.startswith(f"{name}/seed_"):
+            h = sorted(c.get_metric_history(run.info.run_id, key), key=lambda m: m.step)
+            tail = h[-max(1, len(h) // 10):]
+            out[int(key.rsplit("_", 1)[1])] = float(np.mean([m.value for m in tail]))
+    return out
+
+
+def interval(values):
+    v = np.asarray(list(values), dtype=float)
+    return v.mean(), 1.96 * v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else float("nan")
+
+
+rows = []
+for r in runs:
+    p = r.data.params
+    reward = p["reward.name"]
+    label = {"global": "G", "difference": "D"}.get(reward, "D_hat " + ", ".join(
+        f"{k.split('.')[1]}={p[k]}" for k in READING if k in p))
+    group = (p.get("domain.n_rovers"), p.get("domain.radius", "None"))
+    rows.append(dict(label=label, reward=reward, group=group, G=per_seed(r, "G"),
+                     sel={k: per_seed(r, f"selection/{k}") for k in ("G", "D", "D_hat")}))
+
+ref = {(row["group"], row["reward"]): interval(row["G"].values())[0] for row in rows if row["reward"] != "approx_difference"}
+print("| rovers, radius | reward | converged G (95% CI) | / G | / D | selection: own reward | selection: G | selection: D |")
+print("|---|---|---|---|---|---|---|---|")
+for row in sorted(rows, key=lambda x: (x["group"], x["reward"] != "global", x["reward"] != "difference", x["label"])):
+    m, ci = interval(row["G"].values())
+    g, d = ref.get((row["group"], "global")), ref.get((row["group"], "difference"))
+    own = {"global": "G", "difference": "D"}.get(row["reward"], "D_hat")
+    sel = {k: interval(v.values()) if v else (float("nan"), float("nan")) for k, v in row["sel"].items()}
+    print(f"| {row['group'][0]}, {row['group'][1]} | {row['label']} | {m:.1f} +- {ci:.1f} | "
+          f"{m / g:.2f} | {m / d:.2f} | {sel[own][0]:.3f} +- {sel[own][1]:.3f} | "
+          f"{sel['G'][0]:.3f} +- {sel['G'][1]:.3f} | {sel['D'][0]:.3f} +- {sel['D'][1]:.3f} |"
+          if g and d else f"| {row['group']} | {row['label']} | {m:.1f} +- {ci:.1f} | - | - | - | - | - |")
