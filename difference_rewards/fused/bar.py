@@ -11,7 +11,7 @@ import ctypes
 
 import numpy as np
 
-from .build import KernelUnavailable, load
+from .build import choose, load
 
 _COUNTERFACTUALS = {"default": 0, "taken": 1, "expected": 2}
 _EMA = {"eq": 0, "algorithm2": 1}
@@ -96,14 +96,4 @@ class FusedBar:
 
 def fused_or_reason(learner, engine: str):
     """A FusedBar for ``learner`` and ``"fused"``, or None and ``"eager (<why>)"``."""
-    if engine == "eager":
-        return None, "eager (learner.engine=eager)"
-    why = unsupported(learner)
-    if why is None:
-        try:
-            return FusedBar(learner), "fused"
-        except KernelUnavailable as e:
-            why = str(e)
-    if engine == "fused":
-        raise KernelUnavailable(f"learner.engine=fused cannot run: {why}")
-    return None, f"eager ({why})"
+    return choose(engine, lambda: unsupported(learner), lambda: FusedBar(learner))

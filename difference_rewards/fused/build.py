@@ -38,6 +38,23 @@ class KernelUnavailable(RuntimeError):
     """No fused kernel on this machine; the eager path runs instead."""
 
 
+def choose(engine: str, unsupported, make):
+    """``(make(), "fused")`` or ``(None, "eager (<why>)")`` for ``learner.engine``:
+    ``auto`` takes the kernel where ``unsupported()`` names no reason and it builds,
+    ``fused`` raises KernelUnavailable instead of falling back, ``eager`` never builds."""
+    if engine == "eager":
+        return None, "eager (learner.engine=eager)"
+    why = unsupported()
+    if why is None:
+        try:
+            return make(), "fused"
+        except KernelUnavailable as e:
+            why = str(e)
+    if engine == "fused":
+        raise KernelUnavailable(f"learner.engine=fused cannot run: {why}")
+    return None, f"eager ({why})"
+
+
 def cache_dir() -> Path:
     env = os.environ.get("DR_KERNEL_CACHE")
     if env:

@@ -12,7 +12,7 @@ import ctypes
 
 import torch
 
-from .build import KernelUnavailable, load
+from .build import choose, load
 
 _f32 = ctypes.POINTER(ctypes.c_float)
 _f64 = ctypes.POINTER(ctypes.c_double)
@@ -158,19 +158,5 @@ class FusedRover:
 
 
 def fused_or_reason(learner, engine: str):
-    """A FusedRover for ``learner`` and ``"fused"``, or None and ``"eager (<why>)"``.
-
-    ``engine``: ``auto`` (fused where supported), ``fused`` (required: raise if not),
-    ``eager``.
-    """
-    if engine == "eager":
-        return None, "eager (learner.engine=eager)"
-    why = unsupported(learner)
-    if why is None:
-        try:
-            return FusedRover(learner), "fused"
-        except KernelUnavailable as e:
-            why = str(e)
-    if engine == "fused":
-        raise KernelUnavailable(f"learner.engine=fused cannot run: {why}")
-    return None, f"eager ({why})"
+    """A FusedRover for ``learner`` and ``"fused"``, or None and ``"eager (<why>)"``."""
+    return choose(engine, lambda: unsupported(learner), lambda: FusedRover(learner))
