@@ -140,3 +140,32 @@ def test_two_workers_on_one_sqlite_store_lose_no_metric_points(tmp_path, store):
             assert sorted(p.step for p in points) == list(range(1, 301)), name
             total += len(points)
     assert total == 300 * (2 * 2 + 2 * 2 + 2 * 3)  # G, G_greedy (+ D_hat_error) per job
+
+
+def test_an_interrupt_while_the_run_opens_closes_it_killed(tmp_path, store, monkeypatch):
+    """A sweep killed just as its runs appear: the interrupt lands while a run's params are
+    being written, before training; the run is closed KILLED, not left RUNNING."""
+    from types import SimpleNamespace
+
+    from hydra.types import RunMode
+
+    from conftest import compose
+    from difference_rewards.runtime.job import run_job
+
+    cfg = compose(["scale=smoke", f"tracking.uri={store}", "tracking.experiment=opening",
+                   f"state_dir={tmp_path / 'state'}"])
+    hydra_cfg = SimpleNamespace(mode=RunMode.RUN, overrides=SimpleNamespace(task=[]),
+                                runtime=SimpleNamespace(choices={"domain": "bar", "reward": "global"}))
+    calls = []
+
+    def interrupted(self, *args, **kwargs):
+        calls.append(1)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(MlflowClient, "log_batch", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_job(cfg, hydra_cfg)
+    monkeypatch.undo()
+    assert calls, "the interrupt did not land while the run opened"
+    (run,) = MlflowClient(store).search_runs([MlflowClient(store).get_experiment_by_name("opening").experiment_id])
+    assert run.info.status == "KILLED" and "KeyboardInterrupt" in run.data.tags["error"]

@@ -75,13 +75,14 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
     from .summary import run_summary
 
     started = time.monotonic()
-    tracker = None
-    if job.cfg.tracking.enabled:
-        tracker, finished = open_run(job, hydra_cfg, multirun)
+    tracker = new_tracker(job) if job.cfg.tracking.enabled else None
+    # opening the run is inside the guard: an interrupt while its tags and params are
+    # being written (a sweep killed just after its runs appear) still closes it KILLED
+    try:
+        finished = open_run(job, hydra_cfg, multirun, tracker) if tracker is not None else None
         if finished is not None:
             print(f"skipping: this job already finished as run {finished.info.run_id} (force=true reruns it)")
             return finished.data.metrics.get("G")
-    try:
         result = Experiment(job.cfg, in_worker=multirun, tracker=tracker, state_path=job.state_path).run()
     except BaseException as e:
         if tracker is not None:  # Ctrl-C, SIGTERM, a dead parent: KILLED; an error: FAILED
@@ -101,10 +102,21 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
     return float(result.final("G").mean())
 
 
-def open_run(job: Job, hydra_cfg, multirun: bool):
-    """(tracker, None) for a run to train into, or (None, run) when the job finished before."""
+def new_tracker(job: Job):
+    """The job's RunTracker, before it has a run (no store access yet)."""
+    from ..tracking.mlflow_store import RunTracker
+
+    t = job.cfg.tracking
+    # with checkpoints, metrics reach MLflow only with each checkpoint, so a resumed
+    # run never logs a point twice
+    flush_every = 10**9 if job.state_path is not None else t.flush_every
+    return RunTracker(t.uri, t.experiment, "", flush_every, checkpointed=job.state_path is not None)
+
+
+def open_run(job: Job, hydra_cfg, multirun: bool, tracker) -> object | None:
+    """Start or reopen ``tracker``'s run; return the earlier run instead when the job finished before."""
     from ..tracking.callbacks import read_sweep_info
-    from ..tracking.mlflow_store import RunTracker, client, ensure_experiment, flatten
+    from ..tracking.mlflow_store import client, ensure_experiment, flatten
     from ..tracking.preflight import check_store
     from ..tracking.resume import finished_run, process_tags
 
@@ -114,18 +126,14 @@ def open_run(job: Job, hydra_cfg, multirun: bool):
     experiment_id = ensure_experiment(t.uri, t.experiment)
     done = finished_run(store, experiment_id, job.digest)
     if done is not None and not job.cfg.force:
-        return None, done
-    # with checkpoints, metrics reach MLflow only with each checkpoint, so a resumed
-    # run never logs a point twice
-    flush_every = 10**9 if job.state_path is not None else t.flush_every
+        return done
     choices = {g: str(hydra_cfg.runtime.choices.get(g)) for g in GROUPS}
-    name = t.run_name or f"{choices['domain']}-{choices['reward']}-seed{job.cfg.seed}"
-    tracker = RunTracker(t.uri, t.experiment, name, flush_every, checkpointed=job.state_path is not None)
+    tracker.run_name = t.run_name or f"{choices['domain']}-{choices['reward']}-seed{job.cfg.seed}"
     old_run = _resumable_run(store, job.resume_meta, experiment_id)
     if old_run is not None:
         print(f"resuming run {old_run} from its checkpoint at step {job.resume_meta['step']}")
         tracker.reopen(old_run, job.resume_meta["rows"], process_tags())
-        return tracker, None
+        return None
     if job.resume_meta is not None:  # its run is gone: start over, keep the file aside
         job.state_path.replace(job.state_path.with_name(job.state_path.name + ".orphaned"))
         print(f"checkpoint {job.state_path} has no run to continue; starting over")
@@ -135,7 +143,7 @@ def open_run(job: Job, hydra_cfg, multirun: bool):
         parent = info["parent_run_id"] if info else None
     container = OmegaConf.to_container(job.composed, resolve=True)
     tracker.start(flatten(container), run_tags(job, choices, " ".join(hydra_cfg.overrides.task)), parent)
-    return tracker, None
+    return None
 
 
 def run_tags(job: Job, choices: dict[str, str], overrides: str) -> dict[str, str]:
