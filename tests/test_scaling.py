@@ -97,31 +97,7 @@ def test_sweep_on_postgres_backed_mlflow_server(tracking_server, tmp_path):
     assert len(jobs) == 6 and all(r.info.status == "FINISHED" for r in runs)
     assert {(r.data.tags["reward"], r.data.tags["seed"]) for r in jobs} == {
         (w, s) for w in ("global", "difference", "approx_difference") for s in ("0", "1")}
-    import csv
-    import io
-
-    points = 0
-    for r in jobs:
-        assert r.data.params["reward.name"] == r.data.tags["reward"] and r.data.params["seed"] == r.data.tags["seed"]
-        assert len(r.data.params) == len(jobs[0].data.params) > 20
-        # every metric point the job wrote (its curve.csv, served through the server) arrived
-        rows = list(csv.DictReader(io.StringIO(Path(c.download_artifacts(r.info.run_id, "curve.csv",
-                                                                          str(tmp_path))).read_text())))
-        for name in {row["metric"] for row in rows}:
-            history = c.get_metric_history(r.info.run_id, name)
-            expected = sorted((int(x["step"]), float(x["value"])) for x in rows if x["metric"] == name)
-            got = sorted((m.step, m.value) for m in history)
-            assert [s for s, _ in got] == [s for s, _ in expected]
-            assert [v for _, v in got] == pytest.approx([v for _, v in expected], rel=1e-12)
-            points += len(history)
-    # and it is PostgreSQL that holds them
-    from difference_rewards.tracking.server import _as_postgres, _pg_bin
-
-    q = _as_postgres([_pg_bin("psql"), "-h", str(tracking_server["folder"] / "pgsocket"), "-p",
-                      str(tracking_server["pg_port"]), "-U", "postgres", "-d", "mlflow", "-tAc",
-                      "SELECT count(*) FROM metrics"])
-    assert q.returncode == 0, q.stderr
-    assert int(q.stdout.strip()) == points
+    _check_points_against_postgres(c, jobs, tracking_server, tmp_path)
     # resume against the server: the same command again skips every finished job
     again = dr_train(["-m", "tracking=server", f"tracking.uri={uri}", "tracking.experiment=shared",
                       "scale=smoke", "reward=global,difference,approx_difference", "seed=0,1",
@@ -133,6 +109,131 @@ def test_sweep_on_postgres_backed_mlflow_server(tracking_server, tmp_path):
     assert stop.returncode == 0, stop.stderr
     time.sleep(0.5)
     assert not _alive(tracking_server["pids"]["mlflow"]) and not _alive(tracking_server["pids"]["postgres"])
+
+
+def _check_points_against_postgres(c, jobs, tracking_server, tmp_path) -> None:
+    """Every metric point each job wrote (its curve.csv, served through the server) is in
+    MLflow once, with its value, and PostgreSQL holds exactly these points."""
+    import csv
+    import io
+
+    points = 0
+    for r in jobs:
+        assert r.data.params["reward.name"] == r.data.tags["reward"] and r.data.params["seed"] == r.data.tags["seed"]
+        assert len(r.data.params) == len(jobs[0].data.params) > 20
+        rows = list(csv.DictReader(io.StringIO(Path(c.download_artifacts(r.info.run_id, "curve.csv",
+                                                                          str(tmp_path))).read_text())))
+        for name in {row["metric"] for row in rows}:
+            history = c.get_metric_history(r.info.run_id, name)
+            expected = sorted((int(x["step"]), float(x["value"])) for x in rows if x["metric"] == name)
+            got = sorted((m.step, m.value) for m in history)
+            assert [s for s, _ in got] == [s for s, _ in expected], (r.info.run_name, name)
+            assert [v for _, v in got] == pytest.approx([v for _, v in expected], rel=1e-12)
+            points += len(history)
+    from difference_rewards.tracking.server import _as_postgres, _pg_bin
+
+    q = _as_postgres([_pg_bin("psql"), "-h", str(tracking_server["folder"] / "pgsocket"), "-p",
+                      str(tracking_server["pg_port"]), "-U", "postgres", "-d", "mlflow", "-tAc",
+                      "SELECT count(*) FROM metrics"])
+    assert q.returncode == 0, q.stderr
+    assert int(q.stdout.strip()) == points
+
+
+@pytest.fixture
+def slurm_cluster():
+    """Real SLURM daemons on loopback (tests/slurm_harness.py), stopped by pid."""
+    import tempfile
+
+    from slurm_harness import SlurmCluster, alive, ensure_slurm
+
+    ensure_slurm()
+    base = Path(tempfile.mkdtemp(prefix="dr-slurm-"))
+    base.chmod(0o755)  # munged refuses a socket below a folder others cannot enter
+    cluster = SlurmCluster(base / "cluster").start()
+    yield cluster
+    cluster.stop()
+    assert not any(alive(pid) for pid in cluster.pids.values()), cluster.pids
+    shutil.rmtree(base, ignore_errors=True)
+
+
+def _slurm_state(cluster, job_id: str) -> str:
+    return cluster.run(["squeue", "--noheader", "--states=all", "--format=%T", f"--jobs={job_id}"],
+                       check=False).stdout.strip()
+
+
+def _wait(what, predicate, timeout=180):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.3)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+def test_slurm_sweep_on_the_tracking_server_survives_scancel_and_requeue(slurm_cluster, tracking_server, tmp_path):
+    """A lab's setting: dr-train -m on SLURM (sbatch through submitit), every job logging to
+    the PostgreSQL-backed server, checkpoints in a shared state_dir. One job is cancelled
+    with scancel and one requeued with scontrol requeue, each after its first checkpoints:
+    the requeued one continues in the same sweep, the cancelled one when the command is run
+    again, each into its own run with no point logged twice; a third run skips both."""
+    uri = tracking_server["uri"]
+    sweep = ["-m", "hydra/launcher=slurm", "hydra.launcher.partition=cpu", "tracking=server", f"tracking.uri={uri}",
+             "tracking.experiment=cluster", "scale=smoke", "learner.steps=24000", "log_every=1000",
+             "learner.checkpoint_every=2000", "learner.engine=eager", "reward=global,difference", "seed=0",
+             f"state_dir={tmp_path / 'shared' / 'state'}", f"hydra.sweep.dir={tmp_path / 'shared' / 'sweep'}"]
+    env = {**os.environ, **slurm_cluster.env, "CI": "true", "MLFLOW_DISABLE_TELEMETRY": "true"}
+    first = subprocess.Popen([sys.executable, "-m", "difference_rewards", *sweep], cwd=tmp_path, text=True, env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    c = MlflowClient(uri)
+
+    def runs():
+        exp = c.get_experiment_by_name("cluster")
+        found = c.search_runs([exp.experiment_id]) if exp else []
+        return {r.data.tags["reward"]: r for r in found if r.data.tags.get("kind") != "sweep"}
+
+    def checkpointed():  # both jobs running, each past its first checkpoint
+        found = runs()
+        return found if len(found) == 2 and all(len(c.get_metric_history(r.info.run_id, "G")) >= 2
+                                                for r in found.values()) else None
+
+    before = _wait("two running jobs with checkpoints", checkpointed)
+    array = slurm_cluster.run(["squeue", "--noheader", "--format=%i"]).stdout.split()[0].split("_")[0]
+    ids = {"global": f"{array}_0", "difference": f"{array}_1"}  # the sweep's job order
+    slurm_cluster.run(["scancel", ids["global"]])
+    slurm_cluster.run(["scontrol", "requeue", ids["difference"]])
+    _wait("the requeued job to be pending", lambda: _slurm_state(slurm_cluster, ids["difference"]) == "PENDING", 60)
+    # SLURM holds a requeued job for about two minutes (its BeginTime); an admin may lift that
+    slurm_cluster.run(["scontrol", "update", f"JobId={ids['difference']}", "StartTime=now"])
+    out, err = first.communicate(timeout=300)
+    assert first.returncode == 1, err[-3000:]
+    assert f"CANCELLED: slurm ended job {ids['global']} (CANCELLED) before it returned" in err, err[-3000:]
+    assert "sacct" not in out + err and "may be inaccurate" not in out + err  # squeue polling, quiet
+    after = runs()
+    assert after["global"].info.status == "KILLED" and after["difference"].info.status == "FINISHED"
+    assert {k: r.info.run_id for k, r in after.items()} == {k: r.info.run_id for k, r in before.items()}
+    assert "resuming run" in Path(tmp_path / "shared" / "sweep" / ".submitit" / ids["difference"]
+                                  / f"{ids['difference']}_0_log.out").read_text()
+    assert _slurm_state(slurm_cluster, ids["global"]) == "CANCELLED"
+
+    again = subprocess.run([sys.executable, "-m", "difference_rewards", *sweep], cwd=tmp_path, text=True, env=env,
+                           capture_output=True, timeout=300)
+    assert again.returncode == 0, again.stderr[-3000:]
+    healed = runs()
+    assert all(r.info.status == "FINISHED" for r in healed.values()) and set(healed) == {"global", "difference"}
+    assert {k: r.info.run_id for k, r in healed.items()} == {k: r.info.run_id for k, r in before.items()}
+    for r in healed.values():
+        steps = [m.step for m in c.get_metric_history(r.info.run_id, "G")]
+        assert sorted(steps) == list(range(1000, 24001, 1000)), "a point is missing or logged twice"
+    _check_points_against_postgres(c, list(healed.values()), tracking_server, tmp_path)
+    third = subprocess.run([sys.executable, "-m", "difference_rewards", *sweep], cwd=tmp_path, text=True, env=env,
+                           capture_output=True, timeout=300)
+    assert third.returncode == 0, third.stderr[-3000:]
+    logs = [p.read_text() for p in (tmp_path / "shared" / "sweep" / ".submitit").glob("*/*_log.out")]
+    assert sum("skipping: this job already finished" in text for text in logs) == 3  # one in the 2nd, two in the 3rd
+    assert len(runs()) == 2
 
 
 def test_stop_with_a_stale_pid_record_leaves_the_process_that_reused_the_pid(tmp_path):

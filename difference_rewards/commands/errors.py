@@ -11,11 +11,12 @@ def bad_input_errors() -> tuple[type, ...]:
     """The errors that mean the user gave something unusable (exit 2)."""
     from hydra.errors import ConfigCompositionException, OverrideParseException
 
+    from ..cluster.launch import LaunchError
     from ..config import ConfigError
     from ..runtime.checkpoints import CheckpointError
     from ..tracking.preflight import TrackingStoreError
 
-    found = [ConfigError, CheckpointError, TrackingStoreError, ConfigCompositionException, OverrideParseException]
+    found = [ConfigError, CheckpointError, LaunchError, TrackingStoreError, ConfigCompositionException, OverrideParseException]
     try:
         from dr_deploy.registry import DeployError
         from dr_robot.bundle import BundleError

@@ -30,11 +30,20 @@ def _task(cfg: DictConfig):
     worker = hc.mode == RunMode.MULTIRUN and os.getppid() == int(os.environ.get(PARENT_ENV, "-1"))
     if worker:
         watch_parent()  # a joblib worker of this dr-train: it ends with its parent
+    on_slurm = os.environ.get("SUBMITIT_EXECUTOR") == "slurm"
+    if on_slurm:  # scancel, scontrol requeue and preemption send SIGTERM (submitit ignores it)
+        import signal
+
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         return run_job(cfg, hc)
     except KeyboardInterrupt:
         if PARENT_GONE.is_set():
             os._exit(1)  # an orphan: its run is closed KILLED; nobody is left to report to
+        if on_slurm:  # run closed KILLED, checkpoint kept; exit with no result file, so that the
+            # sweep waits for a requeued job and reports a cancelled one as SLURM ended it
+            print("dr-train: SIGTERM from SLURM; run closed KILLED, checkpoint kept", file=sys.stderr, flush=True)
+            os._exit(143)
         if worker:  # Ctrl-C reached the whole process group: the parent reports it, once
             return JobFailure("interrupted")
         raise
@@ -101,7 +110,7 @@ def main() -> None:
         code = e.code if isinstance(e.code, int) else 1
     except KeyboardInterrupt:
         code, interrupted = 130, True
-    failed = [f for sweep in ACTIVE_SWEEPS for f in summarize_sweep(sweep, interrupted)]
+    failed = [f for sweep in ACTIVE_SWEEPS for f in summarize_sweep(sweep, interrupted, refused=code == 2)]
     if interrupted:
         print("dr-train: interrupted; the runs it had open are closed KILLED (checkpoints kept). "
               "Run the same command again to continue.", file=sys.stderr)

@@ -85,8 +85,8 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
             return finished.data.metrics.get("G")
         result = Experiment(job.cfg, in_worker=multirun, tracker=tracker, state_path=job.state_path).run()
     except BaseException as e:
-        if tracker is not None:  # Ctrl-C, SIGTERM, a dead parent: KILLED; an error: FAILED
-            tracker.fail(traceback.format_exc(), "KILLED" if isinstance(e, KeyboardInterrupt) else "FAILED")
+        if tracker is not None:  # Ctrl-C, SIGTERM, a dead parent, submitit's requeue (SystemExit): KILLED
+            tracker.fail(traceback.format_exc(), "KILLED" if isinstance(e, (KeyboardInterrupt, SystemExit)) else "FAILED")
         raise
     if tracker is not None:
         state = result.state if job.cfg.checkpoint else {}

@@ -198,12 +198,13 @@ def _expected_jobs(overrides: list[str]) -> list[list[str]]:
     return [job for batch in BasicSweeper.split_arguments(parsed, None) for job in batch]
 
 
-def summarize_sweep(sweep_dir: str, interrupted: bool = False) -> list[dict]:
+def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = False) -> list[dict]:
     """Print the sweep's table (every job: overrides, status, final G, wall time; the
     mean per reward) and which jobs failed or never finished (a killed worker stops
     the rest of its batch); write it to the sweep folder as ``summary.md`` and
     ``summary.csv`` and onto the parent run, close that run (KILLED if
-    ``interrupted``); return the failed jobs."""
+    ``interrupted``); return the failed jobs. A sweep ``refused`` before any job ran
+    (its error already said why) prints nothing."""
     from ..runtime.summary import sweep_table
 
     progress = _PROGRESS.pop(sweep_dir, None)
@@ -222,7 +223,8 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False) -> list[dict]:
         if rec["status"] != "COMPLETED":
             bad.append(rec)
     text = sweep_table(table)
-    print(f"\nsweep {sweep_dir}: {len(table) - len(bad)} of {len(table)} jobs completed\n{text}", flush=True)
+    if not refused:
+        print(f"\nsweep {sweep_dir}: {len(table) - len(bad)} of {len(table)} jobs completed\n{text}", flush=True)
     _write_table(Path(sweep_dir), table, text)
     if info.get("parent_run_id"):
         from ..commands.errors import first_line
@@ -239,7 +241,7 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False) -> list[dict]:
         except Exception as e:  # the store went away during the sweep: say so, report the jobs anyway
             print(f"warning: could not close the sweep's run {info['parent_run_id']} as {status}: "
                   f"{type(e).__name__}: {first_line(e)}", file=sys.stderr)
-    if bad:
+    if bad and not refused:
         lines = [f"{len(bad)} of {len(expected)} jobs failed or did not finish (sweep {sweep_dir}):"]
         lines += [f"  #{j['num']} {' '.join(j['overrides'])}: {j['status']}: {j['error']}" for j in bad]
         lines.append("Run the same command again to run just these (finished jobs are skipped).")

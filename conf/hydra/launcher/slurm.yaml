@@ -5,6 +5,7 @@
 defaults:
   - submitit_slurm
   - _self_
+_target_: hydra_plugins.dr_launchers.launchers.SlurmLauncher  # waits for every job (difference_rewards/cluster)
 partition: null            # your cluster's partition (hydra.launcher.partition=...)
 timeout_min: 180           # per job; a paper Figure 4 job (1 trial, 100 rovers) needs about 1 h (README)
 cpus_per_task: 1

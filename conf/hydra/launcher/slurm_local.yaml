@@ -4,6 +4,7 @@
 defaults:
   - submitit_local
   - _self_
+_target_: hydra_plugins.dr_launchers.launchers.LocalLauncher  # waits for every job (difference_rewards/cluster)
 timeout_min: 60
 cpus_per_task: 1
 gpus_per_node: 0

@@ -1,0 +1,101 @@
+"""Submit a sweep through submitit and wait for every job, whatever becomes of each.
+
+Hydra's submitit launcher returns ``[job.results()[0] for job in jobs]``: the first job
+SLURM ends without a result (``scancel``, a lost node, a time limit hit too often) raises
+there, and the sweep stops waiting for the others while they still run. Here each job's
+end is collected on its own: a lost job is recorded in the sweep's summary with the state
+SLURM gave it and the path of its log, and a rerun of the same command runs it again,
+from its checkpoint when it had one.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+log = logging.getLogger(__name__)
+POLL_S = 1.0
+
+
+class LaunchError(Exception):
+    """The cluster refused the sweep (sbatch failed): nothing was submitted."""
+
+
+def _executor(cluster: str, params: dict[str, Any]):
+    """A submitit executor for ``cluster`` with the launcher config's parameters, named as
+    submitit wants them (the queue-wide ones bare, the others prefixed by the cluster)."""
+    import submitit
+    from hydra_plugins.hydra_submitit_launcher.config import BaseQueueConf
+    from omegaconf import OmegaConf
+
+    params = dict(params)
+    init = {"folder": params.pop("submitit_folder")}
+    if "max_num_timeout" in params:
+        init[f"{cluster}_max_num_timeout"] = params.pop("max_num_timeout")
+    executor = submitit.AutoExecutor(cluster=cluster, **init)
+    shared = set(OmegaConf.structured(BaseQueueConf).keys())
+    executor.update_parameters(**{k if k in shared else f"{cluster}_{k}": v for k, v in params.items()})
+    return executor
+
+
+def launch(launcher, cluster: str, job_overrides: Sequence[Sequence[str]], initial_job_idx: int) -> list:
+    """Run ``launcher`` (a Hydra submitit launcher, set up) over the jobs; one JobReturn each."""
+    from hydra.core.singleton import Singleton
+    from hydra.core.utils import filter_overrides
+
+    if cluster == "slurm":
+        from submitit.slurm.slurm import SlurmJob
+
+        from .queue import QueueWatcher
+
+        if not isinstance(SlurmJob.watcher, QueueWatcher):
+            SlurmJob.watcher = QueueWatcher()  # shared by all of submitit's SLURM jobs
+    sweep_dir = Path(str(launcher.config.hydra.sweep.dir))
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    executor = _executor(cluster, launcher.params)
+    nums = list(range(initial_job_idx, initial_job_idx + len(job_overrides)))
+    for num, overrides in zip(nums, job_overrides):
+        log.info(f"\t#{num} : {' '.join(filter_overrides(overrides))}")
+    calls = [(list(o), "hydra.sweep.dir", n, f"job_id_for_{n}", Singleton.get_state())
+             for n, o in zip(nums, job_overrides)]
+    try:
+        jobs = executor.map_array(launcher, *zip(*calls))
+    except Exception as e:  # sbatch refused: say what it said, in one line
+        from ..commands.errors import first_line
+
+        said = [s for s in str(e).splitlines() if "error:" in s or "fatal:" in s]
+        raise LaunchError(f"{cluster}: the sweep was not submitted: {(said[-1] if said else first_line(e)).strip()}") from None
+    log.info(f"{cluster}: submitted {len(jobs)} job(s) as {jobs[0].job_id.split('_')[0]}; logs in {jobs[0].paths.folder.parent}")
+    pending = list(jobs)
+    while pending:
+        pending = [j for j in pending if not j.done()]
+        if pending:
+            time.sleep(POLL_S)
+    return [_outcome(j, list(o), n, sweep_dir, cluster) for j, o, n in zip(jobs, job_overrides, nums)]
+
+
+def _outcome(job, overrides: list[str], num: int, sweep_dir: Path, cluster: str):
+    """The job's own JobReturn, or one saying how it was lost (also in the sweep's records)."""
+    from hydra.core.utils import JobReturn, JobStatus
+
+    from ..commands.errors import first_line
+    from ..runtime.job import JobFailure
+    from ..tracking.callbacks import JOBS_DIR
+
+    from submitit.core.utils import UncompletedJobError
+
+    try:
+        return job.results()[0]
+    except UncompletedJobError:  # it wrote no result: the cluster ended it
+        state = job.watcher.get_state(job.job_id, mode="cache") if cluster == "slurm" else "FAILED"
+        state = "FAILED" if state in ("UNKNOWN", "COMPLETED") else state.split()[0]  # "CANCELLED by 0"
+        error = f"{cluster} ended job {job.job_id} ({state}) before it returned; its log: {job.paths.stderr}"
+    except Exception as e:  # it raised outside the task (the task itself returns its failures)
+        state = "FAILED"
+        error = f"{cluster} job {job.job_id}: {type(e).__name__}: {first_line(e)}; its log: {job.paths.stderr}"
+    record = sweep_dir / JOBS_DIR / f"{num}.json"
+    if record.parent.is_dir() and not record.exists():  # the job wrote none: it never reached its end
+        record.write_text(json.dumps({"num": num, "overrides": overrides, "status": state, "error": error}))
+    return JobReturn(overrides=overrides, status=JobStatus.COMPLETED, _return_value=JobFailure(error))

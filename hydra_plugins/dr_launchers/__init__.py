@@ -1,0 +1,1 @@
+"""Hydra launchers of difference-rewards (Hydra looks for plugins in this namespace)."""
