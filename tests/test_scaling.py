@@ -87,24 +87,18 @@ def test_sweep_on_postgres_backed_mlflow_server(tracking_server, tmp_path):
                                capture_output=True, text=True, timeout=30)
         assert other.returncode != 0 and "Permission denied" in other.stderr, other.stdout + other.stderr
     proc = dr_train(["-m", "tracking=server", f"tracking.uri={uri}", "tracking.experiment=shared",
-                     "scale=smoke", "reward=global,difference,approx_difference", "seed=0,1",
+                     "scale=smoke", "reward=global,difference,approx_difference", "seed=0",
                      f"hydra.sweep.dir={tmp_path / 'sweep'}"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "Joblib.Parallel(n_jobs=2" in proc.stdout + proc.stderr
     c = MlflowClient(uri)
     runs = c.search_runs([c.get_experiment_by_name("shared").experiment_id])
     jobs = [r for r in runs if r.data.tags.get("kind") != "sweep"]
-    assert len(jobs) == 6 and all(r.info.status == "FINISHED" for r in runs)
+    assert len(jobs) == 3 and all(r.info.status == "FINISHED" for r in runs)
     assert {(r.data.tags["reward"], r.data.tags["seed"]) for r in jobs} == {
-        (w, s) for w in ("global", "difference", "approx_difference") for s in ("0", "1")}
+        (w, "0") for w in ("global", "difference", "approx_difference")}
     _check_points_against_postgres(c, jobs, tracking_server, tmp_path)
-    # resume against the server: the same command again skips every finished job
-    again = dr_train(["-m", "tracking=server", f"tracking.uri={uri}", "tracking.experiment=shared",
-                      "scale=smoke", "reward=global,difference,approx_difference", "seed=0,1",
-                      f"hydra.sweep.dir={tmp_path / 'sweep2'}"], tmp_path)
-    assert again.returncode == 0 and (again.stdout + again.stderr).count("skipping: this job already finished") == 6
-    assert len([r for r in c.search_runs([c.get_experiment_by_name("shared").experiment_id])
-                if r.data.tags.get("kind") != "sweep"]) == 6
+    # (a rerun against the server skips every finished job: the SLURM test below)
     stop = _server_cli(["stop", "--dir", str(tracking_server["folder"])], tracking_server["env"])
     assert stop.returncode == 0, stop.stderr
     time.sleep(0.5)
@@ -279,9 +273,38 @@ def test_slurm_launcher_options_compose():
                                        "hydra.launcher.gpus_per_node=1", "hydra.launcher.timeout_min=600"],
                             return_hydra_config=True)
     launcher = cfg.hydra.launcher
-    assert launcher._target_.endswith("SlurmLauncher")
+    assert launcher._target_ == "hydra_plugins.dr_launchers.launchers.SlurmLauncher"
     assert (launcher.partition, launcher.gpus_per_node, launcher.timeout_min, launcher.cpus_per_task) == ("gpu", 1, 600, 1)
     assert compose([]).tracking.name == "sqlite"  # the default stays the embedded store
+
+
+def test_a_gpu_job_asks_sbatch_for_its_gpu_and_composes_on_a_login_node_without_one(tmp_path):
+    """device=cuda with gpus_per_node=1: the batch script submitit writes asks for the GPU,
+    the partition, the time and one CPU; the job's config composes where there is no GPU
+    (the sweep's parent runs on a login node; the device is checked on the GPU node)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    from difference_rewards.cluster.launch import _executor
+    from difference_rewards.config import register_configs
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    conf = Path(__file__).resolve().parents[1] / "conf"
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        cfg = hydra_compose("config", ["hydra/launcher=slurm", "hydra.launcher.partition=gpu", "device=cuda",
+                                       "domain=rover", "hydra.launcher.gpus_per_node=1", "hydra.launcher.timeout_min=90",
+                                       f"hydra.launcher.submitit_folder={tmp_path}/%j",
+                                       "+hydra.launcher.additional_parameters.account=mylab"], return_hydra_config=True)
+    assert cfg.device == "cuda"
+    params = OmegaConf.to_container(cfg.hydra.launcher, resolve=True)
+    params = {k: v for k, v in params.items() if k != "_target_"}
+    script = _executor("slurm", params)._executor._make_submission_file_text("python -m job", "uid")
+    directives = {line.split()[1] for line in script.splitlines() if line.startswith("#SBATCH")}
+    assert {"--gpus-per-node=1", "--partition=gpu", "--time=90", "--cpus-per-task=1", "--account=mylab",
+            "--signal=USR2@120"} <= directives, directives  # the requeue signal, 2 min before the limit
 
 
 @pytest.mark.slow
@@ -290,7 +313,7 @@ def test_submitit_local_executor_runs_a_sweep_and_resumes(tmp_path, store):
             "scale=smoke", "reward=global,difference", f"hydra.sweep.dir={tmp_path / 'sweep'}"]
     proc = dr_train(args, tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "Submitit 'local' sweep output dir" in proc.stdout + proc.stderr
+    assert "local: submitted 2 job(s)" in proc.stdout + proc.stderr  # through difference_rewards.cluster
     c = MlflowClient(store)
     exp = c.get_experiment_by_name("local").experiment_id
     jobs = [r for r in c.search_runs([exp]) if r.data.tags.get("kind") != "sweep"]

@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import json
 import logging
+import sys
 import time
 from pathlib import Path
 from typing import Any, Sequence
 
 log = logging.getLogger(__name__)
 POLL_S = 1.0
+LEFT_RUNNING: list[str] = []  # SLURM jobs this process stopped waiting for (Ctrl-C): they go on
 
 
 class LaunchError(Exception):
@@ -69,10 +71,19 @@ def launch(launcher, cluster: str, job_overrides: Sequence[Sequence[str]], initi
         raise LaunchError(f"{cluster}: the sweep was not submitted: {(said[-1] if said else first_line(e)).strip()}") from None
     log.info(f"{cluster}: submitted {len(jobs)} job(s) as {jobs[0].job_id.split('_')[0]}; logs in {jobs[0].paths.folder.parent}")
     pending = list(jobs)
-    while pending:
-        pending = [j for j in pending if not j.done()]
-        if pending:
-            time.sleep(POLL_S)
+    try:
+        while pending:
+            pending = [j for j in pending if not j.done()]
+            if pending:
+                time.sleep(POLL_S)
+    except KeyboardInterrupt:  # the jobs are the cluster's: stopping to wait does not stop them
+        if cluster == "slurm":
+            array = jobs[0].job_id.split("_")[0]
+            LEFT_RUNNING.append(array)
+            print(f"dr-train: stopped waiting; {len(pending)} job(s) of SLURM job {array} go on "
+                  f"(scancel {array} stops them; the same command again skips the finished ones)",
+                  file=sys.stderr, flush=True)
+        raise
     return [_outcome(j, list(o), n, sweep_dir, cluster) for j, o, n in zip(jobs, job_overrides, nums)]
 
 

@@ -111,7 +111,9 @@ def main() -> None:
     except KeyboardInterrupt:
         code, interrupted = 130, True
     failed = [f for sweep in ACTIVE_SWEEPS for f in summarize_sweep(sweep, interrupted, refused=code == 2)]
-    if interrupted:
+    from ..cluster.launch import LEFT_RUNNING
+
+    if interrupted and not LEFT_RUNNING:  # (a SLURM sweep's jobs go on: the launcher said so)
         print("dr-train: interrupted; the runs it had open are closed KILLED (checkpoints kept). "
               "Run the same command again to continue.", file=sys.stderr)
     if failed and not code:
