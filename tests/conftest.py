@@ -16,9 +16,30 @@ def compose(overrides=()):
     return compose_config(overrides)
 
 
+@pytest.fixture(scope="session")
+def _store_schema(tmp_path_factory):
+    """A sqlite MLflow store whose schema MLflow itself created, made once per session."""
+    from mlflow.tracking import MlflowClient
+
+    path = tmp_path_factory.mktemp("schema") / "mlflow.db"
+    MlflowClient(f"sqlite:///{path}").search_experiments()  # runs MLflow's migrations
+    return path
+
+
 @pytest.fixture
-def store(tmp_path):
-    """A fresh sqlite MLflow store URI."""
+def store(tmp_path, _store_schema):
+    """A sqlite MLflow store URI, as after a user's first run: MLflow's schema and its
+    Default experiment, nothing else (a copy; it spares each test the ~3 s of MLflow's
+    migrations). Tests of a store's first creation take ``fresh_store``."""
+    import shutil
+
+    shutil.copyfile(_store_schema, tmp_path / "mlflow.db")
+    return f"sqlite:///{tmp_path / 'mlflow.db'}"
+
+
+@pytest.fixture
+def fresh_store(tmp_path):
+    """The URI of a sqlite MLflow store that does not exist yet."""
     return f"sqlite:///{tmp_path / 'mlflow.db'}"
 
 

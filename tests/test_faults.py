@@ -63,20 +63,7 @@ def children(store, experiment):
 
 
 @pytest.mark.slow
-def test_rerunning_a_sweep_skips_finished_jobs_and_force_reruns(tmp_path, store):
-    assert dr_train(sweep_args(store, tmp_path, "resume"), tmp_path).returncode == 0
-    first = children(store, "resume")
-    assert len(first) == 4
-    again = dr_train(sweep_args(store, tmp_path, "resume"), tmp_path)
-    assert again.returncode == 0 and again.stdout.count("skipping") == 4
-    assert len(children(store, "resume")) == 4  # no duplicates
-    forced = dr_train(sweep_args(store, tmp_path, "resume") + ["force=true"], tmp_path)
-    assert forced.returncode == 0
-    assert len(children(store, "resume")) == 8
-
-
-@pytest.mark.slow
-def test_failed_and_killed_jobs_are_rerun_and_nothing_is_duplicated(tmp_path, store):
+def test_failed_and_killed_jobs_are_rerun_nothing_is_duplicated_and_force_reruns_all(tmp_path, store):
     # fault 1: the seed=1 jobs raise; fault 2: a lone job SIGKILLs itself
     failed = dr_train(sweep_args(store, tmp_path, "heal"), tmp_path, DR_INJECT_FAULT="raise@100", DR_FAULT_SEEDS="1")
     assert failed.returncode != 0
@@ -97,6 +84,9 @@ def test_failed_and_killed_jobs_are_rerun_and_nothing_is_duplicated(tmp_path, st
     assert status == ["FAILED", "FAILED", "FINISHED", "FINISHED", "FINISHED", "FINISHED", "FINISHED", "KILLED"]
     finished = [(r.data.tags["reward"], r.data.tags["seed"]) for r in runs if r.info.status == "FINISHED"]
     assert sorted(finished) == sorted({("global", "0"), ("global", "1"), ("difference", "0"), ("difference", "1"), ("global", "7")})
+    forced = dr_train(sweep_args(store, tmp_path, "heal") + ["force=true"], tmp_path)  # reruns even the finished
+    assert forced.returncode == 0 and "skipping" not in forced.stdout
+    assert len(children(store, "heal")) == 12
 
 
 @pytest.mark.slow
@@ -122,19 +112,19 @@ def test_a_killed_worker_loses_nothing_and_the_rerun_completes_the_sweep(tmp_pat
 
 
 @pytest.mark.slow
-def test_two_workers_on_one_sqlite_store_lose_no_metric_points(tmp_path, store):
+def test_two_workers_on_one_sqlite_store_lose_no_metric_points(tmp_path, fresh_store):
     proc = dr_train(
         [
             "-m", "reward=global,difference,approx_difference", "seed=0,1", "scale=smoke",
-            "log_every=1", "tracking.flush_every=7", f"tracking.uri={store}",
+            "log_every=1", "tracking.flush_every=7", f"tracking.uri={fresh_store}",
             "tracking.experiment=concurrency", f"hydra.sweep.dir={tmp_path / 'sweep'}",
         ],
         tmp_path,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
-    client = MlflowClient(store)
+    client = MlflowClient(fresh_store)
     total = 0
-    for r in children(store, "concurrency"):
+    for r in children(fresh_store, "concurrency"):
         for name in r.data.metrics:
             points = client.get_metric_history(r.info.run_id, name)
             assert sorted(p.step for p in points) == list(range(1, 301)), name

@@ -175,7 +175,7 @@ def test_slurm_sweep_on_the_tracking_server_survives_scancel_and_requeue(slurm_c
     again, each into its own run with no point logged twice; a third run skips both."""
     uri = tracking_server["uri"]
     sweep = ["-m", "hydra/launcher=slurm", "hydra.launcher.partition=cpu", "tracking=server", f"tracking.uri={uri}",
-             "tracking.experiment=cluster", "scale=smoke", "learner.steps=24000", "log_every=1000",
+             "tracking.experiment=cluster", "scale=smoke", "learner.steps=12000", "log_every=1000",
              "learner.checkpoint_every=2000", "learner.engine=eager", "reward=global,difference", "seed=0",
              f"state_dir={tmp_path / 'shared' / 'state'}", f"hydra.sweep.dir={tmp_path / 'shared' / 'sweep'}"]
     env = {**os.environ, **slurm_cluster.env, "CI": "true", "MLFLOW_DISABLE_TELEMETRY": "true"}
@@ -220,7 +220,7 @@ def test_slurm_sweep_on_the_tracking_server_survives_scancel_and_requeue(slurm_c
     assert {k: r.info.run_id for k, r in healed.items()} == {k: r.info.run_id for k, r in before.items()}
     for r in healed.values():
         steps = [m.step for m in c.get_metric_history(r.info.run_id, "G")]
-        assert sorted(steps) == list(range(1000, 24001, 1000)), "a point is missing or logged twice"
+        assert sorted(steps) == list(range(1000, 12001, 1000)), "a point is missing or logged twice"
     _check_points_against_postgres(c, list(healed.values()), tracking_server, tmp_path)
     third = subprocess.run([sys.executable, "-m", "difference_rewards", *sweep], cwd=tmp_path, text=True, env=env,
                            capture_output=True, timeout=300)

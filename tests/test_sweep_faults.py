@@ -69,16 +69,16 @@ def _start(args, cwd, **env):
                             env={**os.environ, "CI": "true", "MLFLOW_DISABLE_TELEMETRY": "true", **env})
 
 
-def test_two_sweeps_started_together_on_a_fresh_store_both_finish(tmp_path, store):
-    sweeps = [_start(["-m", "scale=smoke", f"seed={a}", f"tracking.uri={store}", "tracking.experiment=twin",
+def test_two_sweeps_started_together_on_a_fresh_store_both_finish(tmp_path, fresh_store):
+    sweeps = [_start(["-m", "scale=smoke", f"seed={a}", f"tracking.uri={fresh_store}", "tracking.experiment=twin",
                       f"hydra.sweep.dir={tmp_path / f'sweep{a}'}"], tmp_path) for a in (0, 2)]
     outs = [p.communicate(timeout=300) for p in sweeps]
     for p, (out, err) in zip(sweeps, outs):
         assert p.returncode == 0, err[-3000:]
-    later = dr_train(["scale=smoke", "seed=9", f"tracking.uri={store}", "tracking.experiment=twin"], tmp_path)
+    later = dr_train(["scale=smoke", "seed=9", f"tracking.uri={fresh_store}", "tracking.experiment=twin"], tmp_path)
     assert later.returncode == 0, later.stderr[-2000:]
-    assert sorted(r.data.tags["seed"] for r in _runs(store, "twin")) == ["0", "2", "9"]
-    with sqlite3.connect(store[len("sqlite:///"):]) as con:  # no half-made migration table left behind
+    assert sorted(r.data.tags["seed"] for r in _runs(fresh_store, "twin")) == ["0", "2", "9"]
+    with sqlite3.connect(fresh_store[len("sqlite:///"):]) as con:  # no half-made migration table left behind
         assert not con.execute("SELECT name FROM sqlite_master WHERE name LIKE '_alembic_tmp%'").fetchall()
 
 
