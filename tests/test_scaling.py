@@ -174,7 +174,8 @@ def test_slurm_sweep_on_the_tracking_server_survives_scancel_and_requeue(slurm_c
     the requeued one continues in the same sweep, the cancelled one when the command is run
     again, each into its own run with no point logged twice; a third run skips both."""
     uri = tracking_server["uri"]
-    sweep = ["-m", "hydra/launcher=slurm", "hydra.launcher.partition=cpu", "tracking=server", f"tracking.uri={uri}",
+    sweep = ["-m", "hydra/launcher=slurm", "hydra.launcher.partition=cpu", "hydra.launcher.mem_gb=1",
+             "tracking=server", f"tracking.uri={uri}",
              "tracking.experiment=cluster", "scale=smoke", "learner.steps=12000", "log_every=1000",
              "learner.checkpoint_every=2000", "learner.engine=eager", "reward=global,difference", "seed=0",
              f"state_dir={tmp_path / 'shared' / 'state'}", f"hydra.sweep.dir={tmp_path / 'shared' / 'sweep'}"]
