@@ -14,8 +14,8 @@ $(BIN)/dr-train: requirements-ci.txt pyproject.toml
 run: $(BIN)/dr-train          ## the main job: bar problem, D_hat, quick scale, into ./mlflow.db
 	MLFLOW_DISABLE_TELEMETRY=true $(BIN)/dr-train $(ARGS)
 
-test: $(BIN)/dr-train         ## the test suite (benchmarks excluded)
-	MLFLOW_DISABLE_TELEMETRY=true $(BIN)/python -m pytest $(ARGS)
+test: $(BIN)/dr-train         ## the test suite (benchmarks excluded), each test file on one of 2 workers
+	MLFLOW_DISABLE_TELEMETRY=true $(BIN)/python -m pytest -n 2 --dist loadfile $(ARGS)
 
 benchmark: $(BIN)/dr-train
 	$(BIN)/python benchmarks/bench_bar.py

@@ -18,6 +18,7 @@ from typing import Any, Sequence
 
 log = logging.getLogger(__name__)
 POLL_S = 1.0
+RESULT_LAG_S = 15.0  # how long a finished job's result file may take to appear (NFS)
 LEFT_RUNNING: list[str] = []  # SLURM jobs this process stopped waiting for (Ctrl-C): they go on
 
 
@@ -84,7 +85,22 @@ def launch(launcher, cluster: str, job_overrides: Sequence[Sequence[str]], initi
                   f"(scancel {array} stops them; the same command again skips the finished ones)",
                   file=sys.stderr, flush=True)
         raise
+    # a shared filesystem can show a result file late: wait once (not per job) for those of
+    # jobs that may have written one; a cancelled, failed or timed-out job wrote none
+    deadline = time.monotonic() + RESULT_LAG_S
+    while time.monotonic() < deadline and any(_may_have_result(j, cluster) for j in jobs):
+        time.sleep(POLL_S)
     return [_outcome(j, list(o), n, sweep_dir, cluster) for j, o, n in zip(jobs, job_overrides, nums)]
+
+
+def _may_have_result(job, cluster: str) -> bool:
+    if job.paths.result_pickle.exists():
+        return False
+    if cluster != "slurm":
+        return True
+    from .queue import GONE
+
+    return job.watcher.get_state(job.job_id, mode="cache").split()[0] in ("COMPLETED", "UNKNOWN", GONE)
 
 
 def _outcome(job, overrides: list[str], num: int, sweep_dir: Path, cluster: str):
@@ -95,17 +111,16 @@ def _outcome(job, overrides: list[str], num: int, sweep_dir: Path, cluster: str)
     from ..runtime.job import JobFailure
     from ..tracking.callbacks import JOBS_DIR
 
-    from submitit.core.utils import UncompletedJobError
-
-    try:
-        return job.results()[0]
-    except UncompletedJobError:  # it wrote no result: the cluster ended it
+    if not job.paths.result_pickle.exists():  # it wrote no result: the cluster ended it
         state = job.watcher.get_state(job.job_id, mode="cache") if cluster == "slurm" else "FAILED"
         state = "FAILED" if state in ("UNKNOWN", "COMPLETED") else state.split()[0]  # "CANCELLED by 0"
         error = f"{cluster} ended job {job.job_id} ({state}) before it returned; its log: {job.paths.stderr}"
-    except Exception as e:  # it raised outside the task (the task itself returns its failures)
-        state = "FAILED"
-        error = f"{cluster} job {job.job_id}: {type(e).__name__}: {first_line(e)}; its log: {job.paths.stderr}"
+    else:
+        try:
+            return job.results()[0]
+        except Exception as e:  # it raised outside the task (the task itself returns its failures)
+            state = "FAILED"
+            error = f"{cluster} job {job.job_id}: {type(e).__name__}: {first_line(e)}; its log: {job.paths.stderr}"
     record = sweep_dir / JOBS_DIR / f"{num}.json"
     if record.parent.is_dir() and not record.exists():  # the job wrote none: it never reached its end
         record.write_text(json.dumps({"num": num, "overrides": overrides, "status": state, "error": error}))

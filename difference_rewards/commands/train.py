@@ -42,7 +42,8 @@ def _task(cfg: DictConfig):
             os._exit(1)  # an orphan: its run is closed KILLED; nobody is left to report to
         if on_slurm:  # run closed KILLED, checkpoint kept; exit with no result file, so that the
             # sweep waits for a requeued job and reports a cancelled one as SLURM ended it
-            print("dr-train: SIGTERM from SLURM; run closed KILLED, checkpoint kept", file=sys.stderr, flush=True)
+            print("dr-train: SIGTERM from SLURM; job stopped (its run, if open, closed KILLED; checkpoints kept)",
+                  file=sys.stderr, flush=True)
             os._exit(143)
         if worker:  # Ctrl-C reached the whole process group: the parent reports it, once
             return JobFailure("interrupted")
