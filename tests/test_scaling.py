@@ -2,7 +2,6 @@
 import os
 import secrets
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -12,12 +11,7 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from conftest import compose, dr_train
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from slurm_harness import free_port
 
 
 def _ensure_postgres() -> None:
@@ -51,7 +45,7 @@ def tracking_server():
     base = Path(tempfile.mkdtemp(prefix="dr-tracking-"))
     base.chmod(0o755)
     folder = base / "server"
-    port, pg_port = _free_port(), _free_port()
+    port, pg_port = free_port(), free_port()
     env = {**os.environ, "DR_TRACKING_DB_PASSWORD": secrets.token_urlsafe(12), "DR_TRACKING_DB_USER": "dr_test"}
     proc = _server_cli(["start", "--dir", str(folder), "--port", str(port), "--pg-port", str(pg_port)], env)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -254,7 +248,7 @@ def test_server_start_needs_the_password_from_the_environment(tmp_path):
 def test_tracking_server_option_refuses_a_non_http_uri_and_an_absent_server(tmp_path):
     proc = dr_train(["tracking=server", "tracking.uri=sqlite:///x.db"], tmp_path)
     assert proc.returncode == 2 and "tracking=server needs an http(s) server URI" in proc.stderr
-    proc = dr_train(["tracking=server", f"tracking.uri=http://127.0.0.1:{_free_port()}"], tmp_path)
+    proc = dr_train(["tracking=server", f"tracking.uri=http://127.0.0.1:{free_port()}"], tmp_path)
     assert proc.returncode == 2 and "no answer from" in proc.stderr
     assert not (tmp_path / "mlflow.db").exists()
 

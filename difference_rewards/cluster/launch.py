@@ -71,17 +71,16 @@ def launch(launcher, cluster: str, job_overrides: Sequence[Sequence[str]], initi
         said = [s for s in str(e).splitlines() if "error:" in s or "fatal:" in s]
         raise LaunchError(f"{cluster}: the sweep was not submitted: {(said[-1] if said else first_line(e)).strip()}") from None
     log.info(f"{cluster}: submitted {len(jobs)} job(s) as {jobs[0].job_id.split('_')[0]}; logs in {jobs[0].paths.folder.parent}")
-    pending = list(jobs)
-    try:
-        while pending:
-            pending = [j for j in pending if not j.done()]
-            if pending:
+    try:  # one job at a time: the sweep ends when all have, and a poll stats one result file
+        for job in jobs:
+            while not job.done():
                 time.sleep(POLL_S)
     except KeyboardInterrupt:  # the jobs are the cluster's: stopping to wait does not stop them
         if cluster == "slurm":
             array = jobs[0].job_id.split("_")[0]
             LEFT_RUNNING.append(array)
-            print(f"dr-train: stopped waiting; {len(pending)} job(s) of SLURM job {array} go on "
+            left = sum(not j.paths.result_pickle.exists() for j in jobs)
+            print(f"dr-train: stopped waiting; {left} job(s) of SLURM job {array} go on "
                   f"(scancel {array} stops them; the same command again skips the finished ones)",
                   file=sys.stderr, flush=True)
         raise
@@ -93,14 +92,17 @@ def launch(launcher, cluster: str, job_overrides: Sequence[Sequence[str]], initi
     return [_outcome(j, list(o), n, sweep_dir, cluster) for j, o, n in zip(jobs, job_overrides, nums)]
 
 
-def _may_have_result(job, cluster: str) -> bool:
-    if job.paths.result_pickle.exists():
-        return False
+def _state(job, cluster: str) -> str:
+    """The job's last known state, its first word ("CANCELLED by 0" -> "CANCELLED")."""
     if cluster != "slurm":
-        return True
+        return "UNKNOWN"
+    return job.watcher.get_state(job.job_id, mode="cache").split()[0]
+
+
+def _may_have_result(job, cluster: str) -> bool:
     from .queue import GONE
 
-    return job.watcher.get_state(job.job_id, mode="cache").split()[0] in ("COMPLETED", "UNKNOWN", GONE)
+    return not job.paths.result_pickle.exists() and _state(job, cluster) in ("COMPLETED", "UNKNOWN", GONE)
 
 
 def _outcome(job, overrides: list[str], num: int, sweep_dir: Path, cluster: str):
@@ -112,8 +114,8 @@ def _outcome(job, overrides: list[str], num: int, sweep_dir: Path, cluster: str)
     from ..tracking.callbacks import JOBS_DIR
 
     if not job.paths.result_pickle.exists():  # it wrote no result: the cluster ended it
-        state = job.watcher.get_state(job.job_id, mode="cache") if cluster == "slurm" else "FAILED"
-        state = "FAILED" if state in ("UNKNOWN", "COMPLETED") else state.split()[0]  # "CANCELLED by 0"
+        state = _state(job, cluster)
+        state = "FAILED" if state in ("UNKNOWN", "COMPLETED") else state
         error = f"{cluster} ended job {job.job_id} ({state}) before it returned; its log: {job.paths.stderr}"
     else:
         try:
