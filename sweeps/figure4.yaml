@@ -4,6 +4,6 @@ rewards: [global, difference, approx_difference]
 paper_trials: 150
 x: generation
 scales:
-  smoke: {trials: 2, trials_per_job: 1}
+  smoke: {trials: 2, trials_per_job: 2}
   quick: {trials: 2, trials_per_job: 1}
   paper: {trials: 150, trials_per_job: 1}

@@ -55,10 +55,44 @@ def dr_train(args, cwd, **env):
     )
 
 
+def check_figure_outputs(nb, name):
+    """What a smoke sweep's executed figure notebook ``nb`` must have written beside it."""
+    import nbformat
+    import pandas as pd
+
+    out = nb.parent
+    assert (out / f"{name}.png").stat().st_size > 1000 and (out / f"{name}.pdf").exists()
+    per = pd.read_csv(out / f"{name}-converged.csv")
+    assert list(per["reward"]) == ["G", "D", "D_hat"] and list(per["trials"]) == [2, 2, 2]
+    ratios = pd.read_csv(out / f"{name}-ratios.csv")
+    assert list(ratios["ratio"]) == ["D_hat/D", "D/G", "D_hat/G"] and ratios["value"].notna().all()
+    executed = nbformat.read(nb, as_version=4)
+    text = "".join(o.get("text", "") for c in executed.cells if c.cell_type == "code" for o in c.get("outputs", []))
+    assert "{'approx_difference': 2, 'difference': 2, 'global': 2} trials per reward" in text
+
+
 @pytest.fixture(scope="session")
 def trained_bundle(tmp_path_factory):
-    """An exported bundle of a tiny trained 3-rover run (for the DDS push tests)."""
-    root = tmp_path_factory.mktemp("bundle")
+    """An exported bundle of a tiny trained 3-rover run (for the DDS push tests), made
+    once per test session: pytest-xdist's workers share it through a lock file."""
+    import fcntl
+
+    shared = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        shared = shared.parent  # the folder above every worker's own
+    root = shared / "trained_bundle"
+    with open(shared / "trained_bundle.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (root / "bundle").is_dir():
+            _make_trained_bundle(root)
+    return root / "bundle"
+
+
+def _make_trained_bundle(root: Path):
+    import shutil
+
+    shutil.rmtree(root, ignore_errors=True)  # a worker that died half-way
+    root.mkdir()
     uri = f"sqlite:///{root / 'mlflow.db'}"
     proc = dr_train(["domain=rover", "reward=global", "scale=smoke", "domain.n_rovers=3", "domain.n_pois=4",
                      f"tracking.uri={uri}", "tracking.experiment=b"], root)
@@ -70,7 +104,6 @@ def trained_bundle(tmp_path_factory):
     keygen(root / "keys")  # the robots trust its public key: trusted_key(bundle)
     promote(uri, experiment="b", reason="push test")
     export(uri, root / "bundle", root / "keys" / PRIVATE)
-    return root / "bundle"
 
 
 def trusted_key(bundle) -> str:

@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import dr_train
+from conftest import check_figure_outputs, dr_train
 from difference_rewards import analysis
 from difference_rewards.commands.sweep import dr_train_args
 
@@ -75,7 +75,7 @@ def test_factoredness_sweep_runs_D_once_and_D_hat_per_capacity():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sweep", ["figure2", "figure3", "figure4"])
+@pytest.mark.parametrize("sweep", ["figure3", "figure4"])  # figure2: tests/test_wheel.py, from the wheel
 def test_smoke_sweep_and_its_notebook(sweep, tmp_path, store):
     from difference_rewards.commands.figures import run_notebook
 
@@ -83,18 +83,7 @@ def test_smoke_sweep_and_its_notebook(sweep, tmp_path, store):
                      f"hydra.sweep.dir={tmp_path / 'sweep'}"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     nb = run_notebook(sweep, "smoke", store, str(tmp_path / "out"))
-    out = nb.parent
-    name = f"{sweep}-smoke"
-    assert (out / f"{name}.png").stat().st_size > 1000 and (out / f"{name}.pdf").exists()
-    per = pd.read_csv(out / f"{name}-converged.csv")
-    assert list(per["reward"]) == ["G", "D", "D_hat"] and list(per["trials"]) == [2, 2, 2]
-    ratios = pd.read_csv(out / f"{name}-ratios.csv")
-    assert list(ratios["ratio"]) == ["D_hat/D", "D/G", "D_hat/G"] and ratios["value"].notna().all()
-    import nbformat
-
-    executed = nbformat.read(nb, as_version=4)
-    text = "".join(o.get("text", "") for c in executed.cells if c.cell_type == "code" for o in c.get("outputs", []))
-    assert "{'approx_difference': 2, 'difference': 2, 'global': 2} trials per reward" in text
+    check_figure_outputs(nb, f"{sweep}-smoke")
 
 
 @pytest.mark.slow

@@ -17,6 +17,7 @@ import venv
 from pathlib import Path
 
 import pytest
+from conftest import check_figure_outputs
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = [pytest.mark.slow, pytest.mark.integration]
@@ -90,6 +91,7 @@ def test_train_sweep_figures_and_factoredness_from_the_wheel(installed, tmp_path
               "--out", str(tmp_path / "figs"))
     assert (tmp_path / "figs" / "figure2-smoke" / "figure2-smoke.png").exists(), fig.stdout
     assert f"  {tmp_path / 'figs' / 'figure2-smoke' / 'figure2-smoke.png'}" in fig.stdout.splitlines()  # what it wrote
+    check_figure_outputs(tmp_path / "figs" / "figure2-smoke" / "figure2-smoke.ipynb", "figure2-smoke")
 
     from mlflow.tracking import MlflowClient
 

@@ -14,7 +14,6 @@ import json
 import math
 import shutil
 import tempfile
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -56,45 +55,31 @@ def check_spec(spec: dict) -> int:
     return hidden
 
 
-def policy_module(flat: np.ndarray, spec: dict):
-    """A torch module computing the spec's policy from one flat parameter vector (for
-    the ONNX exporter; checked against ``rover_core.policy_forward`` by :func:`parity`)."""
-    import torch
+def to_onnx(flat: np.ndarray, spec: dict) -> bytes:
+    """The ONNX model of one policy vector: ``Gemm, Tanh, Gemm, Tanh, Mul`` over a
+    ``sensors [batch, 8]`` input, built directly (opset 17, IR 8, which every
+    onnxruntime since 1.14 reads). :func:`parity` checks it against
+    ``rover_core.policy_forward``, the one definition of the policy."""
+    from onnx import TensorProto, checker, helper, numpy_helper
 
     check_spec(spec)
-    W1, b1, W2, b2 = (torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32)
-                      for a in rover_core.split(np.asarray(flat, dtype=np.float32)))
-
-    class Policy(torch.nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.hidden, self.out = torch.nn.Linear(*W1.shape), torch.nn.Linear(*W2.shape)
-            with torch.no_grad():
-                self.hidden.weight.copy_(W1.T)
-                self.hidden.bias.copy_(b1)
-                self.out.weight.copy_(W2.T)
-                self.out.bias.copy_(b2)
-            self.register_buffer("limit", torch.tensor(float(spec["move_limit"])))
-
-        def forward(self, sensors):
-            return torch.tanh(self.out(torch.tanh(self.hidden(sensors)))) * self.limit
-
-    return Policy().eval()
-
-
-def to_onnx(module) -> bytes:
-    import logging
-
-    import torch
-
-    # the exporter logs one line per torchvision op it cannot find; we export no vision ops
-    logging.getLogger("torch.onnx._internal.exporter._registration").setLevel(logging.ERROR)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        prog = torch.onnx.export(module, (torch.zeros(1, 8),), None, dynamo=True, input_names=["sensors"],
-                                 output_names=["displacement"], dynamic_shapes=({0: torch.export.Dim("batch")},),
-                                 verbose=False)
-    return prog.model_proto.SerializeToString()
+    W1, b1, W2, b2 = rover_core.split(np.asarray(flat, dtype=np.float32))
+    limit = np.asarray(spec["move_limit"], dtype=np.float32)
+    weights = {"W1": W1, "b1": b1, "W2": W2, "b2": b2, "move_limit": limit}
+    graph = helper.make_graph(
+        [helper.make_node("Gemm", ["sensors", "W1", "b1"], ["pre_hidden"]),
+         helper.make_node("Tanh", ["pre_hidden"], ["hidden"]),
+         helper.make_node("Gemm", ["hidden", "W2", "b2"], ["pre_out"]),
+         helper.make_node("Tanh", ["pre_out"], ["unit_displacement"]),
+         helper.make_node("Mul", ["unit_displacement", "move_limit"], ["displacement"])],
+        "rover_policy",
+        [helper.make_tensor_value_info("sensors", TensorProto.FLOAT, ["batch", rover_core.OBS_DIM])],
+        [helper.make_tensor_value_info("displacement", TensorProto.FLOAT, ["batch", rover_core.ACT_DIM])],
+        [numpy_helper.from_array(np.ascontiguousarray(a), name) for name, a in weights.items()])
+    model = helper.make_model(graph, producer_name="difference-rewards", opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    checker.check_model(model, full_check=True)
+    return model.SerializeToString()
 
 
 def sample_observations(cfg, n: int, seed: int = 0) -> np.ndarray:
@@ -143,7 +128,7 @@ def export(uri: str, out: Path, key: Path, name: str = "rover-policy", alias: st
     try:
         files, policies, worst = {}, [], 0.0
         for r in range(champion.shape[1]):
-            model = to_onnx(policy_module(champion[trial, r], spec))
+            model = to_onnx(champion[trial, r], spec)
             err = parity(model, champion[trial, r], spec, obs)
             if not err <= tolerance:
                 raise DeployError(f"parity check failed for rover {r}: max |onnxruntime - rover_core policy| = {err:.3g} "
