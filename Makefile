@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 
 $(BIN)/dr-train: requirements-ci.txt pyproject.toml
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --no-compile -r requirements-ci.txt  # modules compile on first import: ~1.5 min less
+	$(BIN)/pip install -q -r requirements-ci.txt  # with .pyc: CI sets PYTHONDONTWRITEBYTECODE, so none is written later
 	$(BIN)/pip install -q --no-deps -e .
 	touch $@
 

@@ -166,6 +166,12 @@ BAR_SETTINGS = {
                     "approximator.alpha=0.9"],
     "D_hat expected, no exploration": ["reward=approx_difference", "approximator.counterfactual=expected",
                                        "learner.epsilon=0", "domain.n_agents=37", "domain.n_nights=3"],
+    # tables start at exactly 0: every greedy choice begins as a tie; 2 and 3 nights
+    # make the greedy entry and its runner-up trade places often
+    "G, ties, 2 nights": ["reward=global", "approximator=none", "learner.tie_break=0", "domain.n_nights=2",
+                          "domain.n_agents=41", "learner.epsilon=0.3"],
+    "D, ties, 3 nights": ["reward=difference", "approximator=none", "learner.tie_break=0", "domain.n_nights=3",
+                          "domain.n_agents=29", "learner.epsilon=0.5", "learner.alpha=0.5"],
 }
 
 
@@ -182,6 +188,42 @@ def test_bar_steps_match_the_numpy_reference_exactly(name):
     for key in runs["eager"].curve:
         np.testing.assert_allclose(np.stack(runs["fused"].curve[key]), np.stack(runs["eager"].curve[key]),
                                    rtol=1e-6, atol=1e-12, err_msg=f"{name}: {key}")
+
+
+def _float32s(bits):
+    return np.asarray(bits, dtype=np.uint32).view(np.float32)
+
+
+@pytest.mark.parametrize("alpha", [0.1, 0.9, 0.5, 1.0, 0.3183099])
+def test_the_kernels_tiny_value_arithmetic_rounds_as_numpys_float32(alpha):
+    """The bar kernel computes updates of subnormal-sized values on integers (the CPU's
+    subnormal path is ~100x slower); the results must be numpy's float32 ones, bit
+    for bit, signed zeros included."""
+    import ctypes
+
+    lib = build.load("bar_steps")
+    f32 = ctypes.POINTER(ctypes.c_float)
+    lib.dr_bar_ema.argtypes = [ctypes.c_int64, f32, f32, ctypes.c_float, ctypes.c_float, ctypes.c_int32, f32]
+    rng = np.random.default_rng(7)
+    n = 200_000
+    sign = rng.integers(0, 2, n, dtype=np.uint32) << 31
+
+    def draw(max_exp):  # bit patterns: every exponent below max_exp, random mantissas
+        return sign[rng.permutation(n)] | (rng.integers(0, max_exp, n, dtype=np.uint32) << 23) | \
+            rng.integers(0, 1 << 23, n, dtype=np.uint32)
+
+    edge = np.array([0, 1 << 31, 1, (1 << 31) | 1, 0x7FFFFF, 0x800000, 0x80800000, (17 << 23) - 1, 17 << 23,
+                     (16 << 23) | 0x7FFFFF, 0x3F800000, 0x00400000], dtype=np.uint32)
+    olds = np.concatenate([draw(17), draw(3), draw(40), np.repeat(edge, len(edge))])
+    targets = np.concatenate([draw(17), draw(3), draw(17), np.tile(edge, len(edge))])
+    old, target = _float32s(olds), _float32s(targets)
+    a, a_c = np.float32(alpha), np.float32(1.0 - alpha)
+    for form, want in ((0, old + a * (target - old)), (1, a * old + a_c * target)):
+        got = np.empty_like(old)
+        lib.dr_bar_ema(len(old), old.ctypes.data_as(f32), target.ctypes.data_as(f32), a, a_c, form,
+                       got.ctypes.data_as(f32))
+        bad = np.flatnonzero(got.view(np.uint32) != want.view(np.uint32))
+        assert bad.size == 0, (form, old[bad[:3]], target[bad[:3]], got[bad[:3]], want[bad[:3]])
 
 
 def test_bar_softmax_runs_eager_and_fused_is_refused():

@@ -29,8 +29,83 @@ typedef struct {
     double capacity;
 } BarParams;
 
+/* Float32 arithmetic on tiny values, without the CPU's slow path.
+ *
+ * Under D, the agents on a crowded night earn f(x) - f(x - 1) ~ 1e-40: subnormal
+ * float32. Every float op with a subnormal input or result then takes a microcode
+ * assist (measured: the updates of a 500,000-step D run spent most of their time on
+ * one add). Flushing them to zero would change which night is greedy, so the tiny
+ * case is computed exactly instead: every float32 below 2^-110 is an integer multiple
+ * of 2^-149 under 2^39, so it is held as that integer in a double (sign and -0.0
+ * included). A float32 op's exact result is then exact in the double (the operands
+ * have at most 24 significant bits, the sums stay under 2^42), and rounding it to
+ * the float32 grid with rint (ties to even) gives the op's float32 result. The
+ * result's bits are assembled with integer ops. tests/test_fused.py checks the two
+ * against numpy on tiny, mixed and boundary values. */
+static inline uint32_t f2u(float f) { uint32_t u; memcpy(&u, &f, sizeof u); return u; }
+static inline float u2f(uint32_t u) { float f; memcpy(&f, &u, sizeof f); return f; }
+static inline uint64_t d2u(double d) { uint64_t u; memcpy(&u, &d, sizeof u); return u; }
+static inline double u2d(uint64_t u) { double d; memcpy(&d, &u, sizeof d); return d; }
+
+#define TINY_EXP 17 /* biased float32 exponents below this: |x| < 2^-110 */
+
+static inline int tiny(float x) { return ((f2u(x) >> 23) & 0xFF) < TINY_EXP; }
+
+/* x / 2^-149 as a double (exact); x tiny */
+static inline double scaled(float x) {
+    const uint32_t b = f2u(x), e = (b >> 23) & 0xFF, m = b & 0x7FFFFF;
+    const double a = e == 0 ? (double)m : (double)((uint64_t)(m | 0x800000) << (e - 1));
+    return (b >> 31) ? -a : a;
+}
+
+/* v (in units of 2^-149) rounded to the float32 grid there: 1 below 2^24, then 24 bits */
+static inline double to_grid(double v) {
+    const int ex = (int)((d2u(v) >> 52) & 0x7FF) - 1023;
+    if (ex < 24) return rint(v);
+    const double step = u2d((uint64_t)(ex - 23 + 1023) << 52), inv = u2d((uint64_t)(23 - ex + 1023) << 52);
+    return rint(v * inv) * step;
+}
+
+/* the float32 whose value is v * 2^-149 (v on the grid, |v| < 2^42) */
+static inline float unscaled(double v) {
+    const uint32_t sign = signbit(v) ? 0x80000000u : 0u;
+    const uint64_t a = (uint64_t)fabs(v);
+    if (a < (1u << 24)) return u2f(sign | (uint32_t)a); /* subnormal, or the lowest exponent */
+    const int shift = 63 - __builtin_clzll(a) - 23;
+    return u2f(sign | ((uint32_t)(shift + 1) << 23) | (uint32_t)((a >> shift) & 0x7FFFFF));
+}
+
+/* |x| < 2^-125: x / 2^-149 is the low 24 bits of x itself */
+static inline int lowest(float x) { return ((f2u(x) >> 24) & 0x7F) == 0; }
+
+static inline double low_scaled(float x) {
+    const uint32_t b = f2u(x);
+    const double a = (double)(b & 0xFFFFFF);
+    return (b >> 31) ? -a : a;
+}
+
 static inline float ema(float old, float target, float alpha, float alpha_c, int form) {
+    if (form == 0 && lowest(old) && lowest(target) && alpha <= 1.0f) {
+        /* the common tiny case: o, t and the result are integers under 2^24, so the
+         * difference is exact and only the product needs rounding */
+        const double o = low_scaled(old), diff = low_scaled(target) - o;
+        if (fabs(diff) < 16777216.0) {
+            const double v = o + rint((double)alpha * diff);
+            return u2f((signbit(v) ? 0x80000000u : 0u) | (uint32_t)fabs(v));
+        }
+    }
+    if (tiny(old) && tiny(target) && alpha <= 1.0f && alpha_c <= 1.0f) {
+        const double o = scaled(old), t = scaled(target);
+        if (form == 0) return unscaled(to_grid(o + to_grid((double)alpha * to_grid(t - o))));
+        return unscaled(to_grid(to_grid((double)alpha * o) + to_grid((double)alpha_c * t)));
+    }
     return form == 0 ? old + alpha * (target - old) : alpha * old + alpha_c * target;
+}
+
+/* For tests: ema over arrays, as the kernel computes it. */
+void dr_bar_ema(int64_t n, const float *old, const float *target, float alpha, float alpha_c, int32_t form,
+                float *out) {
+    for (int64_t i = 0; i < n; i++) out[i] = ema(old[i], target[i], alpha, alpha_c, form);
 }
 
 static inline double night_value(double x, double c) { return x * exp(-x / c); }
@@ -58,87 +133,142 @@ static double pairwise_sum(const double *a, int n) {
     return pairwise_sum(a, half) + pairwise_sum(a + half, n - half);
 }
 
-/* Returns 0, or -1 if scratch memory could not be allocated. */
-static inline int argmax(const float *v, int K) {
-    int best = 0;
-    float bv = v[0];
-    for (int k = 1; k < K; k++)
-        if (v[k] > bv) { bv = v[k]; best = k; } /* ties: the lowest action */
+/* The reference's action order (learners/value_table.py order_keys): float32 bits as
+ * a signed integer whose order is the float's (-0.0 below +0.0, NaN above +inf);
+ * between equal keys the lower action comes first. */
+static inline int32_t order_key(float v) {
+    int32_t i;
+    memcpy(&i, &v, sizeof i);
+    return i ^ ((i >> 31) & 0x7FFFFFFF);
+}
+
+static inline int beats(const float *v, int a, int b) {
+    const int32_t ka = order_key(v[a]), kb = order_key(v[b]);
+    return ka > kb || (ka == kb && a < b);
+}
+
+/* The first in that order among the actions other than ``skip`` (-1: all of them). */
+static int best_but(const float *v, int K, int skip) {
+    int best = skip == 0 ? 1 : 0;
+    for (int k = best + 1; k < K; k++)
+        if (k != skip && beats(v, k, best)) best = k;
     return best;
 }
 
+/* The updates of one step of one trial after its G: each agent's reward, its value
+ * entry, its greedy action and runner-up. Inlined once per reward (REWARD a constant),
+ * with the parameters in a local copy, so no branch on the reward and no reload of a
+ * parameter after each store remains in the loop. */
+static inline __attribute__((always_inline)) void
+update_agents(const int REWARD, const BarParams P, const int N, const int K, const int32_t *restrict a,
+              float *restrict Vt, float *restrict Ht, int32_t *restrict greedy, int32_t *restrict second,
+              const float *restrict df, const double g, const int last, int64_t *restrict actions,
+              float *restrict r_out) {
+    const float gf = (float)g;
+    for (int i = 0; i < N; i++) {
+        const int ai = a[i], gi = greedy[i];
+        float r;
+        if (REWARD == 0) {
+            r = gf;
+        } else if (REWARD == 1) {
+            r = df[ai];
+        } else {
+            float *h = Ht + (size_t)i * K;
+            const float entry = ema(h[ai], gf, P.approx_alpha, P.approx_alpha_c, P.approx_ema);
+            h[ai] = entry;
+            float cf;
+            if (P.counterfactual == 0) {
+                cf = h[P.default_action];
+            } else if (P.counterfactual == 1) {
+                cf = entry;
+            } else {
+                cf = 0.0f;
+                for (int k = 0; k < K; k++) cf += (k == gi ? P.p_greedy : P.p_other) * h[k];
+            }
+            r = (float)(g - (double)cf);
+        }
+        float *vi = Vt + (size_t)i * K;
+        const float old = vi[ai];
+        vi[ai] = ema(old, r, P.alpha, P.alpha_c, P.ema);
+        if (K > 1) {
+            const int si = second[i];
+            if (ai == gi) {
+                if (beats(vi, si, gi)) { greedy[i] = si; second[i] = best_but(vi, K, si); }
+            } else if (ai == si) {
+                if (beats(vi, si, gi)) { greedy[i] = si; second[i] = gi; }
+                else if (order_key(vi[ai]) < order_key(old)) second[i] = best_but(vi, K, gi);
+            } else if (beats(vi, ai, gi)) {
+                greedy[i] = ai; second[i] = gi;
+            } else if (beats(vi, ai, si)) {
+                second[i] = ai;
+            }
+        }
+        if (last) {
+            actions[i] = ai;
+            r_out[i] = r;
+        }
+    }
+}
+
+/* Returns 0, or -1 if scratch memory could not be allocated.
+ *
+ * Loop order: one trial at a time through its n steps, so its tables stay in cache.
+ * Each agent's greedy action g and runner-up s (the best action other than g) are
+ * kept current through the updates; a full scan of a row is needed only when the
+ * greedy entry falls below the runner-up or the runner-up itself falls. */
 int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, int32_t *greedy_tab, double *window,
                  double *g_last, int64_t *actions, float *r_out) {
-    const int T = p->T, N = p->N, K = p->K;
-    int32_t *a = malloc(sizeof(int32_t) * (size_t)N);
+    const BarParams P = *p;
+    const int T = P.T, N = P.N, K = P.K;
+    int32_t *a = malloc(sizeof(int32_t) * (size_t)N * 2);
+    int32_t *cnt = malloc(sizeof(int32_t) * 4 * (size_t)K);
     double *x = malloc(sizeof(double) * 2 * (size_t)K);
-    if (!a || !x) { free(a); free(x); return -1; }
+    float *df = malloc(sizeof(float) * (size_t)K);
+    if (!a || !cnt || !x || !df) { free(a); free(cnt); free(x); free(df); return -1; }
+    int32_t *second = a + N;
     double *d = x + K;
-    for (int s = 0; s < p->n; s++) {
-        for (int t = 0; t < T; t++) {
-            float *Vt = V + (size_t)t * N * K;
-            const float *ut = u + ((size_t)t * p->block + p->first + s) * N;
-            int32_t *greedy = greedy_tab + (size_t)t * N;
-            for (int k = 0; k < K; k++) x[k] = 0.0;
+    const float eps = P.epsilon, scale = P.scale;
+    const int explore = eps > 0;
+    for (int t = 0; t < T; t++) {
+        float *Vt = V + (size_t)t * N * K;
+        float *Ht = G_hat ? G_hat + (size_t)t * N * K : NULL;
+        int32_t *greedy = greedy_tab + (size_t)t * N;
+        for (int i = 0; i < N; i++) second[i] = K > 1 ? best_but(Vt + (size_t)i * K, K, greedy[i]) : 0;
+        for (int s = 0; s < P.n; s++) {
+            const float *restrict ut = u + ((size_t)t * P.block + P.first + s) * N;
+            memset(cnt, 0, sizeof(int32_t) * 4 * (size_t)K);
             for (int i = 0; i < N; i++) {
-                int act = greedy[i];
-                if (p->epsilon > 0 && ut[i] < p->epsilon) {
-                    int64_t ra = (int64_t)(ut[i] * p->scale);
-                    act = ra < K - 1 ? (int)ra : K - 1;
-                }
+                /* branch-free: exploring is a coin flip the predictor cannot learn */
+                const int64_t ra = (int64_t)(ut[i] * scale);
+                const int rnd = ra < K - 1 ? (int)ra : K - 1;
+                const int act = (explore && ut[i] < eps) ? rnd : greedy[i];
                 a[i] = act;
-                x[act] += 1.0;
+                cnt[(i & 3) * K + act]++; /* four histograms: no store-to-load chain on a busy night */
             }
             for (int k = 0; k < K; k++) {
-                double f = night_value(x[k], p->capacity);
-                d[k] = x[k] > 0 ? f - night_value(x[k] - 1.0 > 0 ? x[k] - 1.0 : 0.0, p->capacity) : 0.0;
+                x[k] = (double)(cnt[k] + cnt[K + k] + cnt[2 * K + k] + cnt[3 * K + k]);
+                double f = night_value(x[k], P.capacity);
+                d[k] = x[k] > 0 ? f - night_value(x[k] - 1.0 > 0 ? x[k] - 1.0 : 0.0, P.capacity) : 0.0;
                 x[k] = f; /* x now holds each night's share of G */
+                df[k] = (float)d[k];
             }
-            double g = pairwise_sum(x, K);
+            const double g = pairwise_sum(x, K);
             window[t] += g;
-            if (s == p->n - 1) g_last[t] = g;
-            const float gf = (float)g;
-            float *Ht = G_hat ? G_hat + (size_t)t * N * K : NULL;
-            for (int i = 0; i < N; i++) {
-                float r;
-                if (p->reward == 0) {
-                    r = gf;
-                } else if (p->reward == 1) {
-                    r = (float)d[a[i]];
-                } else {
-                    float *h = Ht + (size_t)i * K;
-                    float entry = ema(h[a[i]], gf, p->approx_alpha, p->approx_alpha_c, p->approx_ema);
-                    h[a[i]] = entry;
-                    float cf;
-                    if (p->counterfactual == 0) {
-                        cf = h[p->default_action];
-                    } else if (p->counterfactual == 1) {
-                        cf = entry;
-                    } else {
-                        cf = 0.0f;
-                        for (int k = 0; k < K; k++) cf += (k == greedy[i] ? p->p_greedy : p->p_other) * h[k];
-                    }
-                    r = (float)(g - (double)cf);
-                }
-                float *vi = Vt + (size_t)i * K;
-                const int ai = a[i], gi = greedy[i];
-                const float old = vi[ai];
-                const float nv = ema(old, r, p->alpha, p->alpha_c, p->ema);
-                vi[ai] = nv;
-                /* the greedy action after this one change: a rescan only if the greedy entry fell */
-                if (ai == gi) {
-                    if (nv < old) greedy[i] = argmax(vi, K);
-                } else if (nv > vi[gi] || (nv == vi[gi] && ai < gi)) {
-                    greedy[i] = ai;
-                }
-                if (s == p->n - 1) {
-                    actions[(size_t)t * N + i] = a[i];
-                    r_out[(size_t)t * N + i] = r;
-                }
-            }
+            const int last = s == P.n - 1;
+            if (last) g_last[t] = g;
+            int64_t *act_t = actions + (size_t)t * N;
+            float *r_t = r_out + (size_t)t * N;
+            if (P.reward == 0)
+                update_agents(0, P, N, K, a, Vt, Ht, greedy, second, df, g, last, act_t, r_t);
+            else if (P.reward == 1)
+                update_agents(1, P, N, K, a, Vt, Ht, greedy, second, df, g, last, act_t, r_t);
+            else
+                update_agents(2, P, N, K, a, Vt, Ht, greedy, second, df, g, last, act_t, r_t);
         }
     }
     free(a);
+    free(cnt);
     free(x);
+    free(df);
     return 0;
 }
