@@ -14,3 +14,7 @@ $DR -m $COMMON domain.radius=5 domain.sensor_radius=5 reward=approx_difference a
 C100="experiment=rover100_paper trials=4 learner.generations=300 log_every=30 measure.selection_teams=10 tracking.experiment=issue17-rover100 tracking.uri=${STORE:-sqlite:///mlflow.db} progress=off"
 $DR -m $C100 reward=global,difference approximator=none
 $DR -m $C100 reward=approx_difference approximator.scope=population approximator.signal=broadcast,local
+# exploration noise on training actions (learner.action_noise, eager engine); G and D with the same noise are the references
+NOISE="experiment=rover10_paper trials=${NOISE_TRIALS:-10} learner.generations=${NOISE_GENERATIONS:-3000} learner.action_noise=0.3 measure.selection_teams=20 tracking.experiment=issue17-noise tracking.uri=${STORE:-sqlite:///mlflow.db} progress=off"
+$DR -m $NOISE reward=global,difference approximator=none
+$DR -m $NOISE reward=approx_difference approximator.scope=population,individual approximator.signal=local

@@ -44,19 +44,20 @@ for r in runs:
     reward = p["reward.name"]
     label = {"global": "G", "difference": "D"}.get(reward, "D_hat " + ", ".join(
         f"{k.split('.')[1]}={p[k]}" for k in READING if k in p))
-    group = (p.get("domain.n_rovers"), p.get("domain.radius", "None"))
+    group = (p.get("domain.n_rovers"), p.get("domain.radius", "None"), p.get("learner.action_noise", "0.0"))
     rows.append(dict(label=label, reward=reward, group=group, G=per_seed(r, "G"),
                      sel={k: per_seed(r, f"selection/{k}") for k in ("G", "D", "D_hat")}))
 
 ref = {(row["group"], row["reward"]): interval(row["G"].values())[0] for row in rows if row["reward"] != "approx_difference"}
-print("| rovers, radius | reward | converged G (95% CI) | / G | / D | selection: own reward | selection: G | selection: D |")
+print("| rovers, radius, action noise | reward | converged G (95% CI) | / G | / D | selection: own reward | selection: G | "
+      "selection: D |")
 print("|---|---|---|---|---|---|---|---|")
 for row in sorted(rows, key=lambda x: (x["group"], x["reward"] != "global", x["reward"] != "difference", x["label"])):
     m, ci = interval(row["G"].values())
     g, d = ref.get((row["group"], "global")), ref.get((row["group"], "difference"))
     own = {"global": "G", "difference": "D"}.get(row["reward"], "D_hat")
     sel = {k: interval(v.values()) if v else (float("nan"), float("nan")) for k, v in row["sel"].items()}
-    print(f"| {row['group'][0]}, {row['group'][1]} | {row['label']} | {m:.1f} +- {ci:.1f} | "
+    print(f"| {', '.join(map(str, row['group']))} | {row['label']} | {m:.1f} +- {ci:.1f} | "
           f"{m / g:.2f} | {m / d:.2f} | {sel[own][0]:.3f} +- {sel[own][1]:.3f} | "
           f"{sel['G'][0]:.3f} +- {sel['G'][1]:.3f} | {sel['D'][0]:.3f} +- {sel['D'][1]:.3f} |"
           if g and d else f"| {row['group']} | {row['label']} | {m:.1f} +- {ci:.1f} | - | - | - | - | - |")

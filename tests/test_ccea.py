@@ -160,3 +160,30 @@ def test_champion_checkpoint_layout():
     assert res.state["policy/champion"].shape == (2, 4, MLPShape(8, 16, 2).n_params)
     assert res.spec["n_params"] == MLPShape(8, 16, 2).n_params
     assert res.spec["observation"][0] == "poi_q0" and res.spec["action"] == ["dx", "dy"]
+
+
+def test_action_noise_perturbs_training_episodes_only_and_runs_eager():
+    """learner.action_noise: the training episodes' actions get N(0, std) added (so
+    the same teams score differently), the evaluation episode stays noise-free, a
+    seed repeats exactly, and the engine is the eager one, saying why."""
+    plain, noisy = learner_of(rover_cfg(GlobalRewardConfig())), learner_of(rover_cfg(GlobalRewardConfig(), action_noise=0.5))
+    assert noisy.engine == "eager (learner.action_noise=0.5)"
+    noisy.load_full_state(plain.full_state())
+    team = plain.pop[:, :, :2].permute(0, 2, 1, 3)  # 2 teams [R, B, N, P]
+    state = plain.full_state()
+    f_plain, G_plain, _ = plain.episode(team, train=True)
+    f_noisy, G_noisy, _ = noisy.episode(team, train=True)
+    assert not torch.equal(G_plain, G_noisy)
+    plain.load_full_state(state)
+    noisy.load_full_state(state)
+    torch.testing.assert_close(plain.episode(team, train=False)[1], noisy.episode(team, train=False)[1])
+    runs = [Experiment(rover_cfg(GlobalRewardConfig(), action_noise=0.5)).run().curve["G"] for _ in range(2)]
+    np.testing.assert_array_equal(np.stack(runs[0]), np.stack(runs[1]))
+
+
+@pytest.mark.parametrize("value", [-0.1, float("inf"), float("nan")])
+def test_action_noise_must_be_finite_and_non_negative(value):
+    from difference_rewards.config import ConfigError, validate
+
+    with pytest.raises(ConfigError, match="learner.action_noise"):
+        validate(rover_cfg(GlobalRewardConfig(), action_noise=value))

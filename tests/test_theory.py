@@ -35,6 +35,20 @@ def test_zero_state_population_d_hat_selects_exactly_as_g():
     assert all(lockstep(["approximator.scope=population", "approximator.counterfactual_state=zero"]))
 
 
+def test_exploration_noise_does_not_break_the_zero_state_invariant():
+    """Noise on training actions (learner.action_noise) lets G_hat see what actions do,
+    but the subtracted G_hat_i(0, 0) is still shared by the whole population."""
+    noisy = ["learner.action_noise=0.3", "learner.engine=eager"]
+    _, _, _, dh = Experiment(to_config(compose(BASE + ["reward=approx_difference", "approximator.scope=population",
+                                                       *noisy]))).build()
+    _, _, _, g = Experiment(to_config(compose(BASE + ["reward=global", "approximator=none", *noisy]))).build()
+    g.load_full_state(dh.full_state())
+    for _ in range(4):
+        dh.generation_step()
+        g.generation_step()
+        assert torch.equal(dh.last["keep"], g.last["keep"]) and torch.equal(dh.champion, g.champion)
+
+
 def test_zero_state_population_d_hat_fitness_is_g_minus_a_population_constant():
     _, _, _, dh = Experiment(to_config(compose(BASE + ["reward=approx_difference", "approximator.scope=population"]))).build()
     _, _, _, g = Experiment(to_config(compose(BASE + ["reward=global", "approximator=none"]))).build()

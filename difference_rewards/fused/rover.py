@@ -35,6 +35,8 @@ def static_reason(cfg) -> str | None:
         return f"domain.aggregate={cfg.domain.aggregate}"
     if cfg.reward.name not in REWARD_CODES:
         return f"reward={cfg.reward.name} (a plugin)"
+    if getattr(cfg.learner, "action_noise", 0.0) > 0:
+        return f"learner.action_noise={cfg.learner.action_noise}"
     return None
 
 
@@ -54,6 +56,8 @@ def unsupported(learner) -> str | None:
         return f"reward {type(learner.reward).__name__} (a plugin)"
     if learner.approximator is not None and type(learner.approximator) is not MLPApproximator:
         return f"approximator {type(learner.approximator).__name__}"
+    if learner.cfg.action_noise > 0:
+        return f"learner.action_noise={learner.cfg.action_noise}"
     return None
 
 

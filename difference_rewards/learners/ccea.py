@@ -131,7 +131,10 @@ class CCEALearner:
         Returns the new positions, the sensors there (``states`` unchanged on the
         ``last`` step), G_t ``[R, B]`` and the rewards (None unless ``train``)."""
         dom = self.domain
-        new_pos = dom.move(pos, self.act(team, states))
+        action = self.act(team, states)
+        if train and self.cfg.action_noise > 0:  # exploration: G_hat sees what other actions do
+            action = action + self._normal(*action.shape[1:]) * self.cfg.action_noise
+        new_pos = dom.move(pos, action)
         poi_pairs = dom.poi_pairs(new_pos, self.pois)  # shared by G_t and the next sensors
         outcome = dom.evaluate(new_pos, self.pois, actions=new_pos - pos, states=states, poi_pairs=poi_pairs)
         self._outcome = outcome

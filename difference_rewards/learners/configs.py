@@ -1,6 +1,7 @@
 """Typed config schemas of the learner options (``conf/learner/*.yaml``)."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from dr_robot import rover_core
@@ -73,6 +74,12 @@ class CCEAConfig(LearnerConfig):
     ``engine``: ``auto`` runs episodes and selection in the fused C kernel
     (difference_rewards/fused) where the setting and machine allow, else the eager
     torch code; ``fused`` requires the kernel; ``eager`` the torch code, the reference.
+
+    ``action_noise`` (beyond the paper; issue 17): the standard deviation of Gaussian
+    noise added to every action of the training episodes, in world units before the
+    move clip, drawn from the trial's stream. Evaluation episodes (the plotted G)
+    stay noise-free. With noise, an approximator sees what different actions from
+    the same state do, which a deterministic policy never shows it. Eager engine only.
     """
 
     name: str = "ccea"
@@ -85,9 +92,13 @@ class CCEAConfig(LearnerConfig):
     epsilon: float = 0.1
     checkpoint_every: int = 0
     engine: str = "auto"
+    action_noise: float = 0.0
 
     def validate(self, prefix: str = "learner") -> None:
         checks.positive(f"{prefix}.generations", self.generations)
+        checks.non_negative(f"{prefix}.action_noise", self.action_noise)
+        if not math.isfinite(self.action_noise):
+            raise ConfigError(f"{prefix}.action_noise", f"must be finite, got {self.action_noise!r}")
         if self.population_size < 1:
             raise ConfigError(f"{prefix}.population_size", f"must be >= 1, got {self.population_size}")
         checks.positive(f"{prefix}.hidden", self.hidden)

@@ -15,6 +15,9 @@ import socket
 
 # Top-level keys that do not change a job's result.
 NOT_IN_DIGEST = ("tracking", "progress", "labels", "force", "state_dir")
+# Options added after runs were recorded, with the value that reproduces those runs:
+# at that value they stay out of the digest, so an earlier finished run still counts.
+ADDED_LATER = {"learner": {"action_noise": 0.0}}
 
 
 def config_digest(cfg) -> str:
@@ -27,6 +30,9 @@ def config_digest(cfg) -> str:
     # counts whichever engine ran it, and a checkpoint continues on either
     if isinstance(kept.get("learner"), dict):
         kept["learner"] = {k: v for k, v in kept["learner"].items() if k != "engine"}
+    for group, defaults in ADDED_LATER.items():
+        if isinstance(kept.get(group), dict):
+            kept[group] = {k: v for k, v in kept[group].items() if k not in defaults or v != defaults[k]}
     return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
