@@ -5,9 +5,13 @@ BIN := $(VENV)/bin
 
 .PHONY: run test benchmark
 
+# The .pyc files are written by compileall on every core (pip writes them one by one;
+# CI sets PYTHONDONTWRITEBYTECODE, so none would be written later). Files that do not
+# compile are skipped, as pip skips them.
 $(BIN)/dr-train: requirements-ci.txt pyproject.toml
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q -r requirements-ci.txt  # with .pyc: CI sets PYTHONDONTWRITEBYTECODE, so none is written later
+	$(BIN)/pip install -q --no-compile -r requirements-ci.txt
+	$(BIN)/python -m compileall -q -j 0 $$($(BIN)/python -c "import sysconfig; print(sysconfig.get_paths()['purelib'])") > /dev/null || true
 	$(BIN)/pip install -q --no-deps -e .
 	touch $@
 

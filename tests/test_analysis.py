@@ -115,3 +115,11 @@ def test_factoredness_smoke_study_and_its_notebook(tmp_path, store):
     corr = pd.read_csv(out / "factoredness-smoke-correlations.csv")
     assert list(corr["correlation"]) == ["pearson", "spearman"] and (corr["points"] == 10).all()
     assert list(corr["factoredness"]) == ["factoredness"] * 2  # uniform states only: none measured on visited
+
+
+def test_study_ranks_equal_pandas_average_ranks_with_ties_and_nan():
+    from difference_rewards.analysis.study import _rank
+
+    x = np.random.default_rng(3).integers(0, 6, 200).astype(float)
+    x[::17] = np.nan
+    np.testing.assert_array_equal(_rank(x), pd.Series(x).rank().to_numpy())

@@ -303,7 +303,7 @@ def test_a_gpu_job_asks_sbatch_for_its_gpu_and_composes_on_a_login_node_without_
 
 
 @pytest.mark.slow
-def test_submitit_local_executor_runs_a_sweep_and_resumes(tmp_path, store):
+def test_submitit_local_executor_runs_a_sweep_in_separate_processes(tmp_path, store):
     args = ["-m", "hydra/launcher=slurm_local", f"tracking.uri={store}", "tracking.experiment=local",
             "scale=smoke", "reward=global,difference", f"hydra.sweep.dir={tmp_path / 'sweep'}"]
     proc = dr_train(args, tmp_path)
@@ -315,8 +315,4 @@ def test_submitit_local_executor_runs_a_sweep_and_resumes(tmp_path, store):
     assert len(jobs) == 2 and all(r.info.status == "FINISHED" for r in jobs)
     assert len({r.data.tags["pid"] for r in jobs}) == 2  # separate processes, as on a cluster
     assert all(len(c.get_metric_history(r.info.run_id, "G")) == 6 for r in jobs)
-    again = dr_train(args, tmp_path)
-    assert again.returncode == 0
-    logs = "".join(p.read_text() for p in (tmp_path / "sweep" / ".submitit").rglob("*_log.out"))
-    assert logs.count("skipping: this job already finished") == 2
-    assert len([r for r in c.search_runs([exp]) if r.data.tags.get("kind") != "sweep"]) == 2
+    # a rerun through submitit skipping finished jobs: the SLURM test's third run

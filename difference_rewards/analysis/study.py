@@ -74,8 +74,18 @@ def _pearson(x, y) -> float:
     return float(np.corrcoef(x, y)[0, 1])
 
 
+def _rank(x) -> np.ndarray:
+    """Average ranks from 1, NaN left NaN (pandas' ``rank()``, without its overhead)."""
+    x = np.asarray(x, float)
+    nan = np.isnan(x)
+    _, inv, counts = np.unique(np.where(nan, np.inf, x), return_inverse=True, return_counts=True)
+    ranks = (np.cumsum(counts) - (counts - 1) / 2.0)[inv.reshape(-1)]
+    ranks[nan] = np.nan
+    return ranks
+
+
 def _spearman(x, y) -> float:
-    return _pearson(pd.Series(x).rank().to_numpy(), pd.Series(y).rank().to_numpy())
+    return _pearson(_rank(x), _rank(y))
 
 
 def correlations(df: pd.DataFrame, n_boot: int = 2_000, seed: int = 0, fac: str = "factoredness") -> pd.DataFrame:
@@ -84,18 +94,18 @@ def correlations(df: pd.DataFrame, n_boot: int = 2_000, seed: int = 0, fac: str 
     (D_hat and D)."""
     rng = np.random.default_rng(seed)
     base = points(df, n_boot=200, seed=seed, fac=fac)
-    groups = {k: g for k, g in df[df.reward == "approx_difference"].groupby(["size", "hidden"])}
     d = {s: g["G"].to_numpy() for s, g in df[df.reward == "difference"].groupby("size")}
+    groups = [(size, g[fac].to_numpy(), g["G"].to_numpy(), d.get(size, np.array([])))
+              for (size, _h), g in df[df.reward == "approx_difference"].groupby(["size", "hidden"])]
     boots = {"pearson": [], "spearman": []}
     for _ in range(n_boot):
         xs, ratio = [], []
-        for (size, _h), g in groups.items():
-            idx = rng.integers(len(g), size=len(g))
-            den = d.get(size, np.array([]))
+        for size, f, G, den in groups:
+            idx = rng.integers(len(G), size=len(G))
             if den.size == 0:
                 continue
-            xs.append(g[fac].to_numpy()[idx].mean())
-            ratio.append(g["G"].to_numpy()[idx].mean() / rng.choice(den, den.size).mean())
+            xs.append(f[idx].mean())
+            ratio.append(G[idx].mean() / rng.choice(den, den.size).mean())
         boots["pearson"].append(_pearson(xs, ratio))
         boots["spearman"].append(_spearman(xs, ratio))
     rows = []
