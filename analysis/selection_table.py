@@ -48,6 +48,15 @@ for r in runs:
     rows.append(dict(label=label, reward=reward, group=group, G=per_seed(r, "G"),
                      sel={k: per_seed(r, f"selection/{k}") for k in ("G", "D", "D_hat")}))
 
+# one row per reading: the trials of a reading split over several jobs (seed=0,3 trials=3) are pooled
+pooled = {}
+for row in rows:
+    into = pooled.setdefault((row["group"], row["label"]), dict(row, G={}, sel={k: {} for k in row["sel"]}))
+    into["G"].update(row["G"])
+    for k, v in row["sel"].items():
+        into["sel"][k].update(v)
+rows = list(pooled.values())
+
 ref = {(row["group"], row["reward"]): interval(row["G"].values())[0] for row in rows if row["reward"] != "approx_difference"}
 print("| rovers, radius, action noise | reward | converged G (95% CI) | / G | / D | selection: own reward | selection: G | "
       "selection: D |")
