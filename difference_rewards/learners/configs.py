@@ -77,7 +77,8 @@ class CCEAConfig(LearnerConfig):
 
     ``action_noise`` (beyond the paper; issue 17): the standard deviation of Gaussian
     noise added to every action of the training episodes, in world units before the
-    move clip, drawn from the trial's stream. Evaluation episodes (the plotted G)
+    move clip, drawn from the trial's stream (so any value above 0 also shifts every
+    later draw of the run: mutations, teams, starts). Evaluation episodes (the plotted G)
     stay noise-free. With noise, an approximator sees what different actions from
     the same state do, which a deterministic policy never shows it. Eager engine only.
     """
