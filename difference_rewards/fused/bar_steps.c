@@ -75,24 +75,15 @@ static inline float unscaled(double v) {
     return u2f(sign | ((uint32_t)(shift + 1) << 23) | (uint32_t)((a >> shift) & 0x7FFFFF));
 }
 
-/* |x| < 2^-125: x / 2^-149 is the low 24 bits of x itself */
+/* |x| < 2^-125: on the grid of step 2^-149 */
 static inline int lowest(float x) { return ((f2u(x) >> 24) & 0x7F) == 0; }
-
-static inline double low_scaled(float x) {
-    const uint32_t b = f2u(x);
-    const double a = (double)(b & 0xFFFFFF);
-    return (b >> 31) ? -a : a;
-}
 
 static inline float ema(float old, float target, float alpha, float alpha_c, int form) {
     if (form == 0 && lowest(old) && lowest(target) && alpha <= 1.0f) {
         /* the common tiny case: o, t and the result are integers under 2^24, so the
          * difference is exact and only the product needs rounding */
-        const double o = low_scaled(old), diff = low_scaled(target) - o;
-        if (fabs(diff) < 16777216.0) {
-            const double v = o + rint((double)alpha * diff);
-            return u2f((signbit(v) ? 0x80000000u : 0u) | (uint32_t)fabs(v));
-        }
+        const double o = scaled(old), diff = scaled(target) - o;
+        if (fabs(diff) < 16777216.0) return unscaled(o + rint((double)alpha * diff));
     }
     if (tiny(old) && tiny(target) && alpha <= 1.0f && alpha_c <= 1.0f) {
         const double o = scaled(old), t = scaled(target);
@@ -137,8 +128,7 @@ static double pairwise_sum(const double *a, int n) {
  * a signed integer whose order is the float's (-0.0 below +0.0, NaN above +inf);
  * between equal keys the lower action comes first. */
 static inline int32_t order_key(float v) {
-    int32_t i;
-    memcpy(&i, &v, sizeof i);
+    const int32_t i = (int32_t)f2u(v);
     return i ^ ((i >> 31) & 0x7FFFFFFF);
 }
 
@@ -147,7 +137,7 @@ static inline int beats(const float *v, int a, int b) {
     return ka > kb || (ka == kb && a < b);
 }
 
-/* The first in that order among the actions other than ``skip`` (-1: all of them). */
+/* The first in that order among the actions other than ``skip``. */
 static int best_but(const float *v, int K, int skip) {
     int best = skip == 0 ? 1 : 0;
     for (int k = best + 1; k < K; k++)
