@@ -5,13 +5,20 @@ BIN := $(VENV)/bin
 
 .PHONY: run test benchmark
 
-# The .pyc files are written by compileall on every core (pip writes them one by one;
-# CI sets PYTHONDONTWRITEBYTECODE, so none would be written later). Files that do not
-# compile are skipped, as pip skips them.
+# uv installs the pins: parallel downloads, and .pyc files written on every core (CI sets
+# PYTHONDONTWRITEBYTECODE, so none would be written later). About 1.5 min against pip's 4.5.
+# torch alone comes from pip, which reads this machine's pip config and so takes the CPU
+# wheel on disk (uv would fetch the CUDA build); compileall writes its .pyc files, and uv
+# keeps it and installs its dependencies.
+UV := uv==0.13.15
+PURELIB = $$($(BIN)/python -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")
+
 $(BIN)/dr-train: requirements-ci.txt pyproject.toml
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --no-compile -r requirements-ci.txt
-	$(BIN)/python -m compileall -q -j 0 $$($(BIN)/python -c "import sysconfig; print(sysconfig.get_paths()['purelib'])") > /dev/null || true
+	$(BIN)/pip install -q --no-compile $(UV)
+	$(BIN)/pip install -q --no-compile --no-deps "$$(grep -E '^torch==' requirements-ci.txt)"
+	$(BIN)/python -m compileall -q -j 0 $(PURELIB)/torch $(PURELIB)/torchgen $(PURELIB)/functorch > /dev/null || true
+	$(BIN)/uv pip install -q --python $(BIN)/python --compile-bytecode -r requirements-ci.txt
 	$(BIN)/pip install -q --no-deps -e .
 	touch $@
 

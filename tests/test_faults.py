@@ -1,47 +1,8 @@
-"""Fault injection: a failing job is isolated, recorded and reported."""
+"""Fault injection: a failing or killed job is isolated, recorded, reported and rerun."""
 import pytest
 from mlflow.tracking import MlflowClient
 
 from conftest import dr_train
-
-
-@pytest.mark.slow
-def test_a_failing_job_is_marked_failed_and_the_sweep_goes_on(tmp_path, store):
-    # DR_FAULT_SEEDS limits the injected fault to the two seed=1 jobs
-    proc = dr_train(
-        [
-            "-m",
-            "reward=global,difference",
-            "seed=0,1",
-            "scale=smoke",
-            f"tracking.uri={store}",
-            "tracking.experiment=faults",
-            f"hydra.sweep.dir={tmp_path / 'sweep'}",
-        ],
-        tmp_path,
-        DR_INJECT_FAULT="raise@0",
-        DR_FAULT_SEEDS="1",
-    )
-    assert proc.returncode != 0
-    assert "2 of 4 jobs failed or did not finish" in proc.stderr
-    assert proc.stderr.count("seed=1") >= 2
-    client = MlflowClient(store)
-    exp = client.get_experiment_by_name("faults")
-    runs = client.search_runs([exp.experiment_id])
-    by_status = {}
-    for r in runs:
-        if r.data.tags.get("kind") == "sweep":
-            assert r.info.status == "FAILED"
-            continue
-        by_status.setdefault(r.info.status, []).append(r)
-    assert len(by_status["FINISHED"]) == 2 and len(by_status["FAILED"]) == 2
-    for r in by_status["FAILED"]:
-        assert r.data.tags["seed"] == "1"
-        assert "fault injected" in r.data.tags["error"]
-        text = open(client.download_artifacts(r.info.run_id, "error.txt", str(tmp_path))).read()
-        assert "Traceback" in text and "fault injected" in text
-    for r in by_status["FINISHED"]:
-        assert len(client.get_metric_history(r.info.run_id, "G")) == 6
 
 
 def sweep_args(store, tmp_path, experiment):
@@ -64,9 +25,23 @@ def children(store, experiment):
 
 @pytest.mark.slow
 def test_failed_and_killed_jobs_are_rerun_nothing_is_duplicated_and_force_reruns_all(tmp_path, store):
-    # fault 1: the seed=1 jobs raise; fault 2: a lone job SIGKILLs itself
+    # fault 1: the seed=1 jobs raise, are recorded FAILED with their traceback, and the sweep goes on
     failed = dr_train(sweep_args(store, tmp_path, "heal"), tmp_path, DR_INJECT_FAULT="raise@100", DR_FAULT_SEEDS="1")
-    assert failed.returncode != 0
+    assert failed.returncode == 1 and "2 of 4 jobs failed or did not finish" in failed.stderr
+    assert failed.stderr.count("seed=1") >= 2
+    client = MlflowClient(store)
+    runs = children(store, "heal")
+    for r in runs:
+        if r.info.status == "FAILED":
+            assert r.data.tags["seed"] == "1" and "fault injected" in r.data.tags["error"]
+            text = open(client.download_artifacts(r.info.run_id, "error.txt", str(tmp_path))).read()
+            assert "Traceback" in text and "fault injected" in text
+        else:
+            assert r.info.status == "FINISHED" and len(client.get_metric_history(r.info.run_id, "G")) == 6
+    exp = client.get_experiment_by_name("heal")
+    assert [r.info.status for r in client.search_runs([exp.experiment_id]) if r.data.tags.get("kind") == "sweep"] == [
+        "FAILED"]
+    # fault 2: a lone job SIGKILLs itself
     killed = dr_train(
         ["reward=global", "seed=7", "scale=smoke", f"tracking.uri={store}", "tracking.experiment=heal"],
         tmp_path, DR_INJECT_FAULT="kill@100",
