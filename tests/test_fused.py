@@ -226,6 +226,29 @@ def test_the_kernels_tiny_value_arithmetic_rounds_as_numpys_float32(alpha):
         assert bad.size == 0, (form, old[bad[:3]], target[bad[:3]], got[bad[:3]], want[bad[:3]])
 
 
+def test_uniforms_drawn_in_c_are_numpys_numbers_and_leave_its_state():
+    """pcg64.c draws the bar learner's uniforms from the Generator's own state: the same
+    float32 numbers as rng.random, and the same state after (the spare 32 bits too),
+    for odd and even counts and counts below, at and past the interleaved lanes."""
+    from difference_rewards.fused.uniforms import _numpy_fill, uniform_filler
+
+    fill = uniform_filler()
+    assert fill is not _numpy_fill, "pcg64.c did not build"
+    for seed in (0, 1, 2**63 + 5):
+        ours, theirs = np.random.default_rng(seed), np.random.default_rng(seed)
+        for n in (64_000, 1, 7, 0, 8, 9, 16, 17, 64_001, 3):
+            got, want = np.empty(n, np.float32), np.empty(n, np.float32)
+            fill(ours, got)
+            theirs.random(out=want, dtype=np.float32)
+            np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32), err_msg=f"seed {seed}, n {n}")
+            assert ours.bit_generator.state == theirs.bit_generator.state, (seed, n)
+        assert ours.random() == theirs.random() and ours.integers(1 << 62) == theirs.integers(1 << 62)
+    other = np.random.Generator(np.random.Philox(3))  # not PCG64: numpy's own draw
+    got, want = np.empty(5, np.float32), np.random.Generator(np.random.Philox(3)).random(5, dtype=np.float32)
+    fill(other, got)
+    np.testing.assert_array_equal(got, want)
+
+
 def test_bar_softmax_runs_eager_and_fused_is_refused():
     over = BAR + ["reward=global", "approximator=none", "learner.exploration=softmax"]
     assert Experiment(to_config(compose(over))).build()[3].engine == "eager (learner.exploration=softmax)"

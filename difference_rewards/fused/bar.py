@@ -1,8 +1,8 @@
 """The fused bar steps (``bar_steps.c``) behind the value-table learner.
 
 :class:`FusedBar` runs a run of steps of every trial in C: epsilon-greedy choice
-from the learner's uniforms (drawn by its numpy streams, as before), attendance, G,
-the reward (G, D, or D_hat with the table approximator) and the table updates. The
+from the learner's uniforms (its numpy streams' numbers, drawn in C by
+``uniforms.py``), attendance, G, the reward (G, D, or D_hat with the table approximator) and the table updates. The
 numpy code stays the reference: tests/test_fused.py checks both against each other.
 """
 from __future__ import annotations
@@ -12,6 +12,7 @@ import ctypes
 import numpy as np
 
 from .build import choose, load
+from .uniforms import uniform_filler
 
 _COUNTERFACTUALS = {"default": 0, "taken": 1, "expected": 2}
 _EMA = {"eq": 0, "algorithm2": 1}
@@ -54,6 +55,7 @@ class FusedBar:
         i32 = ctypes.POINTER(ctypes.c_int32)
         self.lib.dr_bar_steps.argtypes = [ctypes.POINTER(_Params), f32, f32, f32, i32, f64, f64, i64, f32]
         self.learner = learner
+        self.fill = uniform_filler()
         c, dom = learner.cfg, learner.domain
         approx = getattr(learner.reward, "approximator", None)
         self.approx = approx

@@ -1,7 +1,7 @@
 /* Steps of the value-table learner on the bar problem, fused: the same math as
  * difference_rewards/learners/value_table.py (epsilon-greedy), domains/bar.py and,
  * for D_hat, approximators/table.py, in one loop per trial instead of a dozen numpy
- * passes per step. The uniforms come from the learner's numpy streams, so a seed
+ * passes per step. The uniforms are the learner's numpy streams' (pcg64.c), so a seed
  * explores the same way on both paths. tests/test_fused.py checks it against the
  * numpy reference. Compiled with -ffp-contract=off: float32 updates round as numpy's.
  *
@@ -93,6 +93,12 @@ static inline float ema(float old, float target, float alpha, float alpha_c, int
     return form == 0 ? old + alpha * (target - old) : alpha * old + alpha_c * target;
 }
 
+/* The plain float32 form: the same result as ema() (the hardware rounds the same way),
+ * only slower where an operand or the result is subnormal. */
+static inline float plain_ema(float old, float target, float alpha, float alpha_c, int form) {
+    return form == 0 ? old + alpha * (target - old) : alpha * old + alpha_c * target;
+}
+
 /* For tests: ema over arrays, as the kernel computes it. */
 void dr_bar_ema(int64_t n, const float *old, const float *target, float alpha, float alpha_c, int32_t form,
                 float *out) {
@@ -132,8 +138,19 @@ static inline int32_t order_key(float v) {
     return i ^ ((i >> 31) & 0x7FFFFFFF);
 }
 
+/* x before y in that order; a strict float comparison decides all but equal values
+ * (+-0.0 among them) and NaN, which go to the keys */
+static inline int key_less(float x, float y) {
+    if (x < y) return 1;
+    if (x > y) return 0;
+    return order_key(x) < order_key(y);
+}
+
 static inline int beats(const float *v, int a, int b) {
-    const int32_t ka = order_key(v[a]), kb = order_key(v[b]);
+    const float x = v[a], y = v[b];
+    if (x > y) return 1;
+    if (x < y) return 0;
+    const int32_t ka = order_key(x), kb = order_key(y);
     return ka > kb || (ka == kb && a < b);
 }
 
@@ -146,25 +163,32 @@ static int best_but(const float *v, int K, int skip) {
 }
 
 /* The updates of one step of one trial after its G: each agent's reward, its value
- * entry, its greedy action and runner-up. Inlined once per reward (REWARD a constant),
- * with the parameters in a local copy, so no branch on the reward and no reload of a
- * parameter after each store remains in the loop. */
+ * entry, its greedy action and runner-up. Inlined once per reward and for the last
+ * step or not (REWARD, LAST constants), with the parameters in a local copy, so no
+ * branch on either and no reload of a parameter after each store remains in the loop.
+ * An update takes ema()'s exact path only where its target can be tiny: G is one
+ * value per step and D one per night, checked once; D_hat's reward per agent. */
 static inline __attribute__((always_inline)) void
-update_agents(const int REWARD, const BarParams P, const int N, const int K, const int32_t *restrict a,
-              float *restrict Vt, float *restrict Ht, int32_t *restrict greedy, int32_t *restrict second,
-              const float *restrict df, const double g, const int last, int64_t *restrict actions,
-              float *restrict r_out) {
+update_agents(const int REWARD, const int LAST, const BarParams P, const int N, const int K,
+              const int32_t *restrict a, float *restrict Vt, float *restrict Ht, int32_t *restrict greedy,
+              int32_t *restrict second, const float *restrict df, const uint8_t *restrict dtiny, const double g,
+              int64_t *restrict actions, float *restrict r_out) {
     const float gf = (float)g;
+    const int gtiny = tiny(gf);
     for (int i = 0; i < N; i++) {
         const int ai = a[i], gi = greedy[i];
         float r;
+        int checked;
         if (REWARD == 0) {
             r = gf;
+            checked = gtiny;
         } else if (REWARD == 1) {
             r = df[ai];
+            checked = dtiny[ai];
         } else {
             float *h = Ht + (size_t)i * K;
-            const float entry = ema(h[ai], gf, P.approx_alpha, P.approx_alpha_c, P.approx_ema);
+            const float entry = gtiny ? ema(h[ai], gf, P.approx_alpha, P.approx_alpha_c, P.approx_ema)
+                                      : plain_ema(h[ai], gf, P.approx_alpha, P.approx_alpha_c, P.approx_ema);
             h[ai] = entry;
             float cf;
             if (P.counterfactual == 0) {
@@ -176,24 +200,25 @@ update_agents(const int REWARD, const BarParams P, const int N, const int K, con
                 for (int k = 0; k < K; k++) cf += (k == gi ? P.p_greedy : P.p_other) * h[k];
             }
             r = (float)(g - (double)cf);
+            checked = tiny(r);
         }
         float *vi = Vt + (size_t)i * K;
         const float old = vi[ai];
-        vi[ai] = ema(old, r, P.alpha, P.alpha_c, P.ema);
+        vi[ai] = checked ? ema(old, r, P.alpha, P.alpha_c, P.ema) : plain_ema(old, r, P.alpha, P.alpha_c, P.ema);
         if (K > 1) {
             const int si = second[i];
             if (ai == gi) {
                 if (beats(vi, si, gi)) { greedy[i] = si; second[i] = best_but(vi, K, si); }
             } else if (ai == si) {
                 if (beats(vi, si, gi)) { greedy[i] = si; second[i] = gi; }
-                else if (order_key(vi[ai]) < order_key(old)) second[i] = best_but(vi, K, gi);
+                else if (key_less(vi[ai], old)) second[i] = best_but(vi, K, gi);
             } else if (beats(vi, ai, gi)) {
                 greedy[i] = ai; second[i] = gi;
             } else if (beats(vi, ai, si)) {
                 second[i] = ai;
             }
         }
-        if (last) {
+        if (LAST) {
             actions[i] = ai;
             r_out[i] = r;
         }
@@ -214,7 +239,8 @@ int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, int
     int32_t *cnt = malloc(sizeof(int32_t) * 4 * (size_t)K);
     double *x = malloc(sizeof(double) * 2 * (size_t)K);
     float *df = malloc(sizeof(float) * (size_t)K);
-    if (!a || !cnt || !x || !df) { free(a); free(cnt); free(x); free(df); return -1; }
+    uint8_t *dtiny = malloc((size_t)K);
+    if (!a || !cnt || !x || !df || !dtiny) { free(a); free(cnt); free(x); free(df); free(dtiny); return -1; }
     int32_t *second = a + N;
     double *d = x + K;
     const float eps = P.epsilon, scale = P.scale;
@@ -226,39 +252,48 @@ int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, int
         for (int i = 0; i < N; i++) second[i] = K > 1 ? best_but(Vt + (size_t)i * K, K, greedy[i]) : 0;
         for (int s = 0; s < P.n; s++) {
             const float *restrict ut = u + ((size_t)t * P.block + P.first + s) * N;
-            memset(cnt, 0, sizeof(int32_t) * 4 * (size_t)K);
+            /* branch-free and vectorized: exploring is a coin flip the predictor cannot learn */
             for (int i = 0; i < N; i++) {
-                /* branch-free: exploring is a coin flip the predictor cannot learn */
                 const int64_t ra = (int64_t)(ut[i] * scale);
                 const int rnd = ra < K - 1 ? (int)ra : K - 1;
-                const int act = (explore && ut[i] < eps) ? rnd : greedy[i];
-                a[i] = act;
-                cnt[(i & 3) * K + act]++; /* four histograms: no store-to-load chain on a busy night */
+                a[i] = (explore && ut[i] < eps) ? rnd : greedy[i];
             }
+            /* four histograms: no store-to-load chain on a busy night */
+            memset(cnt, 0, sizeof(int32_t) * 4 * (size_t)K);
+            int i = 0;
+            for (; i + 4 <= N; i += 4) {
+                cnt[a[i]]++;
+                cnt[K + a[i + 1]]++;
+                cnt[2 * K + a[i + 2]]++;
+                cnt[3 * K + a[i + 3]]++;
+            }
+            for (; i < N; i++) cnt[a[i]]++;
             for (int k = 0; k < K; k++) {
                 x[k] = (double)(cnt[k] + cnt[K + k] + cnt[2 * K + k] + cnt[3 * K + k]);
                 double f = night_value(x[k], P.capacity);
                 d[k] = x[k] > 0 ? f - night_value(x[k] - 1.0 > 0 ? x[k] - 1.0 : 0.0, P.capacity) : 0.0;
                 x[k] = f; /* x now holds each night's share of G */
                 df[k] = (float)d[k];
+                dtiny[k] = (uint8_t)tiny(df[k]);
             }
             const double g = pairwise_sum(x, K);
             window[t] += g;
-            const int last = s == P.n - 1;
-            if (last) g_last[t] = g;
             int64_t *act_t = actions + (size_t)t * N;
             float *r_t = r_out + (size_t)t * N;
-            if (P.reward == 0)
-                update_agents(0, P, N, K, a, Vt, Ht, greedy, second, df, g, last, act_t, r_t);
-            else if (P.reward == 1)
-                update_agents(1, P, N, K, a, Vt, Ht, greedy, second, df, g, last, act_t, r_t);
-            else
-                update_agents(2, P, N, K, a, Vt, Ht, greedy, second, df, g, last, act_t, r_t);
+#define UPDATE(R, L) update_agents(R, L, P, N, K, a, Vt, Ht, greedy, second, df, dtiny, g, act_t, r_t)
+            if (s == P.n - 1) {
+                g_last[t] = g;
+                if (P.reward == 0) UPDATE(0, 1); else if (P.reward == 1) UPDATE(1, 1); else UPDATE(2, 1);
+            } else {
+                if (P.reward == 0) UPDATE(0, 0); else if (P.reward == 1) UPDATE(1, 0); else UPDATE(2, 0);
+            }
+#undef UPDATE
         }
     }
     free(a);
     free(cnt);
     free(x);
     free(df);
+    free(dtiny);
     return 0;
 }

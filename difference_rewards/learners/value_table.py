@@ -147,7 +147,7 @@ class ValueTableLearner:
         pos = self.step % self.RNG_BLOCK
         if pos == 0:
             for j, rng in enumerate(self.rngs):
-                rng.random(out=self._u[j], dtype=np.float32)
+                self.fused.fill(rng, self._u[j])  # the same numbers as rng.random, drawn in C
         if self._greedy is None:
             self._greedy = self.greedy_actions().astype(np.int32)
         last = self.fused.steps(pos, n, self._greedy, window)
