@@ -78,12 +78,38 @@ static inline float unscaled(double v) {
 /* |x| < 2^-125: on the grid of step 2^-149 */
 static inline int lowest(float x) { return ((f2u(x) >> 24) & 0x7F) == 0; }
 
+static inline int subnormal(float x) { return (f2u(x) & 0x7F800000) == 0; }
+
+/* old + alpha (target - old) for normal old and target, in float32 on the CPU's fast
+ * path: both scaled by 2^64 (an exponent add, exact), so nothing is subnormal. An op
+ * rounds the same at both scales while its result is normal at the original one
+ * (|x| >= 2^-126, 2^-62 scaled). The difference of two such values is exact either
+ * way. A product below 2^-62 is rounded instead to the original subnormal grid (2^-149,
+ * 2^-85 scaled): the exact double product plus and minus 1.5 * 2^-33, whose binade has
+ * that ulp, ties to even. *ok is 0 where the result would be subnormal. */
+static inline float ema_scaled(float old, float target, float alpha, int *ok) {
+    const uint32_t up = 64u << 23;
+    const float o = u2f(f2u(old) + up), t = u2f(f2u(target) + up);
+    const float d = t - o;
+    const float p = alpha * d;
+    const double M = 0x1.8p-33;
+    const float q = (float)(((double)alpha * (double)d + M) - M);
+    const float r = o + (fabsf(p) < 0x1p-62f ? q : p);
+    *ok = fabsf(r) >= 0x1p-62f;
+    return u2f(f2u(r) - up);
+}
+
 static inline float ema(float old, float target, float alpha, float alpha_c, int form) {
     if (form == 0 && lowest(old) && lowest(target) && alpha <= 1.0f) {
         /* the common tiny case: o, t and the result are integers under 2^24, so the
          * difference is exact and only the product needs rounding */
         const double o = scaled(old), diff = scaled(target) - o;
         if (fabs(diff) < 16777216.0) return unscaled(o + rint((double)alpha * diff));
+    }
+    if (form == 0 && (tiny(old) || tiny(target)) && !subnormal(old) && !subnormal(target)) {
+        int ok;
+        const float r = ema_scaled(old, target, alpha, &ok);
+        if (ok) return r;
     }
     if (tiny(old) && tiny(target) && alpha <= 1.0f && alpha_c <= 1.0f) {
         const double o = scaled(old), t = scaled(target);
