@@ -180,12 +180,15 @@ static inline int beats(const float *v, int a, int b) {
     return ka > kb || (ka == kb && a < b);
 }
 
-/* The first in that order among the actions other than ``skip``. */
+/* The first in that order among the actions other than ``skip``, branch-free: each
+ * action's key with its index below it (lower actions win ties), the largest kept. */
 static int best_but(const float *v, int K, int skip) {
-    int best = skip == 0 ? 1 : 0;
-    for (int k = best + 1; k < K; k++)
-        if (k != skip && beats(v, k, best)) best = k;
-    return best;
+    int64_t best = INT64_MIN;
+    for (int k = 0; k < K; k++) {
+        const int64_t key = k == skip ? INT64_MIN : (int64_t)order_key(v[k]) * 256 + (255 - k);
+        best = key > best ? key : best;
+    }
+    return 255 - (int)(best & 0xFF);
 }
 
 /* The updates of one step of one trial after its G: each agent's reward, its value
