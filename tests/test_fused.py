@@ -213,12 +213,15 @@ def test_the_kernels_tiny_value_arithmetic_rounds_as_numpys_float32(alpha):
             rng.integers(0, 1 << 23, n, dtype=np.uint32)
 
     edge = np.array([0, 1 << 31, 1, (1 << 31) | 1, 0x7FFFFF, 0x800000, 0x80800000, (17 << 23) - 1, 17 << 23,
-                     (16 << 23) | 0x7FFFFF, 0x3F800000, 0x00400000], dtype=np.uint32)
+                     (16 << 23) | 0x7FFFFF, 0x3F800000, 0x00400000, 2 << 23, (9 << 23) | 12345, 0x5F800000,
+                     0x5F000000, 0x7F7FFFFF, 0x7F800000, 0xFF800000, 0x7FC00000], dtype=np.uint32)  # 2^64, inf, NaN
     olds = np.concatenate([draw(17), draw(3), draw(40), np.repeat(edge, len(edge))])
     targets = np.concatenate([draw(17), draw(3), draw(17), np.tile(edge, len(edge))])
     old, target = _float32s(olds), _float32s(targets)
     a, a_c = np.float32(alpha), np.float32(1.0 - alpha)
-    for form, want in ((0, old + a * (target - old)), (1, a * old + a_c * target)):
+    with np.errstate(all="ignore"):  # inf - inf and overflow are part of the check
+        wants = ((0, old + a * (target - old)), (1, a * old + a_c * target))
+    for form, want in wants:
         got = np.empty_like(old)
         lib.dr_bar_ema(len(old), old.ctypes.data_as(f32), target.ctypes.data_as(f32), a, a_c, form,
                        got.ctypes.data_as(f32))
@@ -243,6 +246,10 @@ def test_uniforms_drawn_in_c_are_numpys_numbers_and_leave_its_state():
             np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32), err_msg=f"seed {seed}, n {n}")
             assert ours.bit_generator.state == theirs.bit_generator.state, (seed, n)
         assert ours.random() == theirs.random() and ours.integers(1 << 62) == theirs.integers(1 << 62)
+    frozen = np.empty(4, np.float32)
+    frozen.flags.writeable = False
+    with pytest.raises(ValueError):  # numpy's refusal, not a silent write
+        fill(np.random.default_rng(0), frozen)
     other = np.random.Generator(np.random.Philox(3))  # not PCG64: numpy's own draw
     got, want = np.empty(5, np.float32), np.random.Generator(np.random.Philox(3)).random(5, dtype=np.float32)
     fill(other, got)

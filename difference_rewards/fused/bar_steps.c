@@ -78,9 +78,14 @@ static inline float unscaled(double v) {
 /* |x| < 2^-125: on the grid of step 2^-149 */
 static inline int lowest(float x) { return ((f2u(x) >> 24) & 0x7F) == 0; }
 
-static inline int subnormal(float x) { return (f2u(x) & 0x7F800000) == 0; }
+/* normal and below 2^64 (biased exponent 1..190): scaled by 2^64 it stays finite;
+ * zeros, subnormals, huge values, inf and NaN take the other paths */
+static inline int scalable(float x) {
+    const uint32_t e = (f2u(x) >> 23) & 0xFF;
+    return e >= 1 && e <= 190;
+}
 
-/* old + alpha (target - old) for normal old and target, in float32 on the CPU's fast
+/* old + alpha (target - old) for scalable old and target, in float32 on the CPU's fast
  * path: both scaled by 2^64 (an exponent add, exact), so nothing is subnormal. An op
  * rounds the same at both scales while its result is normal at the original one
  * (|x| >= 2^-126, 2^-62 scaled). The difference of two such values is exact either
@@ -106,7 +111,7 @@ static inline float ema(float old, float target, float alpha, float alpha_c, int
         const double o = scaled(old), diff = scaled(target) - o;
         if (fabs(diff) < 16777216.0) return unscaled(o + rint((double)alpha * diff));
     }
-    if (form == 0 && (tiny(old) || tiny(target)) && !subnormal(old) && !subnormal(target)) {
+    if (form == 0 && (tiny(old) || tiny(target)) && scalable(old) && scalable(target)) {
         int ok;
         const float r = ema_scaled(old, target, alpha, &ok);
         if (ok) return r;

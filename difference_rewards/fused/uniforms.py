@@ -32,7 +32,8 @@ def uniform_filler() -> Callable[[np.random.Generator, np.ndarray], None]:
 
     def fill(rng: np.random.Generator, out: np.ndarray) -> None:
         bg = rng.bit_generator
-        if type(bg) is not np.random.PCG64 or not (out.flags.c_contiguous and out.dtype == np.float32):
+        if type(bg) is not np.random.PCG64 or not (out.flags.c_contiguous and out.flags.writeable
+                                                   and out.dtype == np.float32):
             return _numpy_fill(rng, out)
         state = bg.state
         s, inc = state["state"]["state"], state["state"]["inc"]
