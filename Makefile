@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 .PHONY: run test benchmark
 
 # uv installs the pins: parallel downloads, and .pyc files written on every core (CI sets
-# PYTHONDONTWRITEBYTECODE, so none would be written later). About 1.5 min against pip's 4.5.
+# PYTHONDONTWRITEBYTECODE, so none would be written later). About 2 min against pip's 4.5.
 # torch alone comes from pip, which reads this machine's pip config and so takes the CPU
 # wheel on disk (uv would fetch the CUDA build); compileall writes its .pyc files, and uv
 # keeps it and installs its dependencies.
