@@ -11,13 +11,13 @@ BIN := $(VENV)/bin
 # wheel on disk (uv would fetch the CUDA build); compileall writes its .pyc files, and uv
 # keeps it and installs its dependencies.
 UV := uv==0.13.15
-PURELIB = $$($(BIN)/python -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")
 
 $(BIN)/dr-train: requirements-ci.txt pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --no-compile $(UV)
 	$(BIN)/pip install -q --no-compile --no-deps "$$(grep -E '^torch==' requirements-ci.txt)"
-	$(BIN)/python -m compileall -q -j 0 $(PURELIB)/torch $(PURELIB)/torchgen $(PURELIB)/functorch > /dev/null || true
+	lib=$$($(BIN)/python -c "import sysconfig; print(sysconfig.get_paths()['purelib'])"); \
+	$(BIN)/python -m compileall -q -j 0 $$lib/torch $$lib/torchgen $$lib/functorch > /dev/null || true
 	$(BIN)/uv pip install -q --python $(BIN)/python --compile-bytecode -r requirements-ci.txt
 	$(BIN)/pip install -q --no-deps -e .
 	touch $@

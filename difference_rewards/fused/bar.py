@@ -2,8 +2,9 @@
 
 :class:`FusedBar` runs a run of steps of every trial in C: epsilon-greedy choice
 from the learner's uniforms (its numpy streams' numbers, drawn in C by
-``uniforms.py``), attendance, G, the reward (G, D, or D_hat with the table approximator) and the table updates. The
-numpy code stays the reference: tests/test_fused.py checks both against each other.
+``uniforms.py``), attendance, G, the reward (G, D, or D_hat with the table
+approximator) and the table updates. The numpy code stays the reference:
+tests/test_fused.py checks both against each other.
 """
 from __future__ import annotations
 

@@ -104,6 +104,12 @@ static inline float ema_scaled(float old, float target, float alpha, int *ok) {
     return u2f(f2u(r) - up);
 }
 
+/* The plain float32 form: the same result as ema() (the hardware rounds the same way),
+ * only slower where an operand or the result is subnormal. */
+static inline float plain_ema(float old, float target, float alpha, float alpha_c, int form) {
+    return form == 0 ? old + alpha * (target - old) : alpha * old + alpha_c * target;
+}
+
 static inline float ema(float old, float target, float alpha, float alpha_c, int form) {
     if (form == 0 && lowest(old) && lowest(target) && alpha <= 1.0f) {
         /* the common tiny case: o, t and the result are integers under 2^24, so the
@@ -121,13 +127,7 @@ static inline float ema(float old, float target, float alpha, float alpha_c, int
         if (form == 0) return unscaled(to_grid(o + to_grid((double)alpha * to_grid(t - o))));
         return unscaled(to_grid(to_grid((double)alpha * o) + to_grid((double)alpha_c * t)));
     }
-    return form == 0 ? old + alpha * (target - old) : alpha * old + alpha_c * target;
-}
-
-/* The plain float32 form: the same result as ema() (the hardware rounds the same way),
- * only slower where an operand or the result is subnormal. */
-static inline float plain_ema(float old, float target, float alpha, float alpha_c, int form) {
-    return form == 0 ? old + alpha * (target - old) : alpha * old + alpha_c * target;
+    return plain_ema(old, target, alpha, alpha_c, form);
 }
 
 /* For tests: ema over arrays, as the kernel computes it. */
