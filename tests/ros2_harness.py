@@ -55,12 +55,16 @@ def main() -> int:
         pois.poses.append(p)
 
     def tick():
-        stamp = node.get_clock().now().to_msg()
-        for pub, odom in odoms:
-            odom.header.stamp = stamp
-            pub.publish(odom)
-        pois.header.stamp = stamp
-        poi_pub.publish(pois)
+        try:
+            stamp = node.get_clock().now().to_msg()
+            for pub, odom in odoms:
+                odom.header.stamp = stamp
+                pub.publish(odom)
+            pois.header.stamp = stamp
+            poi_pub.publish(pois)
+        except Exception:
+            if rclpy.ok():
+                raise  # a real failure, not a Ctrl-C that shut the context down during this tick
 
     def on_goal(handle):
         g = handle.request.pose

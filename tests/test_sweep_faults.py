@@ -106,8 +106,9 @@ def test_a_job_is_held_by_one_process_at_a_time(tmp_path):
         pass
 
 
-# ~4 s a job on the numpy engine (the fused one would finish before a test can kill it)
-LONG = ["scale=smoke", "learner.steps=24000", "log_every=1000", "learner.checkpoint_every=2000", "learner.engine=eager"]
+# ~8 s a job on the numpy engine (the fused one would finish before a test can kill it;
+# at 24,000 steps a job once finished before the Ctrl-C landed)
+LONG = ["scale=smoke", "learner.steps=48000", "log_every=1000", "learner.checkpoint_every=2000", "learner.engine=eager"]
 
 
 def _children(pid):
@@ -175,7 +176,7 @@ def test_a_killed_sweep_takes_its_workers_and_the_rerun_logs_every_point_once(tm
     assert {r.info.run_id for r in runs} == set(killed) and all(r.info.status == "FINISHED" for r in runs)
     for r in runs:
         steps = [m.step for m in c.get_metric_history(r.info.run_id, "G")]
-        assert sorted(steps) == list(range(1000, 24001, 1000)), "a point is missing or logged twice"
+        assert sorted(steps) == list(range(1000, 48001, 1000)), "a point is missing or logged twice"
     first, second = sorted(_runs(store, "kill", "sweep"), key=lambda r: r.info.start_time)
     assert first.info.status == "KILLED" and second.info.status == "FINISHED"
 
