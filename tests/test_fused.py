@@ -196,9 +196,9 @@ def _float32s(bits):
 
 @pytest.mark.parametrize("alpha", [0.1, 0.9, 0.5, 1.0, 0.3183099])
 def test_the_kernels_tiny_value_arithmetic_rounds_as_numpys_float32(alpha):
-    """The bar kernel computes updates of subnormal-sized values on integers (the CPU's
-    subnormal path is ~100x slower); the results must be numpy's float32 ones, bit
-    for bit, signed zeros included."""
+    """The bar kernel computes updates of tiny values scaled by 2^64 (the CPU's subnormal
+    path is ~100x slower); the results must be numpy's float32 ones, bit for bit, for
+    every exponent, signed zeros, huge and non-finite values included."""
     import ctypes
 
     lib = build.load("bar_steps")
@@ -215,8 +215,8 @@ def test_the_kernels_tiny_value_arithmetic_rounds_as_numpys_float32(alpha):
     edge = np.array([0, 1 << 31, 1, (1 << 31) | 1, 0x7FFFFF, 0x800000, 0x80800000, (17 << 23) - 1, 17 << 23,
                      (16 << 23) | 0x7FFFFF, 0x3F800000, 0x00400000, 2 << 23, (9 << 23) | 12345, 0x5F800000,
                      0x5F000000, 0x7F7FFFFF, 0x7F800000, 0xFF800000, 0x7FC00000], dtype=np.uint32)  # 2^64, inf, NaN
-    olds = np.concatenate([draw(17), draw(3), draw(40), np.repeat(edge, len(edge))])
-    targets = np.concatenate([draw(17), draw(3), draw(17), np.tile(edge, len(edge))])
+    olds = np.concatenate([draw(17), draw(3), draw(40), draw(256), draw(192), np.repeat(edge, len(edge))])
+    targets = np.concatenate([draw(17), draw(3), draw(17), draw(256), draw(17), np.tile(edge, len(edge))])
     old, target = _float32s(olds), _float32s(targets)
     a, a_c = np.float32(alpha), np.float32(1.0 - alpha)
     with np.errstate(all="ignore"):  # inf - inf and overflow are part of the check

@@ -31,102 +31,86 @@ typedef struct {
 
 /* Float32 arithmetic on tiny values, without the CPU's slow path.
  *
- * Under D, the agents on a crowded night earn f(x) - f(x - 1) ~ 1e-40: subnormal
- * float32. Every float op with a subnormal input or result then takes a microcode
- * assist (measured: the updates of a 500,000-step D run spent most of their time on
- * one add). Flushing them to zero would change which night is greedy, so the tiny
- * case is computed exactly instead: every float32 below 2^-110 is an integer multiple
- * of 2^-149 under 2^39, so it is held as that integer in a double (sign and -0.0
- * included). A float32 op's exact result is then exact in the double (the operands
- * have at most 24 significant bits, the sums stay under 2^42), and rounding it to
- * the float32 grid with rint (ties to even) gives the op's float32 result. The
- * result's bits are assembled with integer ops. tests/test_fused.py checks the two
- * against numpy on tiny, mixed and boundary values. */
+ * Under D, the agents on a crowded night earn f(x) - f(x - 1) ~ 1e-40, and their table
+ * entries end between 2^-125 and 2^-110: an EMA step then has subnormal operands or
+ * intermediates, and every float op with a subnormal input or result takes a microcode
+ * assist (measured: the updates of a 500,000-step D run spent most of their time on one
+ * add). Flushing them to zero would change which night is greedy. So ema() computes
+ * with both values scaled by 2^64, where nothing is subnormal, and rounds as the
+ * unscaled float32 ops would:
+ * - scaling is exact: an exponent add for a normal value, the integer mantissa times
+ *   2^-85 for a subnormal one (every float32 is a multiple of 2^-149, 2^-85 scaled);
+ * - an op whose unscaled result is normal rounds the same at both scales;
+ * - a sum or difference whose unscaled result is subnormal is exact at both scales;
+ * - a product that would be subnormal (below 2^-62 scaled) is rounded instead to the
+ *   original subnormal grid, in double: the exact product plus and minus 1.5 * 2^-33,
+ *   whose binade has that ulp, ties to even; its sign is the product's (a product
+ *   that rounds to zero is a signed zero);
+ * - unscaling is an exponent subtract, or, below 2^-62, the integer grid value.
+ * Values below 2^63 in magnitude (so nothing overflows at scale) and alpha in [0, 1]
+ * take this path, with no branch on the data but a rare one for a subnormal result;
+ * others take the plain float ops. One method for every case, both EMA forms: the
+ * integer emulation this replaces was a long dependency chain.
+ * tests/test_fused.py checks the two against numpy on tiny, mixed, huge, non-finite
+ * and boundary values. */
 static inline uint32_t f2u(float f) { uint32_t u; memcpy(&u, &f, sizeof u); return u; }
 static inline float u2f(uint32_t u) { float f; memcpy(&f, &u, sizeof f); return f; }
-static inline uint64_t d2u(double d) { uint64_t u; memcpy(&u, &d, sizeof u); return u; }
-static inline double u2d(uint64_t u) { double d; memcpy(&d, &u, sizeof d); return d; }
 
 #define TINY_EXP 17 /* biased float32 exponents below this: |x| < 2^-110 */
 
 static inline int tiny(float x) { return ((f2u(x) >> 23) & 0xFF) < TINY_EXP; }
 
-/* x / 2^-149 as a double (exact); x tiny */
-static inline double scaled(float x) {
-    const uint32_t b = f2u(x), e = (b >> 23) & 0xFF, m = b & 0x7FFFFF;
-    const double a = e == 0 ? (double)m : (double)((uint64_t)(m | 0x800000) << (e - 1));
-    return (b >> 31) ? -a : a;
+/* |x| < 2^63, finite: scaled by 2^64 it stays below 2^127 */
+static inline int small(float x) { return ((f2u(x) >> 23) & 0xFF) <= 189; }
+
+/* x * 2^64, exactly */
+static inline float up64(float x) {
+    const uint32_t b = f2u(x), sign = b & 0x80000000u;
+    const uint32_t sub = sign | f2u((float)(int32_t)(b & 0x7FFFFF) * 0x1p-85f);
+    return u2f((b & 0x7F800000u) ? b + (64u << 23) : sub);
 }
 
-/* v (in units of 2^-149) rounded to the float32 grid there: 1 below 2^24, then 24 bits */
-static inline double to_grid(double v) {
-    const int ex = (int)((d2u(v) >> 52) & 0x7FF) - 1023;
-    if (ex < 24) return rint(v);
-    const double step = u2d((uint64_t)(ex - 23 + 1023) << 52), inv = u2d((uint64_t)(23 - ex + 1023) << 52);
-    return rint(v * inv) * step;
+/* r / 2^64 for r on the 2^-85 grid, exactly; a subnormal result is rare, and a branch
+ * the predictor learns */
+static inline float down64(float r) {
+    const uint32_t b = f2u(r);
+    if (__builtin_expect(((b >> 23) & 0xFF) >= 65, 1)) return u2f(b - (64u << 23));
+    return u2f((b & 0x80000000u) | (uint32_t)(fabsf(r) * 0x1p85f));
 }
 
-/* the float32 whose value is v * 2^-149 (v on the grid, |v| < 2^42) */
-static inline float unscaled(double v) {
-    const uint32_t sign = signbit(v) ? 0x80000000u : 0u;
-    const uint64_t a = (uint64_t)fabs(v);
-    if (a < (1u << 24)) return u2f(sign | (uint32_t)a); /* subnormal, or the lowest exponent */
-    const int shift = 63 - __builtin_clzll(a) - 23;
-    return u2f(sign | ((uint32_t)(shift + 1) << 23) | (uint32_t)((a >> shift) & 0x7FFFFF));
+/* cond ? x : y as a bit select: the compiler turns a ternary here into a branch, which
+ * the data makes unpredictable */
+static inline float pick(int cond, float x, float y) {
+    const uint32_t m = 0u - (uint32_t)cond;
+    return u2f((f2u(x) & m) | (f2u(y) & ~m));
 }
 
-/* |x| < 2^-125: on the grid of step 2^-149 */
-static inline int lowest(float x) { return ((f2u(x) >> 24) & 0x7F) == 0; }
-
-/* normal and below 2^64 (biased exponent 1..190): scaled by 2^64 it stays finite;
- * zeros, subnormals, huge values, inf and NaN take the other paths */
-static inline int scalable(float x) {
-    const uint32_t e = (f2u(x) >> 23) & 0xFF;
-    return e >= 1 && e <= 190;
-}
-
-/* old + alpha (target - old) for scalable old and target, in float32 on the CPU's fast
- * path: both scaled by 2^64 (an exponent add, exact), so nothing is subnormal. An op
- * rounds the same at both scales while its result is normal at the original one
- * (|x| >= 2^-126, 2^-62 scaled). The difference of two such values is exact either
- * way. A product below 2^-62 is rounded instead to the original subnormal grid (2^-149,
- * 2^-85 scaled): the exact double product plus and minus 1.5 * 2^-33, whose binade has
- * that ulp, ties to even. *ok is 0 where the result would be subnormal. */
-static inline float ema_scaled(float old, float target, float alpha, int *ok) {
-    const uint32_t up = 64u << 23;
-    const float o = u2f(f2u(old) + up), t = u2f(f2u(target) + up);
-    const float d = t - o;
-    const float p = alpha * d;
+/* c * x for x scaled by 2^64 and 0 <= c <= 1, rounded as the unscaled float32 product */
+static inline float mul_scaled(float c, float x) {
+    const float p = c * x;
     const double M = 0x1.8p-33;
-    const float q = (float)(((double)alpha * (double)d + M) - M);
-    const float r = o + (fabsf(p) < 0x1p-62f ? q : p);
-    *ok = fabsf(r) >= 0x1p-62f;
-    return u2f(f2u(r) - up);
+    const float q = copysignf((float)(((double)c * (double)x + M) - M), p);
+    return pick(fabsf(p) < 0x1p-62f, q, p);
 }
 
-/* The plain float32 form: the same result as ema() (the hardware rounds the same way),
- * only slower where an operand or the result is subnormal. */
+/* The plain float32 form: form 0 eq: old + alpha (target - old); 1 algorithm2:
+ * alpha old + (1 - alpha) target. The same result as ema(), only slower where an
+ * operand or an intermediate is subnormal. */
 static inline float plain_ema(float old, float target, float alpha, float alpha_c, int form) {
     return form == 0 ? old + alpha * (target - old) : alpha * old + alpha_c * target;
 }
 
+/* the scaled form, for small old and target; alpha, alpha_c in [0, 1] */
+static inline float scaled_ema(float old, float target, float alpha, float alpha_c, int form) {
+    const float o = up64(old), t = up64(target);
+    return down64(form == 0 ? o + mul_scaled(alpha, t - o) : mul_scaled(alpha, o) + mul_scaled(alpha_c, t));
+}
+
+static inline int unit(float a) { return a >= 0.0f && a <= 1.0f; }
+
 static inline float ema(float old, float target, float alpha, float alpha_c, int form) {
-    if (form == 0 && lowest(old) && lowest(target) && alpha <= 1.0f) {
-        /* the common tiny case: o, t and the result are integers under 2^24, so the
-         * difference is exact and only the product needs rounding */
-        const double o = scaled(old), diff = scaled(target) - o;
-        if (fabs(diff) < 16777216.0) return unscaled(o + rint((double)alpha * diff));
-    }
-    if (form == 0 && (tiny(old) || tiny(target)) && scalable(old) && scalable(target)) {
-        int ok;
-        const float r = ema_scaled(old, target, alpha, &ok);
-        if (ok) return r;
-    }
-    if (tiny(old) && tiny(target) && alpha <= 1.0f && alpha_c <= 1.0f) {
-        const double o = scaled(old), t = scaled(target);
-        if (form == 0) return unscaled(to_grid(o + to_grid((double)alpha * to_grid(t - o))));
-        return unscaled(to_grid(to_grid((double)alpha * o) + to_grid((double)alpha_c * t)));
-    }
+    if (small(old) && small(target) && unit(alpha) && unit(alpha_c))
+        return scaled_ema(old, target, alpha, alpha_c, form);
     return plain_ema(old, target, alpha, alpha_c, form);
 }
 
