@@ -162,12 +162,14 @@ def test_champion_checkpoint_layout():
     assert res.spec["observation"][0] == "poi_q0" and res.spec["action"] == ["dx", "dy"]
 
 
-def test_action_noise_perturbs_training_episodes_only_and_runs_eager():
+@pytest.mark.parametrize("engine", ["eager", "fused"])
+def test_action_noise_perturbs_training_episodes_only(engine):
     """learner.action_noise: the training episodes' actions get N(0, std) added (so
-    the same teams score differently), the evaluation episode stays noise-free, a
-    seed repeats exactly, and the engine is the eager one, saying why."""
-    plain, noisy = learner_of(rover_cfg(GlobalRewardConfig())), learner_of(rover_cfg(GlobalRewardConfig(), action_noise=0.5))
-    assert noisy.engine == "eager (learner.action_noise=0.5)"
+    the same teams score differently), the evaluation episode stays noise-free, and a
+    seed repeats exactly, on both engines (test_fused.py checks they agree)."""
+    plain = learner_of(rover_cfg(GlobalRewardConfig(), engine=engine))
+    noisy = learner_of(rover_cfg(GlobalRewardConfig(), action_noise=0.5, engine=engine))
+    assert noisy.engine.startswith(engine)
     noisy.load_full_state(plain.full_state())
     team = plain.pop[:, :, :2].permute(0, 2, 1, 3)  # 2 teams [R, B, N, P]
     state = plain.full_state()
@@ -177,7 +179,8 @@ def test_action_noise_perturbs_training_episodes_only_and_runs_eager():
     plain.load_full_state(state)
     noisy.load_full_state(state)
     torch.testing.assert_close(plain.episode(team, train=False)[1], noisy.episode(team, train=False)[1])
-    runs = [Experiment(rover_cfg(GlobalRewardConfig(), action_noise=0.5)).run().curve["G"] for _ in range(2)]
+    runs = [Experiment(rover_cfg(GlobalRewardConfig(), action_noise=0.5, engine=engine)).run().curve["G"]
+            for _ in range(2)]
     np.testing.assert_array_equal(np.stack(runs[0]), np.stack(runs[1]))
 
 

@@ -43,6 +43,11 @@ SETTINGS = {
                                    "approximator.counterfactual_state=actual"],
     "D 1 rover, 17 teams": ["reward=difference", "approximator=none", "domain.n_rovers=1",
                             "learner.population_size=17"],
+    "G, action noise": ["reward=global", "approximator=none", "learner.action_noise=0.5"],
+    "D_hat local, population, action noise": ["reward=approx_difference", "approximator.signal=local",
+                                              "approximator.scope=population", "learner.action_noise=0.3"],
+    "D_hat, action noise, axis clip": ["reward=approx_difference", "learner.action_noise=2.0",
+                                       "domain.move_clip=axis"],
 }
 
 

@@ -35,8 +35,6 @@ def static_reason(cfg) -> str | None:
         return f"domain.aggregate={cfg.domain.aggregate}"
     if cfg.reward.name not in REWARD_CODES:
         return f"reward={cfg.reward.name} (a plugin)"
-    if getattr(cfg.learner, "action_noise", 0.0) > 0:
-        return f"learner.action_noise={cfg.learner.action_noise}"
     return None
 
 
@@ -56,8 +54,6 @@ def unsupported(learner) -> str | None:
         return f"reward {type(learner.reward).__name__} (a plugin)"
     if learner.approximator is not None and type(learner.approximator) is not MLPApproximator:
         return f"approximator {type(learner.approximator).__name__}"
-    if learner.cfg.action_noise > 0:
-        return f"learner.action_noise={learner.cfg.action_noise}"
     return None
 
 
@@ -79,7 +75,7 @@ class FusedRover:
         self.lib = load("rover_episode")
         self.lib.dr_rover_episode.restype = ctypes.c_int
         self.lib.dr_rover_episode.argtypes = [ctypes.POINTER(_Params), _f32, ctypes.c_int32, ctypes.c_void_p,
-                                              _f32, _f32, _f32, _f32, _f32, _f32, _f64, _f32]
+                                              _f32, _f32, _f32, _f32, _f32, _f32, _f64, _f32, _f32]
         self.lib.dr_select.restype = None
         self.lib.dr_select.argtypes = [ctypes.c_int32, ctypes.c_int32, _f32, ctypes.c_void_p, _f32, ctypes.c_void_p]
         self.lib.dr_top_m.restype = None
@@ -113,6 +109,9 @@ class FusedRover:
         if not train:
             p.reward = -1
         starts = L.domain.draw_starts(L.gens, B).contiguous()
+        noise = None
+        if train and L.cfg.action_noise > 0:  # the eager step's draws, in its order: one per step
+            noise = torch.stack([L._normal(B, N, 2) * L.cfg.action_noise for _ in range(p.T)], dim=1).contiguous()
         members, perm = members.contiguous(), perm.contiguous()
         poi_pos, poi_val = (t.contiguous() for t in L.pois)
         fitness = torch.empty(R, N, B, dtype=torch.float32) if train else None
@@ -124,7 +123,8 @@ class FusedRover:
         rc = self.lib.dr_rover_episode(
             ctypes.byref(p), _ptr(members), members.shape[2], ctypes.c_void_p(perm.data_ptr()),
             _ptr(approx.params if approx is not None else None), _ptr(starts), _ptr(poi_pos), _ptr(poi_val),
-            _ptr(fitness), _ptr(g_sum), _ptr(approx.sq_err_sum if approx is not None else None, _f64), _ptr(d_err))
+            _ptr(fitness), _ptr(g_sum), _ptr(approx.sq_err_sum if approx is not None else None, _f64), _ptr(d_err),
+            _ptr(noise))
         if rc != 0:
             raise MemoryError("the fused rover episode could not allocate its scratch memory")
         if approx is not None:

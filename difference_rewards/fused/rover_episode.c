@@ -387,10 +387,12 @@ static void approx_step(const Params *p, float *w, const float *s, const float *
  *                          [R][N][NA] population scope
  *   starts  [R][Bv][N][2]
  *   fitness [R][N][Bv] (NULL for evaluation), g_sum [R][Bv], d_err [T][R]
+ *   noise   [R][T][Bv][N][2] added to each step's actions before the move clip
+ *           (learner.action_noise, already scaled; NULL without)
  * Returns 0, or -1 if scratch memory could not be allocated. */
 int dr_rover_episode(const Params *p, const float *members, int32_t M, const int64_t *perm, float *approx,
                      const float *starts, const float *pois, const float *poi_val, float *fitness, float *g_sum,
-                     double *sq_err, float *d_err) {
+                     double *sq_err, float *d_err, const float *noise) {
     const int R = p->R, B = p->B, Bv = p->Bv, N = p->N, P = p->P, T = p->T;
     const int H = p->H > p->HA ? p->H : p->HA;
     const size_t NP = (size_t)OBS * p->H + p->H + (size_t)p->H * ACT + ACT;
@@ -437,6 +439,14 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
         for (int t = 0; t < T; t++) {
             for (int i = 0; i < N; i++)
                 act(p, PL + (size_t)i * NP * B, s + (size_t)i * OBS * B, a + (size_t)i * ACT * B, units);
+            if (noise) {
+                const float *nz = noise + ((size_t)rr * T + t) * Bv * N * 2;
+                for (int i = 0; i < N; i++)
+                    for (int b = 0; b < Bv; b++) {
+                        a[(size_t)i * ACT * B + b] += nz[((size_t)b * N + i) * 2];
+                        a[(size_t)i * ACT * B + B + b] += nz[((size_t)b * N + i) * 2 + 1];
+                    }
+            }
             for (int i = 0; i < N; i++)
                 move(p, X + (size_t)i * B, Y + (size_t)i * B, a + (size_t)i * ACT * B, a + (size_t)i * ACT * B + B);
             evaluate(p, X, Y, PX, PY, pv, g, want_d ? d : NULL, first, second, near);

@@ -80,7 +80,8 @@ class CCEAConfig(LearnerConfig):
     move clip, drawn from the trial's stream (so any value above 0 also shifts every
     later draw of the run: mutations, teams, starts). Evaluation episodes (the plotted G)
     stay noise-free. With noise, an approximator sees what different actions from
-    the same state do, which a deterministic policy never shows it. Eager engine only.
+    the same state do, which a deterministic policy never shows it. Both engines (the
+    fused one takes the same draws, one per step, before its episode).
     """
 
     name: str = "ccea"
