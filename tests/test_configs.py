@@ -25,8 +25,8 @@ def test_every_option_file_has_a_schema_and_vice_versa():
 
 
 def domain_for(group, name):
-    """A domain the option works with (learners and approximators register theirs)."""
-    domains = option(group, name).domains if group in ("learner", "approximator") else ()
+    """A domain the option works with (learners, approximators and some rewards register theirs)."""
+    domains = option(group, name).domains if group in ("learner", "approximator", "reward") else ()
     return domains[-1] if domains and domains[-1] != "*" else "bar"
 
 
@@ -143,7 +143,7 @@ def test_cli_refuses_bad_config_before_recording_anything(tmp_path):
 
 ROVER_COMBOS = list(
     itertools.product(
-        ["global", "difference", "approx_difference"],
+        ["global", "difference", "approx_difference", "fitness_critic"],
         ["individual", "population"],
         ["zero", "actual"],
         ["sum", "max"],
@@ -173,7 +173,7 @@ def test_every_rover_combination_smoke_runs(reward, scope, cs, aggregate, clip):
     )
     result = Experiment(cfg).run()
     assert result.steps == [1, 2]
-    assert ("approx_mse" in result.curve) == (reward == "approx_difference")
+    assert ("approx_mse" in result.curve) == (reward in ("approx_difference", "fitness_critic"))
     assert all(np.isfinite(v).all() for v in result.curve["G"])
 
 

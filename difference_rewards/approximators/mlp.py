@@ -73,7 +73,11 @@ class MLPApproximator:
     def observe(self, outcome) -> None:
         """One SGD step of every agent's network towards G_t on (s_i, a_i)."""
         x = torch.cat([outcome.states, outcome.actions], dim=-1)  # [R, B, N, 10]
-        target = outcome.G.unsqueeze(-1).expand(x.shape[:-1])
+        self.fit(x, outcome.G.unsqueeze(-1).expand(x.shape[:-1]))
+
+    def fit(self, x: torch.Tensor, target: torch.Tensor) -> None:
+        """One SGD step of every agent's network towards ``target [R, B, N]`` on inputs
+        ``x [R, B, N, 10]``; the squared error before the step is kept for ``approx_mse``."""
         # population scope: one network per population, gradient averaged over teams
         shared = None if self.per_individual else 1
         pred = layers_sgd_step(self.team, x, target, self.cfg.lr, shared_dim=shared)
@@ -93,8 +97,11 @@ class MLPApproximator:
 
     def predict(self, outcome) -> torch.Tensor:
         """G_hat_i(s_i, a_i) for every agent, ``[R, B, N]``, with the networks as they are now."""
+        return self.predict_inputs(torch.cat([outcome.states, outcome.actions], dim=-1))
+
+    def predict_inputs(self, x: torch.Tensor) -> torch.Tensor:
+        """The networks' outputs on inputs ``x [R, B, N, 10]``, ``[R, B, N]``."""
         L = self.team
-        x = torch.cat([outcome.states, outcome.actions], dim=-1)
         if not self.per_individual:
             L = type(L)(L.W1.unsqueeze(2), L.b1.unsqueeze(1), L.W2.unsqueeze(2), L.b2.unsqueeze(1))
         return layers_forward(L, x, out_tanh=False).squeeze(-1)

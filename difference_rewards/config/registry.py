@@ -37,7 +37,8 @@ class Option:
     it, or ``"package.module:Name"`` imported on first use (keeps torch out of jobs
     that never build it); None for options with nothing to build.
     ``label``: its short name in tables and plots (rewards: G, D, D_hat).
-    ``domains``: for learners and approximators, the domains served (``"*"``: any).
+    ``domains``: for learners and approximators, the domains served (``"*"``: any);
+    for rewards, the domains they work on (empty: every one).
     ``needs_approximator`` / ``needs_counterfactual``: for rewards.
     ``has_counterfactual``: for domains, whether analytic D exists.
     ``backend``: for learners, ``numpy`` (CPU only) or ``torch`` (CPU or CUDA).

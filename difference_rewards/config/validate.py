@@ -44,6 +44,8 @@ def validate(cfg: Config) -> Config:
             f"{reward.name!r} needs an analytic counterfactual, which domain "
             f"{domain.name!r} cannot supply; use reward=approx_difference or global",
         )
+    if reward.domains and not reward.serves(domain.name):
+        raise ConfigError("reward", f"{reward.name!r} works on domain {list(reward.domains)}, not {domain.name!r}")
     if reward.needs_approximator and approximator.target is None:
         raise ConfigError(
             "approximator",

@@ -34,7 +34,7 @@ def static_reason(cfg) -> str | None:
     if getattr(cfg.domain, "aggregate", "sum") != "sum":
         return f"domain.aggregate={cfg.domain.aggregate}"
     if cfg.reward.name not in REWARD_CODES:
-        return f"reward={cfg.reward.name} (a plugin)"
+        return f"reward={cfg.reward.name} (not in the kernel)"
     return None
 
 
@@ -51,7 +51,7 @@ def unsupported(learner) -> str | None:
     if dom.cfg.aggregate != "sum":
         return f"domain.aggregate={dom.cfg.aggregate}"
     if type(learner.reward) not in (GlobalReward, DifferenceReward, ApproxDifferenceReward):
-        return f"reward {type(learner.reward).__name__} (a plugin)"
+        return f"reward {type(learner.reward).__name__} (not in the kernel)"
     if learner.approximator is not None and type(learner.approximator) is not MLPApproximator:
         return f"approximator {type(learner.approximator).__name__}"
     return None

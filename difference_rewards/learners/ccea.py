@@ -163,15 +163,20 @@ class CCEALearner:
                 trajectory.append(pos)
             if train:
                 fitness += r
-                if measure and self.approximator is not None:
+                if measure and self.approximator is not None and not hasattr(self.reward, "finish"):
                     d_err.append((r - dom.difference(self._outcome)).abs().mean((-1, -2)))
+        critic = train and hasattr(self.reward, "finish")  # an episode-level reward (the fitness critic)
+        if critic and dom.cfg.aggregate != "max":
+            fitness = self.reward.finish(G_sum / dom.cfg.steps)  # the mean G_t: G_t's scale
         extras = {}
         if d_err:
             extras["D_hat_error"] = torch.stack(d_err).mean(0)
         if dom.cfg.aggregate == "max":
             traj = torch.stack(trajectory, dim=2)  # [R, B, T, N, 2]
             G_team = dom.episode_global(traj, self.pois)
-            if train and self.approximator is None:
+            if critic:
+                fitness = self.reward.finish(G_team)
+            elif train and self.approximator is None:
                 fitness = self.reward.episode(dom, traj, self.pois).expand_as(fitness).clone()
             return fitness, G_team, extras
         return fitness, G_sum, extras

@@ -1,9 +1,11 @@
 """Rewards: what each agent learns from. A new reward is a class (``evaluations.py``
 or a module of its own), its schema in ``configs.py``, one ``register`` call below
-(whether it needs an approximator or the domain's analytic counterfactual, and its
-label in tables) and ``conf/reward/<name>.yaml``."""
+(whether it needs an approximator or the domain's analytic counterfactual, the
+domains it works on where not every one, and its label in tables) and
+``conf/reward/<name>.yaml``."""
 from ..config.registry import register
-from .configs import ApproxDifferenceRewardConfig, DifferenceRewardConfig, GlobalRewardConfig
+from .configs import (ApproxDifferenceRewardConfig, DifferenceRewardConfig, FitnessCriticRewardConfig,
+                      GlobalRewardConfig)
 
 _AT = "difference_rewards.rewards.evaluations:"
 register("reward", "global", GlobalRewardConfig, _AT + "GlobalReward", label="G")
@@ -11,3 +13,5 @@ register("reward", "difference", DifferenceRewardConfig, _AT + "DifferenceReward
          needs_counterfactual=True)
 register("reward", "approx_difference", ApproxDifferenceRewardConfig, _AT + "ApproxDifferenceReward", label="D_hat",
          needs_approximator=True)
+register("reward", "fitness_critic", FitnessCriticRewardConfig, "difference_rewards.rewards.critic:FitnessCriticReward",
+         label="FC", needs_approximator=True, domains=("rover",))

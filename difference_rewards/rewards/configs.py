@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..config import checks
+
 
 @dataclass
 class RewardConfig:
@@ -31,3 +33,20 @@ class ApproxDifferenceRewardConfig(RewardConfig):
     """D_hat_i = G - G_hat_i(c): the paper's local approximation (Eqs. 3 and 5)."""
 
     name: str = "approx_difference"
+
+
+@dataclass
+class FitnessCriticRewardConfig(RewardConfig):
+    """A fitness critic (beyond the paper; issue 17; after Rockefeller et al., "Multi-level
+    fitness critics for cooperative coevolution", AAMAS 2020): each agent's fitness is
+    its approximator's estimate of the episode's G over its own (s_t, a_t), aggregated
+    over the episode by ``aggregate`` (``max``, the critics paper's, or ``mean``); the
+    approximator is fitted after each episode to that episode's mean G_t, from every
+    step's (s_t, a_t). Built only from the agent's own states, actions and the
+    broadcast G, like D_hat."""
+
+    name: str = "fitness_critic"
+    aggregate: str = "max"
+
+    def validate(self, prefix: str = "reward") -> None:
+        checks.one_of(f"{prefix}.aggregate", self.aggregate, ("max", "mean"))
