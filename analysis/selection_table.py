@@ -4,7 +4,8 @@
 # Per finished run of an experiment: converged G (mean of the last 10% of logged
 # points per trial) with a 95% interval over trials, D_hat's ratio to the G and D
 # runs of the same domain setting, and the selection quality (measures/selection.py)
-# of the run's reward reading and of G and D on the same trained populations. Run with
+# of the run's reward reading (D_hat, or the fitness critic: FC) and of G and D on the
+# same trained populations. Run with
 # `python analysis/selection_table.py <store uri> <experiment>`.
 
 # %%
@@ -18,6 +19,8 @@ c = MlflowClient(uri)
 runs = [r for r in c.search_runs([c.get_experiment_by_name(experiment).experiment_id])
         if r.info.status == "FINISHED" and "reward.name" in r.data.params]
 
+OWN = {"global": "G", "difference": "D", "approx_difference": "D_hat", "fitness_critic": "FC"}  # selection keys
+CRITIC_UNUSED = ("approximator.counterfactual_state", "approximator.signal", "approximator.subtract")
 READING = ("approximator.scope", "approximator.counterfactual_state", "approximator.signal", "approximator.subtract",
            "approximator.hidden", "approximator.lr")
 
@@ -42,11 +45,12 @@ rows = []
 for r in runs:
     p = r.data.params
     reward = p["reward.name"]
-    label = {"global": "G", "difference": "D"}.get(reward, "D_hat " + ", ".join(
-        f"{k.split('.')[1]}={p[k]}" for k in READING if k in p))
+    reading = READING + (("reward.aggregate",) if reward == "fitness_critic" else ())
+    label = {"global": "G", "difference": "D"}.get(reward, OWN.get(reward, "D_hat") + " " + ", ".join(
+        f"{k.split('.')[1]}={p[k]}" for k in reading if k in p and not (reward == "fitness_critic" and k in CRITIC_UNUSED)))
     group = (p.get("domain.n_rovers"), p.get("domain.radius", "None"), p.get("learner.action_noise", "0.0"))
     rows.append(dict(label=label, reward=reward, group=group, G=per_seed(r, "G"),
-                     sel={k: per_seed(r, f"selection/{k}") for k in ("G", "D", "D_hat")}))
+                     sel={k: per_seed(r, f"selection/{k}") for k in ("G", "D", OWN[reward])}))
 
 # one row per reading: the trials of a reading split over several jobs (seed=0,3 trials=3) are pooled
 pooled = {}
@@ -57,14 +61,15 @@ for row in rows:
         into["sel"][k].update(v)
 rows = list(pooled.values())
 
-ref = {(row["group"], row["reward"]): interval(row["G"].values())[0] for row in rows if row["reward"] != "approx_difference"}
+ref = {(row["group"], row["reward"]): interval(row["G"].values())[0] for row in rows
+       if row["reward"] in ("global", "difference")}
 print("| rovers, radius, action noise | reward | converged G (95% CI) | / G | / D | selection: own reward | selection: G | "
       "selection: D |")
 print("|---|---|---|---|---|---|---|---|")
 for row in sorted(rows, key=lambda x: (x["group"], x["reward"] != "global", x["reward"] != "difference", x["label"])):
     m, ci = interval(row["G"].values())
     g, d = ref.get((row["group"], "global")), ref.get((row["group"], "difference"))
-    own = {"global": "G", "difference": "D"}.get(row["reward"], "D_hat")
+    own = OWN[row["reward"]]
     sel = {k: interval(v.values()) if v else (float("nan"), float("nan")) for k, v in row["sel"].items()}
     print(f"| {', '.join(map(str, row['group']))} | {row['label']} | {m:.1f} +- {ci:.1f} | "
           f"{m / g:.2f} | {m / d:.2f} | {sel[own][0]:.3f} +- {sel[own][1]:.3f} | "

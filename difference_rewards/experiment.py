@@ -134,8 +134,9 @@ class Experiment:
 
 
     def _measure_selection(self, learner, approximator, result) -> None:
-        """Selection quality of G, D and (if this run's reward is D_hat) its reading, on
-        the trained populations (measures/selection.py), logged at the last step."""
+        """Selection quality of G, D and (if this run's reward needs an approximator: D_hat,
+        the fitness critic) its reading, under the reward's label, on the trained
+        populations (measures/selection.py), logged at the last step."""
         import dataclasses
 
         from .measures.selection import selection_quality
@@ -148,8 +149,9 @@ class Experiment:
             return Experiment(cfg).build()[3]
 
         readings = {"G": "global", "D": "difference"}
-        if option("reward", self.cfg.reward.name).needs_approximator:
-            readings["D_hat"] = None
+        own = option("reward", self.cfg.reward.name)
+        if own.needs_approximator:
+            readings[own.label] = None
         measured = selection_quality(build, readings, self._full_state(learner, approximator),
                                      self.cfg.measure.selection_teams)
         result.measured.update(measured)
