@@ -1,6 +1,7 @@
 """The fitness critic reading (reward=fitness_critic, beyond the paper; issue 17):
 an agent's fitness is its critic's estimate along its own trajectory, taken before
-the critic is fitted to the episode's mean G_t."""
+the critic is fitted to the episode's mean G_t. These check the eager reference;
+tests/test_fused.py checks the kernel against it."""
 import numpy as np
 import pytest
 import torch
@@ -20,9 +21,8 @@ def critic_learner(*over):
 @pytest.mark.parametrize("scope", ["population", "individual"])
 @pytest.mark.parametrize("aggregate", ["max", "mean"])
 def test_fitness_is_the_critics_estimate_along_the_trajectory_then_it_fits_the_episode(scope, aggregate):
-    learner = critic_learner(f"approximator.scope={scope}", f"reward.aggregate={aggregate}")
+    learner = critic_learner(f"approximator.scope={scope}", f"reward.aggregate={aggregate}", "learner.engine=eager")
     approx, reward = learner.approximator, learner.reward
-    assert learner.engine.startswith("eager")
     k = learner.pop.shape[2]
     approx.extend(torch.arange(k).expand(2, learner.domain.n_agents, k))
     members = torch.arange(2 * k).expand(2, learner.domain.n_agents, 2 * k).permute(0, 2, 1)[:, :3]  # 3 teams
@@ -59,7 +59,8 @@ def test_a_seed_repeats_and_the_run_logs_the_critics_error():
     (["experiment=bar_paper", "reward=fitness_critic"], "reward"),
     (["experiment=rover10_paper", "reward=fitness_critic", "reward.aggregate=min"], "reward.aggregate"),
     (["experiment=rover10_paper", "reward=fitness_critic", "approximator=none"], "approximator"),
-    (["experiment=rover10_paper", "reward=fitness_critic", "learner.engine=fused"], "learner.engine"),
+    (["experiment=rover10_paper", "reward=fitness_critic", "learner.engine=fused", "domain.aggregate=max"],
+     "learner.engine"),
 ])
 def test_bad_critic_settings_are_refused_before_compute(over, field):
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):

@@ -48,6 +48,10 @@ SETTINGS = {
                                               "approximator.scope=population", "learner.action_noise=0.3"],
     "D_hat, action noise, axis clip": ["reward=approx_difference", "learner.action_noise=2.0",
                                        "domain.move_clip=axis"],
+    "critic max, population": ["reward=fitness_critic", "approximator.scope=population"],
+    "critic mean, individual": ["reward=fitness_critic", "reward.aggregate=mean"],
+    "critic max, individual, noise, 3 rovers": ["reward=fitness_critic", "learner.action_noise=0.5",
+                                                "domain.n_rovers=3", "domain.n_pois=4"],
 }
 
 

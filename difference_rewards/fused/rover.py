@@ -20,11 +20,11 @@ _f64 = ctypes.POINTER(ctypes.c_double)
 
 class _Params(ctypes.Structure):
     _fields_ = [(n, ctypes.c_int32) for n in ("R", "B", "Bv", "N", "P", "T", "H", "HA", "reward", "clip_axis",
-                                               "population", "cf_actual", "measure", "local", "before")] + \
+                                               "population", "cf_actual", "measure", "local", "before", "critic")] + \
                [(n, ctypes.c_float) for n in ("world", "move_limit", "delta_min", "radius", "sensor_radius", "lr")]
 
 
-REWARD_CODES = {"global": 0, "difference": 1, "approx_difference": 2}
+REWARD_CODES = {"global": 0, "difference": 1, "approx_difference": 2, "fitness_critic": 3}
 
 
 def static_reason(cfg) -> str | None:
@@ -41,6 +41,7 @@ def static_reason(cfg) -> str | None:
 def unsupported(learner) -> str | None:
     """Why ``learner``'s setting cannot run fused (None if it can)."""
     from ..approximators.mlp import MLPApproximator
+    from ..rewards.critic import FitnessCriticReward
     from ..rewards.evaluations import ApproxDifferenceReward, DifferenceReward, GlobalReward
 
     dom = learner.domain
@@ -50,7 +51,7 @@ def unsupported(learner) -> str | None:
         return f"dtype {learner.dtype}"
     if dom.cfg.aggregate != "sum":
         return f"domain.aggregate={dom.cfg.aggregate}"
-    if type(learner.reward) not in (GlobalReward, DifferenceReward, ApproxDifferenceReward):
+    if type(learner.reward) not in (GlobalReward, DifferenceReward, ApproxDifferenceReward, FitnessCriticReward):
         return f"reward {type(learner.reward).__name__} (not in the kernel)"
     if learner.approximator is not None and type(learner.approximator) is not MLPApproximator:
         return f"approximator {type(learner.approximator).__name__}"
@@ -83,7 +84,8 @@ class FusedRover:
         self.learner = learner
         dom, c = learner.domain, learner.domain.cfg
         approx = learner.approximator
-        code = {"GlobalReward": 0, "DifferenceReward": 1, "ApproxDifferenceReward": 2}[type(learner.reward).__name__]
+        code = {"GlobalReward": 0, "DifferenceReward": 1, "ApproxDifferenceReward": 2,
+                "FitnessCriticReward": 3}[type(learner.reward).__name__]
         self.base = dict(
             N=dom.n_agents, P=c.n_pois, T=c.steps, H=learner.policy.hidden,
             HA=approx.shape.hidden if approx is not None else 0, reward=code,
@@ -92,6 +94,7 @@ class FusedRover:
             cf_actual=int(approx is not None and approx.cfg.counterfactual_state == "actual"),
             local=int(approx is not None and approx.cfg.signal == "local"),
             before=int(approx is not None and approx.cfg.subtract == "before"),
+            critic={"max": 1, "mean": 2}[learner.reward.cfg.aggregate] if code == 3 else 0,
             world=c.world_size, move_limit=c.move_limit, delta_min=c.delta_min,
             radius=c.radius if c.radius is not None else -1.0,
             sensor_radius=c.sensor_radius if c.sensor_radius is not None else -1.0,

@@ -28,13 +28,14 @@ extern float tanhf(float);
 
 typedef struct {
     int32_t R, B, Bv, N, P, T, H, HA; /* B lanes (padded to whole vectors), Bv of them real teams */
-    int32_t reward;         /* -1 none (evaluation), 0 G, 1 D, 2 D_hat */
+    int32_t reward;         /* -1 none (evaluation), 0 G, 1 D, 2 D_hat, 3 fitness critic */
     int32_t clip_axis;      /* 0: clip the move's norm, 1: each coordinate */
     int32_t population;     /* approximator scope: 1 one network per population */
     int32_t cf_actual;      /* counterfactual state: 0 zero, 1 the agent's sensors */
     int32_t measure;        /* write d_err */
     int32_t local;          /* D_hat's first term: 0 the broadcast G_t, 1 the agent's own G_hat(s_i, a_i) */
     int32_t before;         /* G_hat terms from the network before this step's update (1) or after (0) */
+    int32_t critic;         /* reward 3, the fitness critic: its aggregate over the steps, 1 max, 2 mean */
     float world, move_limit, delta_min, radius, sensor_radius; /* radius <= 0: none */
     float lr;
 } Params;
@@ -398,13 +399,15 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
     const size_t NP = (size_t)OBS * p->H + p->H + (size_t)p->H * ACT + ACT;
     const size_t NA = (size_t)XIN * p->HA + 2 * (size_t)p->HA + 1;
     const size_t NB = (size_t)N * B;
-    const int lanes_approx = p->reward == 2 && !p->population;
+    const int lanes_approx = (p->reward == 2 || p->reward == 3) && !p->population;
+    /* the fitness critic's inputs of every step, fitted after the episode: [T][N][XIN][B] */
+    float *xs = p->reward == 3 ? malloc(sizeof(float) * (size_t)T * N * XIN * B) : NULL;
     /* s, a, g, d, r, first, second, near, hidden/scratch, X, Y, PX, PY, f, policy and approximator lanes */
     size_t n_float = NB * OBS + NB * ACT + B + NB + B + 2 * (size_t)B + (size_t)B + (size_t)(2 * H + 5) * B
                      + 2 * NB + 2 * (size_t)P + NB + NB * NP + (lanes_approx ? NB * NA : 0);
     float *buf = calloc(n_float, sizeof(float)); /* padded lanes stay zero: finite, and never read out */
     vf *units = malloc(sizeof(vf) * 2 * (size_t)H); /* hidden units of one block (heap: H is the user's) */
-    if (!buf || !units) { free(buf); free(units); return -1; }
+    if (!buf || !units || (p->reward == 3 && !xs)) { free(buf); free(units); free(xs); return -1; }
     float *s = buf, *a = s + NB * OBS, *g = a + NB * ACT, *d = g + B, *r = d + NB, *first = r + B,
           *second = first + B, *scratch = second + B + B, *X = scratch + (size_t)(2 * H + 5) * B, *Y = X + NB,
           *PX = Y + NB, *PY = PX + P, *f = PY + P, *PL = f + NB, *AL = PL + NB * NP;
@@ -452,7 +455,16 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
             evaluate(p, X, Y, PX, PY, pv, g, want_d ? d : NULL, first, second, near);
             for (int b = 0; b < Bv; b++) gs[b] += g[b];
             double err_abs = 0.0;
-            for (int i = 0; i < N && p->reward >= 0; i++) {
+            for (int i = 0; i < N && p->reward == 3; i++) { /* the critic's score, before it is fitted */
+                float *fi = f + (size_t)i * B, *xt = xs + ((size_t)t * N + i) * XIN * B;
+                memcpy(xt, s + (size_t)i * OBS * B, sizeof(float) * OBS * B);
+                memcpy(xt + (size_t)OBS * B, a + (size_t)i * ACT * B, sizeof(float) * ACT * B);
+                const float *w = p->population ? approx + ((size_t)rr * N + i) * NA : AL + (size_t)i * NA * B;
+                forward_generic(p, w, xt, xt + (size_t)OBS * B, XIN, r, scratch);
+                for (int b = 0; b < B; b++)
+                    fi[b] = t == 0 ? r[b] : p->critic == 2 ? fi[b] + r[b] : (r[b] > fi[b] || isnan(r[b])) ? r[b] : fi[b];
+            }
+            for (int i = 0; i < N && p->reward >= 0 && p->reward != 3; i++) {
                 float *fi = f + (size_t)i * B;
                 const float *ri = g;
                 if (p->reward == 1) ri = d + (size_t)i * B;
@@ -472,6 +484,19 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
             if (p->reward == 2 && p->measure) d_err[(size_t)t * R + rr] = (float)(err_abs / ((double)N * Bv));
             if (t + 1 < T) sense(p, X, Y, PX, PY, pv, s);
         }
+        if (p->reward == 3) { /* the critic: mean score, then one SGD step per step towards the mean G_t */
+            if (p->critic == 2)
+                for (size_t q = 0; q < NB; q++) f[q] /= (float)T;
+            for (int b = 0; b < B; b++) first[b] = b < Bv ? gs[b] / (float)T : 0.0f;
+            for (int t = 0; t < T; t++)
+                for (int i = 0; i < N; i++) {
+                    const float *xt = xs + ((size_t)t * N + i) * XIN * B, *at = xt + (size_t)OBS * B;
+                    if (p->population)
+                        approx_step(p, approx + ((size_t)rr * N + i) * NA, xt, at, first, r, scratch, sq_err);
+                    else
+                        approx_step_lanes(p, AL + (size_t)i * NA * B, xt, at, first, r, sq_err, units, units + H);
+                }
+        }
         if (fitness)
             for (int i = 0; i < N; i++) memcpy(fitness + ((size_t)rr * N + i) * Bv, f + (size_t)i * B, sizeof(float) * Bv);
         if (lanes_approx) /* the trained networks back to their members */
@@ -484,6 +509,7 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
     }
     free(buf);
     free(units);
+    free(xs);
     return 0;
 }
 
