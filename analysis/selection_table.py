@@ -46,11 +46,12 @@ for r in runs:
     p = r.data.params
     reward = p["reward.name"]
     reading = READING + (("reward.aggregate",) if reward == "fitness_critic" else ())
-    label = {"global": "G", "difference": "D"}.get(reward, OWN.get(reward, "D_hat") + " " + ", ".join(
+    label = {"global": "G", "difference": "D"}.get(reward, OWN.get(reward, reward) + " " + ", ".join(
         f"{k.split('.')[1]}={p[k]}" for k in reading if k in p and not (reward == "fitness_critic" and k in CRITIC_UNUSED)))
-    group = (p.get("domain.n_rovers"), p.get("domain.radius", "None"), p.get("learner.action_noise", "0.0"))
+    group = (p.get("domain.n_rovers"), p.get("domain.radius", "None"), p.get("learner.action_noise", "0.0"),
+             p.get("domain.aggregate", "sum"))
     rows.append(dict(label=label, reward=reward, group=group, G=per_seed(r, "G"),
-                     sel={k: per_seed(r, f"selection/{k}") for k in ("G", "D", OWN[reward])}))
+                     sel={k: per_seed(r, f"selection/{k}") for k in ("G", "D", OWN.get(reward, reward))}))
 
 # one row per reading: the trials of a reading split over several jobs (seed=0,3 trials=3) are pooled
 pooled = {}
@@ -63,13 +64,13 @@ rows = list(pooled.values())
 
 ref = {(row["group"], row["reward"]): interval(row["G"].values())[0] for row in rows
        if row["reward"] in ("global", "difference")}
-print("| rovers, radius, action noise | reward | converged G (95% CI) | / G | / D | selection: own reward | selection: G | "
+print("| rovers, radius, action noise, aggregate | reward | converged G (95% CI) | / G | / D | selection: own reward | selection: G | "
       "selection: D |")
 print("|---|---|---|---|---|---|---|---|")
 for row in sorted(rows, key=lambda x: (x["group"], x["reward"] != "global", x["reward"] != "difference", x["label"])):
     m, ci = interval(row["G"].values())
     g, d = ref.get((row["group"], "global")), ref.get((row["group"], "difference"))
-    own = OWN[row["reward"]]
+    own = OWN.get(row["reward"], row["reward"])
     sel = {k: interval(v.values()) if v else (float("nan"), float("nan")) for k, v in row["sel"].items()}
     print(f"| {', '.join(map(str, row['group']))} | {row['label']} | {m:.1f} +- {ci:.1f} | "
           f"{m / g:.2f} | {m / d:.2f} | {sel[own][0]:.3f} +- {sel[own][1]:.3f} | "

@@ -127,7 +127,7 @@ class Experiment:
             from .measures.run import measure
 
             m = measure(self.cfg, result.state, in_worker=self.in_worker)
-            result.measured = m.metrics(self.cfg.reward.name)
+            result.measured.update(m.metrics(self.cfg.reward.name))  # beside the selection measure
             if self.tracker is not None and result.steps:
                 self.tracker.log_step(result.steps[-1], result.measured, self.seeds)
         return result

@@ -184,7 +184,7 @@ def test_action_noise_perturbs_training_episodes_only(engine):
     np.testing.assert_array_equal(np.stack(runs[0]), np.stack(runs[1]))
 
 
-@pytest.mark.parametrize("value", [-0.1, float("inf"), float("nan")])
+@pytest.mark.parametrize("value", [-0.1, float("inf"), float("nan"), 1e7, 1e300])
 def test_action_noise_must_be_finite_and_non_negative(value):
     from difference_rewards.config import ConfigError, validate
 

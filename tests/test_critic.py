@@ -58,10 +58,10 @@ def test_a_seed_repeats_and_the_run_logs_the_critics_error():
 @pytest.mark.parametrize("over,field", [
     (["experiment=bar_paper", "reward=fitness_critic"], "reward"),
     (["experiment=rover10_paper", "reward=fitness_critic", "reward.aggregate=min"], "reward.aggregate"),
-    (["experiment=rover10_paper", "reward=fitness_critic", "approximator=none"], "approximator"),
+    (["experiment=rover10_paper", "reward=fitness_critic", "approximator=none"], "approximator.*approximator=mlp"),
     (["experiment=rover10_paper", "reward=fitness_critic", "learner.engine=fused", "domain.aggregate=max"],
      "learner.engine"),
 ])
 def test_bad_critic_settings_are_refused_before_compute(over, field):
-    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+    with pytest.raises(ConfigError, match=field):
         validate(to_config(compose(over)))

@@ -7,7 +7,7 @@ from dataclasses import fields, is_dataclass
 
 from . import checks
 from .errors import ConfigError
-from .registry import AXES, option
+from .registry import AXES, option, options
 from .schema import SCALES, Config
 
 
@@ -47,10 +47,12 @@ def validate(cfg: Config) -> Config:
     if reward.domains and not reward.serves(domain.name):
         raise ConfigError("reward", f"{reward.name!r} works on domain {list(reward.domains)}, not {domain.name!r}")
     if reward.needs_approximator and approximator.target is None:
+        fits = [o.name for o in options("approximator").values() if o.target is not None and o.serves(domain.name)]
         raise ConfigError(
             "approximator",
             f"reward {reward.name!r} needs a private approximator; choose one "
-            f"(e.g. approximator=table), not {approximator.name!r}",
+            f"(for domain {domain.name!r}: {', '.join(f'approximator={n}' for n in fits) or 'none fits'}), "
+            f"not {approximator.name!r}",
         )
     if not learner.serves(domain.name):
         raise ConfigError(

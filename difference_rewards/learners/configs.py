@@ -58,6 +58,10 @@ class ValueTableConfig(LearnerConfig):
         checks.one_of(f"{prefix}.engine", self.engine, ("auto", "fused", "eager"))
 
 
+# beyond this, a noisy move's float32 norm overflows (about 1.8e19) and rovers stop dead
+MAX_ACTION_NOISE = 1e6
+
+
 @dataclass
 class CCEAConfig(LearnerConfig):
     """Cooperative coevolution (paper Alg. 3): one population of policies per rover.
@@ -99,8 +103,9 @@ class CCEAConfig(LearnerConfig):
     def validate(self, prefix: str = "learner") -> None:
         checks.positive(f"{prefix}.generations", self.generations)
         checks.non_negative(f"{prefix}.action_noise", self.action_noise)
-        if not math.isfinite(self.action_noise):
-            raise ConfigError(f"{prefix}.action_noise", f"must be finite, got {self.action_noise!r}")
+        if not (math.isfinite(self.action_noise) and self.action_noise <= MAX_ACTION_NOISE):
+            raise ConfigError(f"{prefix}.action_noise", f"must be finite and at most {MAX_ACTION_NOISE:g} (world "
+                              f"units; a move is clipped to move_limit), got {self.action_noise!r}")
         if self.population_size < 1:
             raise ConfigError(f"{prefix}.population_size", f"must be >= 1, got {self.population_size}")
         checks.positive(f"{prefix}.hidden", self.hidden)
