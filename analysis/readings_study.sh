@@ -1,7 +1,8 @@
 #!/bin/bash
 # Issue 17 readings at 10 rovers, 3000 generations, 10 trials, with the selection measure; then 100 rovers
-# Usage: STORE=sqlite:///study.db analysis/readings_study.sh   (about 30 min on 2 cores); then
-#   python analysis/selection_table.py sqlite:///study.db issue17-readings   (and issue17-rover100)
+# Usage: STORE=sqlite:///study.db analysis/readings_study.sh; then
+#   python analysis/selection_table.py sqlite:///study.db issue17-readings   (and issue17-rover100,
+#   issue17-noise, issue17-critic)
 DR=${DR:-dr-train}
 COMMON="experiment=rover10_paper trials=10 measure.selection_teams=20 tracking.experiment=issue17-readings tracking.uri=${STORE:-sqlite:///mlflow.db} progress=off"
 set -x
@@ -14,7 +15,13 @@ $DR -m $COMMON domain.radius=5 domain.sensor_radius=5 reward=approx_difference a
 C100="experiment=rover100_paper trials=4 learner.generations=300 log_every=30 measure.selection_teams=10 tracking.experiment=issue17-rover100 tracking.uri=${STORE:-sqlite:///mlflow.db} progress=off"
 $DR -m $C100 reward=global,difference approximator=none
 $DR -m $C100 reward=approx_difference approximator.scope=population approximator.signal=broadcast,local
-# exploration noise on training actions (learner.action_noise, eager engine); G and D with the same noise are the references
+# exploration noise on training actions (learner.action_noise, fused engine); G and D with the same noise are the references
 NOISE="experiment=rover10_paper trials=${NOISE_TRIALS:-10} learner.generations=${NOISE_GENERATIONS:-3000} learner.action_noise=0.3 measure.selection_teams=20 tracking.experiment=issue17-noise tracking.uri=${STORE:-sqlite:///mlflow.db} progress=off"
 $DR -m $NOISE reward=global,difference approximator=none
 $DR -m $NOISE reward=approx_difference approximator.scope=population,individual approximator.signal=local
+# local advantage under noise: A_i = G_hat_i(s_i, a_i) - G_hat_i(s_i, 0), the agent's own critic's advantage over the zero move
+$DR -m $NOISE reward=approx_difference approximator.scope=population,individual approximator.signal=local approximator.counterfactual_state=actual
+# fitness critics (reward=fitness_critic): fitness = max or mean of the agent's critic along its trajectory; G and D references
+CRITIC="experiment=rover10_paper trials=10 measure.selection_teams=20 tracking.experiment=issue17-critic tracking.uri=${STORE:-sqlite:///mlflow.db} progress=off"
+$DR -m $CRITIC reward=fitness_critic approximator.scope=population,individual reward.aggregate=max,mean
+$DR -m $CRITIC reward=global,difference approximator=none
