@@ -2,8 +2,8 @@
 # # Readings with their selection quality
 #
 # Per finished run of an experiment: converged G (mean of the last 10% of logged
-# points per trial) with a 95% interval over trials, D_hat's ratio to the G and D
-# runs of the same domain setting, and the selection quality (measures/selection.py)
+# points per trial) with a 95% interval over trials, its ratio to the G and D runs of
+# the same domain setting (95% percentile-bootstrap interval, trials resampled), and the selection quality (measures/selection.py)
 # of the run's reward reading (D_hat, or the fitness critic: FC) and of G and D on the
 # same trained populations. Run with
 # `python analysis/selection_table.py <store uri> <experiment>`.
@@ -62,17 +62,28 @@ for row in rows:
         into["sel"][k].update(v)
 rows = list(pooled.values())
 
-ref = {(row["group"], row["reward"]): interval(row["G"].values())[0] for row in rows
+ref = {(row["group"], row["reward"]): np.asarray(list(row["G"].values()), dtype=float) for row in rows
        if row["reward"] in ("global", "difference")}
+boot = np.random.default_rng(0)
+
+
+def ratio(num, den, n=10_000):
+    """mean(num) / mean(den) with a 95% percentile-bootstrap interval, trials resampled on both sides."""
+    num = np.asarray(list(num), dtype=float)
+    r = num[boot.integers(0, len(num), (n, len(num)))].mean(1) / den[boot.integers(0, len(den), (n, len(den)))].mean(1)
+    lo, hi = np.percentile(r, [2.5, 97.5])
+    return f"{num.mean() / den.mean():.2f} [{lo:.2f}, {hi:.2f}]"
+
 print("| rovers, radius, action noise, aggregate | reward | converged G (95% CI) | / G | / D | selection: own reward | selection: G | "
       "selection: D |")
 print("|---|---|---|---|---|---|---|---|")
 for row in sorted(rows, key=lambda x: (x["group"], x["reward"] != "global", x["reward"] != "difference", x["label"])):
     m, ci = interval(row["G"].values())
     g, d = ref.get((row["group"], "global")), ref.get((row["group"], "difference"))
+    have = g is not None and d is not None
     own = OWN.get(row["reward"], row["reward"])
     sel = {k: interval(v.values()) if v else (float("nan"), float("nan")) for k, v in row["sel"].items()}
     print(f"| {', '.join(map(str, row['group']))} | {row['label']} | {m:.1f} +- {ci:.1f} | "
-          f"{m / g:.2f} | {m / d:.2f} | {sel[own][0]:.3f} +- {sel[own][1]:.3f} | "
+          f"{ratio(row['G'].values(), g)} | {ratio(row['G'].values(), d)} | {sel[own][0]:.3f} +- {sel[own][1]:.3f} | "
           f"{sel['G'][0]:.3f} +- {sel['G'][1]:.3f} | {sel['D'][0]:.3f} +- {sel['D'][1]:.3f} |"
-          if g and d else f"| {row['group']} | {row['label']} | {m:.1f} +- {ci:.1f} | - | - | - | - | - |")
+          if have else f"| {row['group']} | {row['label']} | {m:.1f} +- {ci:.1f} | - | - | - | - | - |")
