@@ -14,6 +14,8 @@ import sys
 import numpy as np
 from mlflow.tracking import MlflowClient
 
+from difference_rewards.analysis import bootstrap_ratio
+
 uri, experiment = sys.argv[1], sys.argv[2]
 c = MlflowClient(uri)
 runs = [r for r in c.search_runs([c.get_experiment_by_name(experiment).experiment_id])
@@ -64,15 +66,12 @@ rows = list(pooled.values())
 
 ref = {(row["group"], row["reward"]): np.asarray(list(row["G"].values()), dtype=float) for row in rows
        if row["reward"] in ("global", "difference")}
-boot = np.random.default_rng(0)
 
 
-def ratio(num, den, n=10_000):
-    """mean(num) / mean(den) with a 95% percentile-bootstrap interval, trials resampled on both sides."""
-    num = np.asarray(list(num), dtype=float)
-    r = num[boot.integers(0, len(num), (n, len(num)))].mean(1) / den[boot.integers(0, len(den), (n, len(den)))].mean(1)
-    lo, hi = np.percentile(r, [2.5, 97.5])
-    return f"{num.mean() / den.mean():.2f} [{lo:.2f}, {hi:.2f}]"
+def ratio(num, den):
+    """mean(num) / mean(den) with its 95% bootstrap interval (difference_rewards.analysis)."""
+    r, lo, hi = bootstrap_ratio(list(num), den)
+    return f"{r:.2f} [{lo:.2f}, {hi:.2f}]"
 
 print("| rovers, radius, action noise, aggregate | reward | converged G (95% CI) | / G | / D | selection: own reward | selection: G | "
       "selection: D |")

@@ -123,3 +123,27 @@ def test_study_ranks_equal_pandas_average_ranks_with_ties_and_nan():
     x = np.random.default_rng(3).integers(0, 6, 200).astype(float)
     x[::17] = np.nan
     np.testing.assert_array_equal(_rank(x), pd.Series(x).rank().to_numpy())
+
+
+@pytest.mark.slow
+def test_selection_table_prints_each_reading_with_its_ratios_and_selection(tmp_path, store):
+    """analysis/selection_table.py on a store with G, D and a fitness-critic run: one row
+    each, ratios to G and D with bootstrap intervals, the critic's own selection read
+    from its ``selection/FC`` metric."""
+    import subprocess
+    import sys
+
+    from difference_rewards.config.resources import notebooks_dir
+
+    proc = dr_train(["-m", "experiment=rover10_paper", "reward=global,difference,fitness_critic", "trials=2",
+                     "learner.generations=2", "log_every=1", "domain.steps=4", "learner.population_size=3",
+                     "measure.selection_teams=2", f"tracking.uri={store}", "tracking.experiment=sel", "progress=off",
+                     f"hydra.sweep.dir={tmp_path / 's'}"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = subprocess.run([sys.executable, str(notebooks_dir() / "selection_table.py"), store, "sel"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = [line.split(" | ") for line in out.stdout.splitlines()[2:]]
+    assert [r[1] for r in rows][:2] == ["G", "D"] and rows[2][1].startswith("FC scope=individual")
+    assert rows[0][3].startswith("1.00 [") and rows[1][4].startswith("1.00 [")  # each against itself
+    assert all("nan" not in r[5] for r in rows), out.stdout  # the critic's own selection was logged
