@@ -155,6 +155,7 @@ class CCEALearner:
         G_sum = torch.zeros(pos.shape[:-2], device=self.device, dtype=self.dtype)
         trajectory, d_err = [], []
         states = dom.observe(pos, self.pois)
+        critic = train and hasattr(self.reward, "finish")  # an episode-level reward (the fitness critic)
         for t in range(dom.cfg.steps):
             last = t + 1 == dom.cfg.steps
             pos, states, G_t, r = self.step(team, pos, states, train, last)
@@ -163,9 +164,8 @@ class CCEALearner:
                 trajectory.append(pos)
             if train:
                 fitness += r
-                if measure and self.approximator is not None and not hasattr(self.reward, "finish"):
+                if measure and self.approximator is not None and not critic:
                     d_err.append((r - dom.difference(self._outcome)).abs().mean((-1, -2)))
-        critic = train and hasattr(self.reward, "finish")  # an episode-level reward (the fitness critic)
         if critic and dom.cfg.aggregate != "max":
             fitness = self.reward.finish(G_sum / dom.cfg.steps)  # the mean G_t: G_t's scale
         extras = {}
