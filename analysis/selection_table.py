@@ -6,7 +6,9 @@
 # the same domain setting (95% percentile-bootstrap interval, trials resampled), and the selection quality (measures/selection.py)
 # of the run's reward reading (D_hat, or the fitness critic: FC) and of G and D on the
 # same trained populations. Run with
-# `python analysis/selection_table.py <store uri> <experiment>`.
+# `python analysis/selection_table.py <store uri> <experiment> [final|fresh]`: the
+# runs whose selection measure scored the trained populations (`final`, the default)
+# or the initial ones (`measure.selection_at=fresh`).
 
 # %%
 import sys
@@ -17,9 +19,16 @@ from mlflow.tracking import MlflowClient
 from difference_rewards.analysis import bootstrap_ratio
 
 uri, experiment = sys.argv[1], sys.argv[2]
+scored = sys.argv[3] if len(sys.argv) > 3 else "final"
+if scored not in ("final", "fresh"):
+    sys.exit(f"error: the populations scored are 'final' or 'fresh', got {scored!r}")
 c = MlflowClient(uri)
-runs = [r for r in c.search_runs([c.get_experiment_by_name(experiment).experiment_id])
-        if r.info.status == "FINISHED" and "reward.name" in r.data.params]
+found = c.get_experiment_by_name(experiment)
+if found is None:
+    sys.exit(f"error: no experiment {experiment!r} in {uri}")
+runs = [r for r in c.search_runs([found.experiment_id])
+        if r.info.status == "FINISHED" and "reward.name" in r.data.params
+        and r.data.params.get("measure.selection_at", "final") == scored]
 
 OWN = {"global": "G", "difference": "D", "approx_difference": "D_hat", "fitness_critic": "FC"}  # selection keys
 CRITIC_UNUSED = ("approximator.counterfactual_state", "approximator.signal", "approximator.subtract")
@@ -79,10 +88,10 @@ print("|---|---|---|---|---|---|---|---|")
 for row in sorted(rows, key=lambda x: (x["group"], x["reward"] != "global", x["reward"] != "difference", x["label"])):
     m, ci = interval(row["G"].values())
     g, d = ref.get((row["group"], "global")), ref.get((row["group"], "difference"))
-    have = g is not None and d is not None
     own = OWN.get(row["reward"], row["reward"])
     sel = {k: interval(v.values()) if v else (float("nan"), float("nan")) for k, v in row["sel"].items()}
-    print(f"| {', '.join(map(str, row['group']))} | {row['label']} | {m:.1f} +- {ci:.1f} | "
-          f"{ratio(row['G'].values(), g)} | {ratio(row['G'].values(), d)} | {sel[own][0]:.3f} +- {sel[own][1]:.3f} | "
-          f"{sel['G'][0]:.3f} +- {sel['G'][1]:.3f} | {sel['D'][0]:.3f} +- {sel['D'][1]:.3f} |"
-          if have else f"| {row['group']} | {row['label']} | {m:.1f} +- {ci:.1f} | - | - | - | - | - |")
+    to_g = ratio(row["G"].values(), g) if g is not None else "-"  # no reference run of this setting
+    to_d = ratio(row["G"].values(), d) if d is not None else "-"
+    print(f"| {', '.join(map(str, row['group']))} | {row['label']} | {m:.1f} +- {ci:.1f} | {to_g} | {to_d} | "
+          f"{sel[own][0]:.3f} +- {sel[own][1]:.3f} | {sel['G'][0]:.3f} +- {sel['G'][1]:.3f} | "
+          f"{sel['D'][0]:.3f} +- {sel['D'][1]:.3f} |")

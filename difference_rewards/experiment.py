@@ -81,7 +81,12 @@ class Experiment:
             if self.tracker is not None:
                 self.tracker.log_step(step, metrics, self.seeds)
 
-        if self.state_path is not None and self.state_path.exists():
+        selection = self.cfg.measure.selection_teams > 0 and hasattr(learner, "candidates")
+        resuming = self.state_path is not None and self.state_path.exists()
+        if selection and self.cfg.measure.selection_at == "fresh":
+            # the initial populations; a resumed run logged them before its first checkpoint
+            self._measure_selection(learner, approximator, result, log_step=None if resuming else 0)
+        if resuming:
             self._resume(learner, approximator, result)
 
         def on_checkpoint(step: int, state: dict) -> None:
@@ -121,8 +126,9 @@ class Experiment:
         if approximator is not None:
             result.state.update({k: _numpy(v) for k, v in approximator.state_dict().items()})
         result.spec = self.spec
-        if self.cfg.measure.selection_teams > 0 and hasattr(learner, "candidates"):
-            self._measure_selection(learner, approximator, result)
+        if selection and self.cfg.measure.selection_at == "final":
+            self._measure_selection(learner, approximator, result,
+                                    log_step=result.steps[-1] if result.steps else None)
         if self.cfg.measure.samples > 0:  # factoredness / learnability of what was trained
             from .measures.run import measure
 
@@ -133,10 +139,10 @@ class Experiment:
         return result
 
 
-    def _measure_selection(self, learner, approximator, result) -> None:
+    def _measure_selection(self, learner, approximator, result, log_step: int | None) -> None:
         """Selection quality of G, D and (if this run's reward needs an approximator: D_hat,
-        the fitness critic) its reading, under the reward's label, on the trained
-        populations (measures/selection.py), logged at the last step."""
+        the fitness critic) its reading, under the reward's label, on the learner's
+        populations as they are now (measures/selection.py), logged at ``log_step``."""
         import dataclasses
 
         from .measures.selection import selection_quality
@@ -155,8 +161,8 @@ class Experiment:
         measured = selection_quality(build, readings, self._full_state(learner, approximator),
                                      self.cfg.measure.selection_teams)
         result.measured.update(measured)
-        if self.tracker is not None and result.steps:
-            self.tracker.log_step(result.steps[-1], measured, self.seeds)
+        if self.tracker is not None and log_step is not None:
+            self.tracker.log_step(log_step, measured, self.seeds)
 
     @staticmethod
     def _full_state(learner, approximator) -> dict[str, np.ndarray]:

@@ -99,6 +99,7 @@ def test_every_combination_smoke_runs(reward, exploration, ema, cf):
         ("seed=-1", "seed"),
         ("trials=0", "trials"),
         ("device=cuda", "device"),
+        ("measure.selection_at=start", "measure.selection_at"),
     ],
 )
 def test_bad_values_are_refused_naming_the_field(override, field):

@@ -9,6 +9,7 @@ streams D_hat picks exactly G's survivors and champions, generation after genera
 One approximator per individual breaks the invariant: the constant becomes each
 lineage's own.
 """
+import numpy as np
 import torch
 
 from conftest import compose
@@ -92,3 +93,18 @@ def test_selection_quality_is_measured_and_shows_the_invariant():
     assert ((m["selection/G"] >= -1) & (m["selection/G"] <= 1)).all() and (m["selection/G_ci95"] > 0).all()
     assert (m["selection/D_hat"] == m["selection/G"]).all()
     assert not (m["selection/D"] == m["selection/G"]).all()
+
+
+def test_fresh_selection_measure_scores_the_initial_populations_and_leaves_training_alone():
+    """``measure.selection_at=fresh`` scores the untrained populations (still G's ranking
+    for zero-state per-population D_hat) and the run trains exactly as unmeasured."""
+    over = BASE + ["reward=approx_difference", "approximator.scope=population", "learner.generations=3",
+                   "log_every=1", "learner.population_size=8"]
+    plain = Experiment(to_config(compose(over))).run()
+    fresh = Experiment(to_config(compose(over + ["measure.selection_teams=6", "measure.selection_at=fresh"]))).run()
+    final = Experiment(to_config(compose(over + ["measure.selection_teams=6"]))).run()
+    for name in plain.curve:
+        assert all(np.array_equal(a, b) for a, b in zip(plain.curve[name], fresh.curve[name])), name
+    m, f = fresh.measured, final.measured
+    assert (m["selection/D_hat"] == m["selection/G"]).all()
+    assert not np.array_equal(m["selection/G"], f["selection/G"])  # other populations than the trained ones

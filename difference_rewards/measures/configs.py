@@ -9,6 +9,7 @@ from ..config import checks
 READINGS = ("delta", "literal")  # paper-notes row 17
 MEASURE_POIS = ("random", "trial")
 MEASURE_STATES = ("uniform", "visited")
+SELECTION_AT = ("final", "fresh")  # the populations the selection measure scores
 
 
 @dataclass
@@ -27,6 +28,9 @@ class MeasureConfig:
     once (memory bound). ``selection_teams``: after a CCEA run, the selection quality
     of G, D and the run's D_hat reading (measures/selection.py), with each candidate's
     merit from this many further random-team episodes; 0: not measured.
+    ``selection_at``: ``final`` measures the trained populations at the end of the
+    run; ``fresh`` the initial ones, before any training (logged at step 0; the run
+    then trains as it would unmeasured, as the measure draws from copies' streams).
     """
 
     samples: int = 0
@@ -36,12 +40,14 @@ class MeasureConfig:
     states: str = "uniform"
     chunk: int = 50_000
     selection_teams: int = 0
+    selection_at: str = "final"
 
     def validate(self, prefix: str = "measure") -> None:
         checks.non_negative(f"{prefix}.samples", self.samples)
         checks.positive(f"{prefix}.chunk", self.chunk)
         checks.non_negative(f"{prefix}.selection_teams", self.selection_teams)
         checks.one_of(f"{prefix}.reading", self.reading, READINGS)
+        checks.one_of(f"{prefix}.selection_at", self.selection_at, SELECTION_AT)
         checks.one_of(f"{prefix}.pois", self.pois, MEASURE_POIS)
         checks.one_of(f"{prefix}.states", self.states, MEASURE_STATES)
         if self.seed is not None:

@@ -17,7 +17,7 @@ import socket
 NOT_IN_DIGEST = ("tracking", "progress", "labels", "force", "state_dir")
 # Options added after runs were recorded, with the value that reproduces those runs:
 # at that value they stay out of the digest, so an earlier finished run still counts.
-ADDED_LATER = {"learner": {"action_noise": 0.0}}
+ADDED_LATER = {"learner": {"action_noise": 0.0}, "measure": {"selection_at": "final"}}
 
 
 def config_digest(cfg) -> str:
