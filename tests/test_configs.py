@@ -100,6 +100,8 @@ def test_every_combination_smoke_runs(reward, exploration, ema, cf):
         ("trials=0", "trials"),
         ("device=cuda", "device"),
         ("measure.selection_at=start", "measure.selection_at"),
+        ("measure.selection_at=fresh", "measure.selection_at"),
+        ("measure.selection_teams=5", "measure.selection_teams"),
     ],
 )
 def test_bad_values_are_refused_naming_the_field(override, field):

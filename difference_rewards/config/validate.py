@@ -75,6 +75,12 @@ def validate(cfg: Config) -> Config:
         check = getattr(classes.get(axis), "check_config", None)
         if check is not None:
             check(cfg)
+    if cfg.measure.selection_teams > 0 and not hasattr(classes.get("learner"), "candidates"):
+        raise ConfigError("measure.selection_teams", f"the selection measure scores a CCEA's populations; learner "
+                          f"{learner.name!r} has none (set measure.selection_teams=0)")
+    if cfg.measure.selection_at != "final" and cfg.measure.selection_teams == 0:
+        raise ConfigError("measure.selection_at", f"{cfg.measure.selection_at!r} needs the selection measure: "
+                          f"set measure.selection_teams > 0 (the merit episodes per candidate)")
     estimate = getattr(classes.get("learner"), "memory_bytes", None)
     if estimate is not None:
         need, have = estimate(cfg), machine_memory()
