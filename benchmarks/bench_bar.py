@@ -28,9 +28,9 @@ import time
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from benchlib import concurrent_total  # noqa: E402
+from benchlib import concurrent_total, figure  # noqa: E402
 
-PAPER_TRIALS = 100  # Figure 2's runs per reward
+REWARDS, PAPER_TRIALS = figure("figure2")  # Figure 2's rewards and runs per reward
 
 
 def figure2_agent_steps_per_reward() -> int:
@@ -41,9 +41,7 @@ def figure2_agent_steps_per_reward() -> int:
 
 
 def rewards() -> list[str]:
-    from difference_rewards.config import options
-
-    return list(options("reward"))
+    return REWARDS
 
 
 def rate(reward: str, trials: int, steps: int, engine: str = "auto") -> float:

@@ -25,18 +25,17 @@ import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from benchlib import concurrent_total  # noqa: E402
+from benchlib import concurrent_total, figure  # noqa: E402
 
 # the pinned paper settings benchmarked, by rover count (sizes and generations from conf/)
 EXPERIMENTS = {10: "rover10_paper", 100: "rover100_paper"}
-PAPER_TRIALS = 150  # Figures 3 and 4: statistical runs per reward
+REWARDS, PAPER_TRIALS = figure("figure3")  # Figures 3 and 4: rewards, statistical runs per reward
+assert (REWARDS, PAPER_TRIALS) == figure("figure4"), "the benchmark projects Figures 3 and 4 alike"
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def rewards() -> list[str]:
-    from difference_rewards.config import options
-
-    return list(options("reward"))
+    return REWARDS
 
 
 def overrides(n_rovers: int, reward: str, trials: int, generations: int | None, device: str,

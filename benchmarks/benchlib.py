@@ -1,7 +1,18 @@
-"""Run one benchmark function in several processes at once, timed over the same interval."""
+"""Helpers of the benchmarks: a figure's rewards and trials, from its sweep spec; one benchmark
+function run in several processes at once, timed over the same interval."""
 from __future__ import annotations
 
 import multiprocessing as mp
+
+
+def figure(name: str) -> tuple[list[str], int]:
+    """The rewards and the paper's trials per reward of sweep ``name`` (sweeps/<name>.yaml):
+    what a projection of that figure counts (plugin rewards such as the fitness critic
+    are not in the paper's figures)."""
+    from difference_rewards.commands.sweep import load_spec
+
+    spec = load_spec(name)
+    return list(spec["rewards"]), int(spec["paper_trials"])
 
 
 def _worker(fn, warmup_args, args, barrier, queue):

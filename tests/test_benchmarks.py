@@ -1,0 +1,35 @@
+"""The benchmarks run what the figures run: every reward of a figure's sweep spec, in
+its pinned setting (a plugin reward, such as the domain-bound fitness critic, must not
+enter a figure's projection). No timing is asserted here."""
+import math
+import os
+import sys
+
+import pytest
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks"))
+
+import bench_bar  # noqa: E402
+import bench_rover  # noqa: E402
+from difference_rewards.commands.sweep import load_spec  # noqa: E402
+from difference_rewards.config.validate import validate  # noqa: E402
+
+
+def test_the_projections_count_the_figures_rewards_and_trials():
+    assert bench_bar.rewards() == load_spec("figure2")["rewards"]
+    assert bench_bar.PAPER_TRIALS == load_spec("figure2")["paper_trials"]
+    assert bench_rover.rewards() == load_spec("figure3")["rewards"] == load_spec("figure4")["rewards"]
+    assert "fitness_critic" not in bench_rover.rewards()
+
+
+@pytest.mark.parametrize("reward", bench_bar.rewards())
+def test_bar_benchmark_runs_each_figure2_reward(reward):
+    rate = bench_bar.rate(reward, trials=1, steps=20)
+    assert math.isfinite(rate) and rate > 0
+
+
+@pytest.mark.parametrize("n_rovers", [10, 100])
+def test_rover_benchmark_settings_validate_for_each_reward(n_rovers):
+    for reward in bench_rover.rewards():
+        cfg = validate(bench_rover.build(n_rovers, reward, 2, 3, "cpu", "auto"))
+        assert cfg.reward.name == reward and cfg.domain.n_rovers == n_rovers
