@@ -6,6 +6,7 @@
 DR=${DR:-dr-train}
 COMMON="experiment=rover10_paper trials=10 measure.selection_teams=20 tracking.experiment=issue17-readings tracking.uri=${STORE:-sqlite:///mlflow.db} progress=off"
 set -x
+$DR -m $COMMON reward=global,difference approximator=none
 $DR -m $COMMON reward=approx_difference approximator.scope=individual,population approximator.counterfactual_state=zero,actual
 $DR -m $COMMON reward=approx_difference approximator.signal=local approximator.subtract=after,before approximator.scope=individual,population
 $DR -m $COMMON reward=approx_difference approximator.subtract=before approximator.scope=individual,population
