@@ -34,4 +34,7 @@ $DR -m $FRESH reward=approx_difference approximator.signal=local approximator.su
 $DR -m $FRESH reward=approx_difference approximator.subtract=before approximator.scope=individual,population
 $DR -m $FRESH reward=approx_difference approximator.hidden=64 approximator.lr=0.05 approximator.scope=individual,population
 $DR -m $FRESH learner.action_noise=0.3 reward=approx_difference approximator.scope=population,individual approximator.signal=local approximator.counterfactual_state=zero,actual
+$DR -m $FRESH learner.action_noise=0.3 reward=approx_difference approximator.scope=population
+$DR -m $FRESH domain.radius=5 domain.sensor_radius=5 reward=global,difference approximator=none
+$DR -m $FRESH domain.radius=5 domain.sensor_radius=5 reward=approx_difference approximator.scope=population approximator.signal=broadcast,local
 $DR -m $FRESH reward=fitness_critic approximator.scope=population,individual reward.aggregate=max,mean

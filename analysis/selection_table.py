@@ -18,10 +18,18 @@ from mlflow.tracking import MlflowClient
 
 from difference_rewards.analysis import bootstrap_ratio
 
+from difference_rewards.tracking.preflight import TrackingStoreError, require_store
+
+if not 3 <= len(sys.argv) <= 4:
+    sys.exit("usage: python analysis/selection_table.py <store uri> <experiment> [final|fresh]")
 uri, experiment = sys.argv[1], sys.argv[2]
 scored = sys.argv[3] if len(sys.argv) > 3 else "final"
 if scored not in ("final", "fresh"):
     sys.exit(f"error: the populations scored are 'final' or 'fresh', got {scored!r}")
+try:
+    require_store(uri)  # a misspelt sqlite path is refused, not created empty
+except TrackingStoreError as e:
+    sys.exit(f"error: {e}")
 c = MlflowClient(uri)
 found = c.get_experiment_by_name(experiment)
 if found is None:
@@ -29,6 +37,9 @@ if found is None:
 runs = [r for r in c.search_runs([found.experiment_id])
         if r.info.status == "FINISHED" and "reward.name" in r.data.params
         and r.data.params.get("measure.selection_at", "final") == scored]
+if not runs:
+    sys.exit(f"error: experiment {experiment!r} has no finished run whose selection measure scored the {scored} "
+             f"populations")
 
 OWN = {"global": "G", "difference": "D", "approx_difference": "D_hat", "fitness_critic": "FC"}  # selection keys
 CRITIC_UNUSED = ("approximator.counterfactual_state", "approximator.signal", "approximator.subtract")
@@ -37,13 +48,16 @@ READING = ("approximator.scope", "approximator.counterfactual_state", "approxima
 
 
 def per_seed(run, name):
-    """Each trial's converged value of ``name``: mean of its last 10% of points."""
+    """Each trial's converged value of ``name``: mean of its last 10% of points. A job
+    of one trial logs ``name`` alone (no ``name/seed_<s>``): its trial is the job's seed."""
+    keys = {int(k.rsplit("_", 1)[1]): k for k in run.data.metrics if k.startswith(f"{name}/seed_")}
+    if not keys and name in run.data.metrics and run.data.params.get("trials") == "1":
+        keys = {int(run.data.params["seed"]): name}
     out = {}
-    for key in run.data.metrics:
-        if key.startswith(f"{name}/seed_"):
-            h = sorted(c.get_metric_history(run.info.run_id, key), key=lambda m: m.step)
-            tail = h[-max(1, len(h) // 10):]
-            out[int(key.rsplit("_", 1)[1])] = float(np.mean([m.value for m in tail]))
+    for seed, key in keys.items():
+        h = sorted(c.get_metric_history(run.info.run_id, key), key=lambda m: m.step)
+        tail = h[-max(1, len(h) // 10):]
+        out[seed] = float(np.mean([m.value for m in tail]))
     return out
 
 

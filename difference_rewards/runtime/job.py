@@ -95,10 +95,12 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
         job.state_path.unlink(missing_ok=True)  # finished: a rerun is skipped by its digest
     if not multirun:  # a sweep's workers stay quiet: the sweep prints its table
         t = job.cfg.tracking
+        fresh = job.cfg.measure.selection_at == "fresh"
+        when = {k: "fresh" for k in result.measured if fresh and k.startswith("selection/")}
         print(run_summary(tracker.run_name if tracker else "untracked", getattr(tracker, "run_id", None),
                           {**{k: result.final(k) for k in result.curve}, **result.measured}, result.seeds, time.monotonic() - started,
                           t.uri if tracker else None, getattr(tracker, "experiment_id", None), result.engine,
-                          result.threads), flush=True)
+                          result.threads, when), flush=True)
     return float(result.final("G").mean())
 
 

@@ -3,7 +3,7 @@
 ``run_summary``: a finished run's final G per trial with mean +- SEM (and the other
 final metrics), wall time, and the command that opens the store in the MLflow UI.
 ``sweep_table``: one row per job of a sweep (overrides, status, final G, wall time),
-the mean G per reward, the failed jobs named.
+the mean G per setting (reward and the other swept options), the failed jobs named.
 """
 from __future__ import annotations
 
@@ -39,8 +39,11 @@ def ui_hint(uri: str, experiment_id: str | None = None, run_id: str | None = Non
 
 
 def run_summary(name: str, run_id: str | None, final: dict[str, np.ndarray], seeds: list[int], seconds: float,
-                uri: str | None = None, experiment_id: str | None = None, engine: str = "", threads: str = "") -> str:
-    """A few lines on a finished job; ``final``: metric -> per-trial final values."""
+                uri: str | None = None, experiment_id: str | None = None, engine: str = "", threads: str = "",
+                when: dict[str, str] | None = None) -> str:
+    """A few lines on a finished job; ``final``: metric -> per-trial final values;
+    ``when``: a metric -> the word for when it was measured, where not at the end
+    (``fresh``: the selection measure on the initial populations)."""
     head = f"run {name}" + (f" ({run_id})" if run_id else "") + f" finished in {seconds:.1f} s"
     lines = [head + (f", engine {engine}" if engine else "") + (f", threads {threads}" if threads else "")]
     width = max(len(k) for k in final) + 1
@@ -51,7 +54,7 @@ def run_summary(name: str, run_id: str | None, final: dict[str, np.ndarray], see
                  f"{per_trial})")
     for key in sorted(k for k in final if k != "G"):
         km, ks = mean_sem(final[key])
-        lines.append(f"  final {key:<{width}}{km:.4g} +- {ks:.2g}")
+        lines.append(f"  {(when or {}).get(key, 'final'):<5} {key:<{width}}{km:.4g} +- {ks:.2g}")
     if uri is not None:
         lines.append(f"  MLflow UI: {ui_hint(uri, experiment_id, run_id)}")
     return "\n".join(lines)
@@ -67,8 +70,8 @@ def reward_of(overrides: list[str]) -> str:
 
 def sweep_table(jobs: list[dict]) -> str:
     """A fixed-width table of a sweep's jobs (each: num, overrides, status, G, seconds),
-    then the mean final G per reward over the jobs that completed. The overrides every
-    job shares are named once, above the table."""
+    then the mean final G of each setting (jobs that differ only in their seed) over the
+    jobs that completed. The overrides every job shares are named once, above the table."""
     common = set.intersection(*(set(j["overrides"]) for j in jobs)) if len(jobs) > 1 else set()
     rows = [(f"#{j['num']}", " ".join(o for o in j["overrides"] if o not in common) or "-", j["status"],
              "" if j.get("G") is None else f"{j['G']:.4g}", "" if j.get("seconds") is None else f"{j['seconds']:.1f}")
@@ -78,13 +81,18 @@ def sweep_table(jobs: list[dict]) -> str:
     fmt = lambda r: "  ".join(c.ljust(w) if i < 3 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))  # noqa: E731
     lines = [f"every job: {' '.join(o for o in jobs[0]['overrides'] if o in common)}"] if common else []
     lines += [fmt(header), fmt(tuple("-" * w for w in widths)), *map(fmt, rows)]
-    by_reward: dict[str, list[float]] = {}
+    # replicates are the jobs that differ only in their seed; other swept options
+    # (an approximator's scope, measure.selection_at, ...) name their own line
+    groups: dict[tuple[str, str], list[float]] = {}
     for j in jobs:
         if j["status"] == "COMPLETED" and j.get("G") is not None:
-            by_reward.setdefault(j.get("reward") or reward_of(j["overrides"]), []).append(j["G"])
-    if by_reward:
+            rest = " ".join(o for o in j["overrides"]
+                            if o not in common and not o.startswith(("seed=", "reward=")))
+            groups.setdefault((j.get("reward") or reward_of(j["overrides"]), rest), []).append(j["G"])
+    if groups:
         lines.append("")
-        for reward, values in sorted(by_reward.items()):
+        for (reward, rest), values in sorted(groups.items()):
             m, s = mean_sem(values)
-            lines.append(f"mean final G, reward {reward}: {m:.4g} +- {s:.2g} (SEM over {len(values)} jobs)")
+            lines.append(f"mean final G, reward {reward}{', ' + rest if rest else ''}: {m:.4g} +- {s:.2g} "
+                         f"(SEM over {len(values)} job{'s' * (len(values) > 1)})")
     return "\n".join(lines)
