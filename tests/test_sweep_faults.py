@@ -89,6 +89,9 @@ def test_a_job_is_held_by_one_process_at_a_time(tmp_path):
         with pytest.raises(LeaseError, match=f"pid {os.getpid()}"):
             with lease(tmp_path, "abc"):
                 pass
+        with pytest.raises(LeaseError, match="config digest 355dad6552497eb9"):  # the run's tag, not the key
+            with lease(tmp_path, "abc", "355dad6552497eb9"):
+                pass
         with lease(tmp_path, "other"):  # another job is free
             pass
     with lease(tmp_path, "abc"):  # released on exit

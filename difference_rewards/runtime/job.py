@@ -66,7 +66,7 @@ def run_job(cfg: DictConfig, hydra_cfg) -> float | None:
     t = job.cfg.tracking
     # one holder per job and store: a second process (an orphaned worker, a concurrent sweep) refuses it
     key = hashlib.sha256(f"{job.digest}\0{t.uri}\0{t.experiment}".encode()).hexdigest()
-    with lease(job.cfg.state_dir, key):
+    with lease(job.cfg.state_dir, key, job.digest):
         return _run(job, hydra_cfg, hydra_cfg.mode == RunMode.MULTIRUN)
 
 

@@ -1,6 +1,7 @@
-"""A job runs at most once at a time: an exclusive lease per config digest.
+"""A job runs at most once at a time: an exclusive lease per job key (its config
+digest, store and experiment).
 
-The lease is an ``flock`` on ``<state_dir>/leases/<digest>.lock``; the kernel drops it
+The lease is an ``flock`` on ``<state_dir>/leases/<key>.lock``; the kernel drops it
 when its holder exits, however it exits, so a killed job never blocks its rerun, and
 an orphaned worker still running a job makes the rerun refuse it instead of running
 it twice.
@@ -18,7 +19,7 @@ class LeaseError(RuntimeError):
 
     def __init__(self, digest: str, holder: str):
         self.digest, self.holder = digest, holder
-        super().__init__(f"this job (config digest {digest[:12]}) is running in another process ({holder}); "
+        super().__init__(f"this job (config digest {digest}) is running in another process ({holder}); "
                          "wait for it, or stop it, then run again")
 
     def __reduce__(self):
@@ -26,17 +27,18 @@ class LeaseError(RuntimeError):
 
 
 @contextmanager
-def lease(state_dir: str | Path, digest: str):
-    """Hold the job's lease for the ``with`` block; raise LeaseError if it is held."""
+def lease(state_dir: str | Path, key: str, digest: str | None = None):
+    """Hold the lease ``key`` for the ``with`` block; raise LeaseError, naming the job's
+    config ``digest`` (the run's ``config_digest`` tag; default: the key), if it is held."""
     folder = Path(state_dir) / "leases"
     folder.mkdir(parents=True, exist_ok=True)
-    fd = os.open(folder / f"{digest}.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    fd = os.open(folder / f"{key}.lock", os.O_RDWR | os.O_CREAT, 0o644)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "pid unknown"
-            raise LeaseError(digest, holder) from None
+            raise LeaseError(digest or key, holder) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
         yield
