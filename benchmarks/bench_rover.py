@@ -10,6 +10,7 @@ github.com/AADILab/AADI-Rover-Domain, timed with G at the same sizes); then two
 processes at once (this machine's 2 cores) to project Figures 3 and 4.
 
     python benchmarks/bench_rover.py                        # ~5 minutes
+    python benchmarks/bench_rover.py --no-eager --repeats 3 --rovers 10   # fused only, median of 3 rounds
     git worktree add /tmp/prev <commit> && python benchmarks/bench_rover.py --previous /tmp/prev
     git clone https://github.com/AADILab/AADI-Rover-Domain /tmp/peer && python benchmarks/bench_rover.py --peer /tmp/peer
     python benchmarks/bench_rover.py --device cuda --rovers 100 --batches 10,50,150   # one GPU: Figure 4's time
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -145,28 +147,36 @@ def main() -> None:
     ap.add_argument("--previous", help="a checkout of earlier code of this project, timed the same way")
     ap.add_argument("--peer", help="a checkout of AADILab/AADI-Rover-Domain, timed with G")
     ap.add_argument("--peer-generations", type=int, default=4)
+    ap.add_argument("--no-eager", action="store_true", help="skip the eager torch reference (the slow part)")
+    ap.add_argument("--repeats", type=int, default=1,
+                    help="rounds over the batch sizes; each cell is the median of its rounds")
     args = ap.parse_args()
     batches = [int(b) for b in args.batches.split(",")]
     rovers = [int(r) for r in args.rovers.split(",")]
     gpu = args.device.startswith("cuda")
-    engines = ["auto"] if gpu else ["fused", "eager"]
-    print(f"# rover benchmark, device {args.device}, 1 thread, {args.generations} generations per measurement\n")
+    engines = ["auto"] if gpu else ["fused"] + ([] if args.no_eager else ["eager"])
+    print(f"# rover benchmark, device {args.device}, 1 thread, {args.generations} generations per measurement, "
+          f"median of {args.repeats} round(s)\n")
     cols = engines + (["previous"] if args.previous else [])
     print("| rovers | reward | trials batched | " + " | ".join(f"{c} (agent-steps/s)" for c in cols)
-          + ("" if gpu else " | fused / eager") + (" | fused / previous" if args.previous else "") + " |")
-    print("|---" * (3 + len(cols) + (0 if gpu else 1) + bool(args.previous)) + "|")
+          + ("" if gpu or args.no_eager else " | fused / eager") + (" | fused / previous" if args.previous else "") + " |")
+    print("|---" * (3 + len(cols) + (0 if gpu or args.no_eager else 1) + bool(args.previous)) + "|")
     best = {}
     for n in rovers:
         gens = args.generations if n <= 10 else max(2, args.generations // 6)
         for reward in rewards():
+            # each repeat measures every batch size in turn, and each cell is the median of
+            # its repeats: the machine's speed drifts between measurements, not within a round
+            rounds = [{t: {e: rate(n, reward, t, gens, args.device, e) for e in engines} for t in batches}
+                      for _ in range(args.repeats)]
             for t in batches:
-                r = {e: rate(n, reward, t, gens, args.device, e) for e in engines}
+                r = {e: statistics.median(rd[t][e] for rd in rounds) for e in engines}
                 if args.previous:
                     r["previous"] = previous_rate(args.previous, n, reward, t, gens)
                 top = r[engines[0]]
                 best[(n, reward)] = max(best.get((n, reward), (0.0, 1)), (top, t))
                 cells = [f"{r[c]:,.0f}" for c in cols]
-                if not gpu:
+                if "eager" in r:
                     cells.append(f"{r['fused'] / r['eager']:.1f}x")
                 if args.previous:
                     cells.append(f"{r['fused'] / r['previous']:.1f}x")
