@@ -1,7 +1,7 @@
 #!/bin/bash
 # Issue 17 readings at 10 rovers, 3000 generations, 10 trials, with the selection measure; then 100 rovers
 # Usage: STORE=sqlite:///study.db analysis/readings_study.sh; then
-#   python analysis/selection_table.py sqlite:///study.db issue17-readings   (and issue17-rover100,
+#   python analysis/selection_table.py sqlite:///study.db issue17-readings   (and issue17-rover100-1000,
 #   issue17-noise, issue17-critic; issue17-fresh with a third argument: fresh)
 DR=${DR:-dr-train}
 COMMON="experiment=rover10_paper trials=10 measure.selection_teams=20 tracking.experiment=issue17-readings tracking.uri=${STORE:-sqlite:///mlflow.db} progress=off"
@@ -13,7 +13,7 @@ $DR -m $COMMON reward=approx_difference approximator.subtract=before approximato
 $DR -m $COMMON reward=approx_difference approximator.hidden=64 approximator.lr=0.05 approximator.scope=individual,population
 $DR -m $COMMON domain.radius=5 domain.sensor_radius=5 reward=global,difference approximator=none
 $DR -m $COMMON domain.radius=5 domain.sensor_radius=5 reward=approx_difference approximator.scope=population approximator.signal=broadcast,local
-C100="experiment=rover100_paper trials=4 learner.generations=300 log_every=30 measure.selection_teams=10 tracking.experiment=issue17-rover100 tracking.uri=${STORE:-sqlite:///mlflow.db} progress=off"
+C100="experiment=rover100_paper trials=5 learner.generations=1000 log_every=50 measure.selection_teams=10 tracking.experiment=issue17-rover100-1000 tracking.uri=${STORE:-sqlite:///mlflow.db} progress=off"
 $DR -m $C100 reward=global,difference approximator=none
 $DR -m $C100 reward=approx_difference approximator.scope=population approximator.signal=broadcast,local
 # exploration noise on training actions (learner.action_noise, fused engine); G and D with the same noise are the references
