@@ -116,3 +116,21 @@ def test_cli_refuses_a_corrupt_checkpoint_and_records_nothing(tmp_path, store):
     (run,) = c.search_runs([c.get_experiment_by_name("difference-rewards").experiment_id])
     assert run.info.status == "RUNNING"  # untouched: still the killed run, nothing new
     assert state.read_bytes() == b"\x00" * 100
+
+
+@pytest.mark.slow
+def test_a_checkpoint_left_by_a_kill_after_its_run_finished_is_removed_on_rerun(tmp_path, store):
+    import shutil
+
+    args = ["scale=smoke", "learner.checkpoint_every=100", f"tracking.uri={store}"]
+    assert dr_train(args, tmp_path, DR_INJECT_FAULT="kill@200").returncode == -9
+    (state,) = (tmp_path / ".dr-state").glob("*.npz")
+    shutil.copy(state, tmp_path / "kept.npz")
+    assert dr_train(args, tmp_path).returncode == 0 and not state.exists()
+    shutil.copy(tmp_path / "kept.npz", state)  # as if killed between closing the run and removing the file
+    again = dr_train(args, tmp_path)
+    assert again.returncode == 0 and "skipping" in again.stdout
+    assert not state.exists()
+    c = MlflowClient(store)
+    (run,) = c.search_runs([c.get_experiment_by_name("difference-rewards").experiment_id])
+    assert run.info.status == "FINISHED"

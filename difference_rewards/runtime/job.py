@@ -82,6 +82,8 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
         finished = open_run(job, hydra_cfg, multirun, tracker) if tracker is not None else None
         if finished is not None:
             print(f"skipping: this job already finished as run {finished.info.run_id} (force=true reruns it)")
+            if job.resume_meta is not None and job.resume_meta.get("run_id") == finished.info.run_id:
+                job.state_path.unlink(missing_ok=True)  # a kill after the run closed left its checkpoint
             return finished.data.metrics.get("G")
         result = Experiment(job.cfg, in_worker=multirun, tracker=tracker, state_path=job.state_path).run()
     except BaseException as e:
