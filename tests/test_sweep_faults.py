@@ -341,3 +341,23 @@ def test_a_full_disk_fails_each_job_in_one_line_and_closes_every_run(tmp_path, f
     assert len(jobs) == 2 and all("database or disk is full" in line for line in jobs), jobs
     runs = _runs(store, "full") + _runs(store, "full", "sweep")
     assert len(runs) == 3 and all(r.info.status == "FAILED" for r in runs)  # none left RUNNING
+
+
+def test_an_unexpected_error_is_reported_once_without_running_the_command_again(capsys):
+    """Hydra's report of an error outside the jobs: the failing call is not repeated
+    (repeating it ran a whole sweep a second time)."""
+    import hydra._internal.utils as hydra_utils
+
+    from difference_rewards.commands.errors import report_hydra_errors
+
+    report_hydra_errors()
+    calls = []
+
+    def task():
+        calls.append(1)
+        raise RuntimeError("boom")
+
+    with pytest.raises(SystemExit) as done:
+        hydra_utils.run_and_report(task)
+    assert done.value.code == 1 and calls == [1]
+    assert "RuntimeError: boom" in capsys.readouterr().err

@@ -113,8 +113,11 @@ def report_hydra_errors() -> None:
         except (HydraException, *bad_input_errors()) as e:
             print(f"error: {hydra_one_line(e) if isinstance(e, HydraException) else one_line(e)}", file=sys.stderr)
             sys.exit(2)
-        except Exception:
-            return original(func)  # anything else: Hydra's own report, as before
+        except Exception as e:  # anything else: Hydra's own report, of this exception
+            def reraise():  # not func again: that would run the whole job or sweep a second time
+                raise e
+
+            return original(reraise)
 
     run_and_report._dr = True
     hydra_utils.run_and_report = run_and_report
