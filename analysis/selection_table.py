@@ -17,7 +17,6 @@ import numpy as np
 from mlflow.tracking import MlflowClient
 
 from difference_rewards.analysis import bootstrap_ratio
-
 from difference_rewards.tracking.preflight import TrackingStoreError, require_store
 
 if not 3 <= len(sys.argv) <= 4:

@@ -81,9 +81,10 @@ class Experiment:
             if self.tracker is not None:
                 self.tracker.log_step(step, metrics, self.seeds)
 
-        selection = self.cfg.measure.selection_teams > 0 and hasattr(learner, "candidates")
+        # validate() allows the selection measure only for learners with populations
+        selection = self.cfg.measure.selection_at if self.cfg.measure.selection_teams > 0 else None
         resuming = self.state_path is not None and self.state_path.exists()
-        if selection and self.cfg.measure.selection_at == "fresh":
+        if selection == "fresh":
             # the initial populations; a resumed run logged them before its first checkpoint
             self._measure_selection(learner, approximator, result, log_step=None if resuming else 0)
         if resuming:
@@ -126,7 +127,7 @@ class Experiment:
         if approximator is not None:
             result.state.update({k: _numpy(v) for k, v in approximator.state_dict().items()})
         result.spec = self.spec
-        if selection and self.cfg.measure.selection_at == "final":
+        if selection == "final":
             self._measure_selection(learner, approximator, result,
                                     log_step=result.steps[-1] if result.steps else None)
         if self.cfg.measure.samples > 0:  # factoredness / learnability of what was trained
