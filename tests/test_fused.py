@@ -199,6 +199,34 @@ def test_bar_steps_match_the_numpy_reference_exactly(name):
                                    rtol=1e-6, atol=1e-12, err_msg=f"{name}: {key}")
 
 
+@pytest.mark.parametrize("name", ["D", "D_hat default", "D_hat taken", "G, ties, 2 nights"])
+def test_the_scalar_kernels_match_the_reference_too(name, monkeypatch):
+    """Where the CPU has no AVX-512 the kernels run their scalar loops, built here with
+    DR_SIMD=0: the same tables as numpy's, and numpy's uniforms."""
+    import ctypes
+
+    from difference_rewards.fused.uniforms import uniform_filler
+
+    monkeypatch.setenv("DR_SIMD", "0")
+    build.load.cache_clear()
+    try:
+        lib = build.load("bar_steps")
+        lib.dr_bar_ema.restype = ctypes.c_int32
+        one = ctypes.c_float(0.0)
+        assert lib.dr_bar_ema(ctypes.c_int64(1), ctypes.byref(one), ctypes.byref(one), ctypes.c_float(0.1),
+                              ctypes.c_float(0.9), 0, 1, ctypes.byref(one)) == 0, "not the scalar build"
+        runs = {e: Experiment(to_config(compose(BAR + BAR_SETTINGS[name] + [f"learner.engine={e}"]))).run()
+                for e in ("eager", "fused")}
+        assert runs["fused"].engine == "fused"
+        np.testing.assert_array_equal(runs["fused"].state["learner/V"], runs["eager"].state["learner/V"])
+        got, want = np.empty(1001, np.float32), np.empty(1001, np.float32)
+        uniform_filler()(np.random.default_rng(5), got)
+        np.random.default_rng(5).random(out=want, dtype=np.float32)
+        np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))
+    finally:
+        build.load.cache_clear()
+
+
 def _float32s(bits):
     return np.asarray(bits, dtype=np.uint32).view(np.float32)
 
@@ -212,30 +240,43 @@ def test_the_kernels_tiny_value_arithmetic_rounds_as_numpys_float32(alpha):
 
     lib = build.load("bar_steps")
     f32 = ctypes.POINTER(ctypes.c_float)
-    lib.dr_bar_ema.argtypes = [ctypes.c_int64, f32, f32, ctypes.c_float, ctypes.c_float, ctypes.c_int32, f32]
+    lib.dr_bar_ema.argtypes = [ctypes.c_int64, f32, f32, ctypes.c_float, ctypes.c_float, ctypes.c_int32,
+                               ctypes.c_int32, f32]
+    lib.dr_bar_ema.restype = ctypes.c_int32
     rng = np.random.default_rng(7)
     n = 200_000
     sign = rng.integers(0, 2, n, dtype=np.uint32) << 31
 
-    def draw(max_exp):  # bit patterns: every exponent below max_exp, random mantissas
-        return sign[rng.permutation(n)] | (rng.integers(0, max_exp, n, dtype=np.uint32) << 23) | \
+    def draw(max_exp, min_exp=0):  # bit patterns: every exponent in [min_exp, max_exp), random mantissas
+        return sign[rng.permutation(n)] | (rng.integers(min_exp, max_exp, n, dtype=np.uint32) << 23) | \
             rng.integers(0, 1 << 23, n, dtype=np.uint32)
 
     edge = np.array([0, 1 << 31, 1, (1 << 31) | 1, 0x7FFFFF, 0x800000, 0x80800000, (17 << 23) - 1, 17 << 23,
                      (16 << 23) | 0x7FFFFF, 0x3F800000, 0x00400000, 2 << 23, (9 << 23) | 12345, 0x5F800000,
                      0x5F000000, 0x7F7FFFFF, 0x7F800000, 0xFF800000, 0x7FC00000], dtype=np.uint32)  # 2^64, inf, NaN
-    olds = np.concatenate([draw(17), draw(3), draw(40), draw(256), draw(192), np.repeat(edge, len(edge))])
-    targets = np.concatenate([draw(17), draw(3), draw(17), draw(256), draw(17), np.tile(edge, len(edge))])
+    # the last block: ordinary sizes only (2^-100 and up, finite), so whole 16-lane
+    # groups take the vector form's plain ops; some entries zero, some near 2^-100
+    ordinary = [draw(255, 27), draw(255, 27)]
+    for o in ordinary:
+        o[rng.integers(0, n, n // 20)] = 0
+        o[rng.integers(0, n, n // 5)] &= 0x80FFFFFF  # exponent 27..29: close to the threshold
+        o[o & 0x7F800000 < (27 << 23)] |= 27 << 23
+        o[rng.integers(0, n, n // 20)] = 0
+    olds = np.concatenate([draw(17), draw(3), draw(40), draw(256), draw(192), np.repeat(edge, len(edge)), ordinary[0]])
+    targets = np.concatenate([draw(17), draw(3), draw(17), draw(256), draw(17), np.tile(edge, len(edge)), ordinary[1]])
     old, target = _float32s(olds), _float32s(targets)
     a, a_c = np.float32(alpha), np.float32(1.0 - alpha)
     with np.errstate(all="ignore"):  # inf - inf and overflow are part of the check
         wants = ((0, old + a * (target - old)), (1, a * old + a_c * target))
+    paths = []
     for form, want in wants:
-        got = np.empty_like(old)
-        lib.dr_bar_ema(len(old), old.ctypes.data_as(f32), target.ctypes.data_as(f32), a, a_c, form,
-                       got.ctypes.data_as(f32))
-        bad = np.flatnonzero(got.view(np.uint32) != want.view(np.uint32))
-        assert bad.size == 0, (form, old[bad[:3]], target[bad[:3]], got[bad[:3]], want[bad[:3]])
+        for simd in (0, 1):  # the scalar ema() and, where the build has AVX-512, its 16-lane form
+            got = np.empty_like(old)
+            paths.append(lib.dr_bar_ema(len(old), old.ctypes.data_as(f32), target.ctypes.data_as(f32), a, a_c,
+                                        form, simd, got.ctypes.data_as(f32)))
+            bad = np.flatnonzero(got.view(np.uint32) != want.view(np.uint32))
+            assert bad.size == 0, (form, simd, old[bad[:3]], target[bad[:3]], got[bad[:3]], want[bad[:3]])
+    assert paths[0] == 0 and paths[1] == ("avx512f" in open("/proc/cpuinfo").read())
 
 
 def test_uniforms_drawn_in_c_are_numpys_numbers_and_leave_its_state():
@@ -248,7 +289,7 @@ def test_uniforms_drawn_in_c_are_numpys_numbers_and_leave_its_state():
     assert fill is not _numpy_fill, "pcg64.c did not build"
     for seed in (0, 1, 2**63 + 5):
         ours, theirs = np.random.default_rng(seed), np.random.default_rng(seed)
-        for n in (64_000, 1, 7, 0, 8, 9, 16, 17, 64_001, 3):
+        for n in (64_000, 1, 7, 0, 8, 9, 16, 17, 31, 32, 33, 63, 64, 65, 96, 64_001, 3):  # 4 and 16 lanes
             got, want = np.empty(n, np.float32), np.empty(n, np.float32)
             fill(ours, got)
             theirs.random(out=want, dtype=np.float32)

@@ -21,7 +21,7 @@ _EMA = {"eq": 0, "algorithm2": 1}
 
 class _Params(ctypes.Structure):
     _fields_ = [(n, ctypes.c_int32) for n in ("T", "N", "K", "block", "first", "n", "reward", "counterfactual",
-                                               "default_action", "ema", "approx_ema")] + \
+                                               "default_action", "ema", "approx_ema", "second_fresh")] + \
                [(n, ctypes.c_float) for n in ("epsilon", "scale", "alpha", "approx_alpha", "alpha_c",
                                                 "approx_alpha_c", "p_other", "p_greedy")] + \
                [("capacity", ctypes.c_double)]
@@ -54,7 +54,10 @@ class FusedBar:
         self.lib.dr_bar_steps.restype = ctypes.c_int
         f32, f64, i64 = (ctypes.POINTER(t) for t in (ctypes.c_float, ctypes.c_double, ctypes.c_int64))
         i32 = ctypes.POINTER(ctypes.c_int32)
-        self.lib.dr_bar_steps.argtypes = [ctypes.POINTER(_Params), f32, f32, f32, i32, f64, f64, i64, f32]
+        self.lib.dr_bar_steps.argtypes = [ctypes.POINTER(_Params), f32, f32, f32, i32, i32, f64, f64, i64, f32]
+        # each agent's runner-up action, kept by the kernel across calls for the greedy
+        # array it was computed with (a new greedy array, after V was replaced, resets it)
+        self._second, self._second_for = None, None
         self.learner = learner
         self.fill = uniform_filler()
         c, dom = learner.cfg, learner.domain
@@ -80,7 +83,10 @@ class FusedBar:
         the last step's G ``[T]``, actions ``[T, N]`` and rewards ``[T, N]``."""
         L = self.learner
         T, N, _ = L.V.shape
-        p = _Params(T=T, N=N, first=first, n=n, **self.base)
+        fresh = self._second_for is not greedy
+        if fresh:
+            self._second, self._second_for = np.empty((T, N), dtype=np.int32), greedy
+        p = _Params(T=T, N=N, first=first, n=n, second_fresh=int(fresh), **self.base)
         g = np.empty(T, dtype=np.float64)
         actions = np.empty((T, N), dtype=np.int64)
         r = np.empty((T, N), dtype=np.float32)
@@ -90,6 +96,7 @@ class FusedBar:
         assert greedy.dtype == np.int32 and window.dtype == np.float64 and greedy.flags.c_contiguous
         rc = self.lib.dr_bar_steps(ctypes.byref(p), _ptr(L.V, ctypes.c_float), _ptr(G_hat, ctypes.c_float),
                                    _ptr(L._u, ctypes.c_float), _ptr(greedy, ctypes.c_int32),
+                                   _ptr(self._second, ctypes.c_int32),
                                    _ptr(window, ctypes.c_double), _ptr(g, ctypes.c_double),
                                    _ptr(actions, ctypes.c_int64), _ptr(r, ctypes.c_float))
         if rc != 0:

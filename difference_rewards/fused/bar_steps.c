@@ -8,6 +8,8 @@
  *   V, G_hat [T][N][K] float32, updated in place (G_hat NULL unless D_hat)
  *   u        the learner's uniform block [T][block][N]; steps use rows first..first+n-1
  *   greedy   [T][N] int32: argmax_a V (ties to the lowest action), kept current here
+ *   second   [T][N] int32: the best action but the greedy one, kept current here
+ *            (computed first where second_fresh is set)
  *   window   [T] float64: each step's G is added to it, in step order
  *   actions [T][N], r [T][N]: the last step's
  */
@@ -22,6 +24,7 @@ typedef struct {
     int32_t counterfactual; /* D_hat's entry: 0 default, 1 taken, 2 expected under the policy */
     int32_t default_action;
     int32_t ema, approx_ema; /* 0 eq: old + alpha (target - old); 1 algorithm2: alpha old + (1 - alpha) target */
+    int32_t second_fresh;   /* 1: second_tab is to be computed from V and greedy (else it is current) */
     float epsilon, scale;   /* scale = float32(K / epsilon): u / epsilon picks the random action */
     float alpha, approx_alpha;
     float alpha_c, approx_alpha_c; /* 1 - alpha rounded from double, as numpy's (1.0 - alpha) */
@@ -114,11 +117,6 @@ static inline float ema(float old, float target, float alpha, float alpha_c, int
     return plain_ema(old, target, alpha, alpha_c, form);
 }
 
-/* For tests: ema over arrays, as the kernel computes it. */
-void dr_bar_ema(int64_t n, const float *old, const float *target, float alpha, float alpha_c, int32_t form,
-                float *out) {
-    for (int64_t i = 0; i < n; i++) out[i] = ema(old[i], target[i], alpha, alpha_c, form);
-}
 
 static inline double night_value(double x, double c) { return x * exp(-x / c); }
 
@@ -243,42 +241,360 @@ update_agents(const int REWARD, const int LAST, const BarParams P, const int N, 
     }
 }
 
+#if defined(__AVX512F__) && !defined(DR_NO_SIMD)
+#include <immintrin.h>
+#define DR_SIMD 1
+/* The same updates, 16 agents at a time in AVX-512 lanes (compiled where the CPU has
+ * it; DR_NO_SIMD builds the scalar loop only, as tests/test_fused.py does too). The
+ * entries are gathered and scattered (the 16 agents' rows are distinct), ema() is
+ * computed with the scaled method in every lane (it rounds as the plain ops do, see
+ * above, and no lane then takes the CPU's subnormal path), and the greedy bookkeeping
+ * is beats() on order keys: a float comparison never disagrees with them. A lane whose
+ * runner-up must be rescanned is done in scalar after the vector stores. */
+typedef __m512 f16;
+typedef __m512i i16;
+
+static inline i16 bits(f16 x) { return _mm512_castps_si512(x); }
+static inline f16 flt(i16 x) { return _mm512_castsi512_ps(x); }
+static inline i16 splat(int32_t v) { return _mm512_set1_epi32(v); }
+
+static inline f16 up64_v(f16 x) {
+    const i16 b = bits(x), sign = _mm512_and_si512(b, splat((int32_t)0x80000000u));
+    const f16 m = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_and_si512(b, splat(0x7FFFFF))), _mm512_set1_ps(0x1p-85f));
+    const i16 sub = _mm512_or_si512(sign, bits(m));
+    const __mmask16 normal = _mm512_test_epi32_mask(b, splat(0x7F800000));
+    return flt(_mm512_mask_blend_epi32(normal, sub, _mm512_add_epi32(b, splat(64 << 23))));
+}
+
+static inline f16 down64_v(f16 r) {
+    const i16 b = bits(r);
+    const __mmask16 normal = _mm512_cmpge_epi32_mask(_mm512_and_si512(_mm512_srli_epi32(b, 23), splat(0xFF)), splat(65));
+    const f16 mag = _mm512_mul_ps(_mm512_abs_ps(r), _mm512_set1_ps(0x1p85f));
+    const i16 sub = _mm512_or_si512(_mm512_and_si512(b, splat((int32_t)0x80000000u)), _mm512_cvttps_epi32(mag));
+    return flt(_mm512_mask_blend_epi32(normal, sub, _mm512_sub_epi32(b, splat(64 << 23))));
+}
+
+/* c * x in double, plus and minus 1.5 * 2^-33: the product on the subnormal grid */
+static inline __m256 grid_half(__m512d c, __m256 x) {
+    const __m512d M = _mm512_set1_pd(0x1.8p-33);
+    return _mm512_cvtpd_ps(_mm512_sub_pd(_mm512_add_pd(_mm512_mul_pd(c, _mm512_cvtps_pd(x)), M), M));
+}
+
+static inline f16 mul_scaled_v(float c, f16 x) {
+    const f16 p = _mm512_mul_ps(_mm512_set1_ps(c), x);
+    const __m512d cd = _mm512_set1_pd((double)c);
+    const __m256 lo = grid_half(cd, _mm512_castps512_ps256(x));
+    const __m256 hi = grid_half(cd, _mm256_castpd_ps(_mm512_extractf64x4_pd(_mm512_castps_pd(x), 1)));
+    const f16 q = _mm512_castpd_ps(_mm512_insertf64x4(_mm512_castps_pd(_mm512_castps256_ps512(lo)), _mm256_castps_pd(hi), 1));
+    const i16 qs = _mm512_or_si512(_mm512_and_si512(bits(q), splat(0x7FFFFFFF)),
+                                   _mm512_and_si512(bits(p), splat((int32_t)0x80000000u)));
+    const __mmask16 sub = _mm512_cmp_ps_mask(_mm512_abs_ps(p), _mm512_set1_ps(0x1p-62f), _CMP_LT_OQ);
+    return _mm512_mask_blend_ps(sub, p, flt(qs));
+}
+
+static inline f16 plain_ema_v(f16 old, f16 target, float alpha, float alpha_c, int form) {
+    const f16 a = _mm512_set1_ps(alpha);
+    return form == 0 ? _mm512_add_ps(old, _mm512_mul_ps(a, _mm512_sub_ps(target, old)))
+                     : _mm512_add_ps(_mm512_mul_ps(a, old), _mm512_mul_ps(_mm512_set1_ps(alpha_c), target));
+}
+
+static inline __mmask16 small_v(f16 x) {
+    return _mm512_cmple_epi32_mask(_mm512_and_si512(_mm512_srli_epi32(bits(x), 23), splat(0xFF)), splat(189));
+}
+
+/* lanes of ordinary size: zero, or 2^-100 <= |x| < inf */
+static inline __mmask16 ordinary_v(f16 x) {
+    const i16 e = _mm512_and_si512(_mm512_srli_epi32(bits(x), 23), splat(0xFF));
+    return (_mm512_cmpge_epi32_mask(e, splat(27)) & _mm512_cmple_epi32_mask(e, splat(254))) |
+           _mm512_testn_epi32_mask(bits(x), splat(0x7FFFFFFF));
+}
+
+/* alpha and alpha_c as ema_v() needs them: ``scaled`` both in [0, 1] (else every lane
+ * takes ema()'s plain ops in scalar), ``plain`` also each 0 or at least 2^-20 */
+typedef struct { int scaled, plain; } Alphas;
+
+static inline int ordinary_alpha(float a) { return a == 0.0f || a >= 0x1p-20f; }
+
+static inline Alphas alphas(float alpha, float alpha_c) {
+    const Alphas m = {unit(alpha) && unit(alpha_c), unit(alpha) && unit(alpha_c) && ordinary_alpha(alpha) &&
+                                                        ordinary_alpha(alpha_c)};
+    return m;
+}
+
+/* ema() in 16 lanes. Where every old value and target is of ordinary size (and so
+ * are the alphas), no operand or intermediate of the plain ops is subnormal but by a
+ * rare cancellation, which costs time and not exactness: the plain ops, whose chain is
+ * short. Otherwise the scaled method; huge or non-finite lanes take ema()'s plain ops
+ * one by one, so a NaN keeps the operand order's payload. */
+static inline f16 ema_v(f16 old, f16 target, float alpha, float alpha_c, int form, Alphas m) {
+    if (m.plain && (ordinary_v(old) & ordinary_v(target)) == 0xFFFF) return plain_ema_v(old, target, alpha, alpha_c, form);
+    const __mmask16 ok = m.scaled ? small_v(old) & small_v(target) : 0;
+    const f16 o = up64_v(old), t = up64_v(target);
+    f16 res = down64_v(form == 0 ? _mm512_add_ps(o, mul_scaled_v(alpha, _mm512_sub_ps(t, o)))
+                                 : _mm512_add_ps(mul_scaled_v(alpha, o), mul_scaled_v(alpha_c, t)));
+    if (__builtin_expect(ok != 0xFFFF, 0)) {
+        float o16[16], t16[16], r16[16];
+        _mm512_storeu_ps(o16, old);
+        _mm512_storeu_ps(t16, target);
+        _mm512_storeu_ps(r16, res);
+        for (int j = 0; j < 16; j++)
+            if (!((ok >> j) & 1)) r16[j] = plain_ema(o16[j], t16[j], alpha, alpha_c, form);
+        res = _mm512_loadu_ps(r16);
+    }
+    return res;
+}
+
+static inline i16 key_v(f16 v) {
+    const i16 i = bits(v);
+    return _mm512_xor_si512(i, _mm512_and_si512(_mm512_srai_epi32(i, 31), splat(0x7FFFFFFF)));
+}
+
+/* beats(): x's key above y's, or equal keys and x's action lower */
+static inline __mmask16 beats_v(i16 kx, i16 ax, i16 ky, i16 ay) {
+    return _mm512_cmpgt_epi32_mask(kx, ky) | (_mm512_cmpeq_epi32_mask(kx, ky) & _mm512_cmplt_epi32_mask(ax, ay));
+}
+
+static inline f16 gather(i16 idx, const float *base) { return _mm512_i32gather_ps(idx, base, 4); }
+
+/* update_agents() for agents 0..16*floor(N/16)-1; returns how many it did.
+ *
+ * Each agent's greedy and runner-up entries of V (its pair) live in gv and sv while
+ * the call runs, and for D_hat its G_hat entry at the greedy action in hg; V and G_hat
+ * hold the rest and get these back when the call ends. Most agents take their greedy
+ * action, so they need no gather and no scatter (each costs about as much with one
+ * lane on as with 16): only a lane that explores or whose greedy action or runner-up
+ * changes touches the tables, in scalar. */
+static inline __attribute__((always_inline)) int
+update_agents_v(const int REWARD, const int LAST, const BarParams P, const int N, const int K,
+                const int32_t *restrict a, float *restrict Vt, float *restrict Ht, int32_t *restrict greedy,
+                int32_t *restrict second, float *restrict gv, float *restrict sv, float *restrict hg, float *restrict hd,
+                const float *restrict df, const double g, int64_t *restrict actions, float *restrict r_out) {
+    const Alphas m_v = alphas(P.alpha, P.alpha_c), m_h = alphas(P.approx_alpha, P.approx_alpha_c);
+    const f16 gf = _mm512_set1_ps((float)g);
+    const __m512d gd = _mm512_set1_pd(g);
+    const f16 df16 = K <= 16 ? _mm512_loadu_ps(df) : _mm512_setzero_ps(); /* df holds 16 entries at least */
+    const i16 dflt = splat(P.default_action);
+    const int n16 = N - N % 16;
+    for (int i = 0; i < n16; i += 16) {
+        const i16 ai = _mm512_loadu_si512(a + i), gi = _mm512_loadu_si512(greedy + i), si = _mm512_loadu_si512(second + i);
+        const __mmask16 isg = _mm512_cmpeq_epi32_mask(ai, gi), iss = K > 1 ? _mm512_cmpeq_epi32_mask(ai, si) : 0;
+        const __mmask16 other = (__mmask16)~(isg | iss);
+        const f16 vg = _mm512_loadu_ps(gv + i);
+        const f16 vs = K > 1 ? _mm512_loadu_ps(sv + i) : vg;
+        f16 old = _mm512_mask_blend_ps(isg, vs, vg);
+        f16 hga = _mm512_setzero_ps(), entry = hga, h_old = hga; /* D_hat: G_hat at greedy, the new entry */
+        if (REWARD == 2) {
+            hga = _mm512_loadu_ps(hg + i);
+            h_old = hga;
+        }
+        /* lanes off the greedy action read the rows, each by a masked broadcast (a
+         * vector reload of lanes stored one by one would wait for the stores) */
+        for (unsigned m = (__mmask16)~isg; m; m &= m - 1) {
+            const int j = __builtin_ctz(m);
+            const __mmask16 one = (__mmask16)(1u << j);
+            const size_t at = (size_t)(i + j) * K + a[i + j];
+            if (other & one) old = _mm512_mask_broadcastss_ps(old, one, _mm_load_ss(Vt + at));
+            if (REWARD == 2) h_old = _mm512_mask_broadcastss_ps(h_old, one, _mm_load_ss(Ht + at));
+        }
+        f16 r;
+        if (REWARD == 0) {
+            r = gf;
+        } else if (REWARD == 1) {
+            r = K <= 16 ? _mm512_permutexvar_ps(ai, df16) : gather(ai, df);
+        } else {
+            entry = ema_v(h_old, gf, P.approx_alpha, P.approx_alpha_c, P.approx_ema, m_h);
+            f16 cf = entry; /* taken */
+            if (P.counterfactual == 0) { /* G_hat at the default action, after this update: hd mirrors it */
+                const __mmask16 took = _mm512_cmpeq_epi32_mask(ai, dflt);
+                cf = _mm512_mask_blend_ps(took, _mm512_loadu_ps(hd + i), entry);
+                _mm512_storeu_ps(hd + i, cf);
+            }
+            const __m256 lo = _mm512_cvtpd_ps(_mm512_sub_pd(gd, _mm512_cvtps_pd(_mm512_castps512_ps256(cf))));
+            const __m256 hi = _mm512_cvtpd_ps(_mm512_sub_pd(
+                gd, _mm512_cvtps_pd(_mm256_castpd_ps(_mm512_extractf64x4_pd(_mm512_castps_pd(cf), 1)))));
+            r = _mm512_castpd_ps(_mm512_insertf64x4(_mm512_castps_pd(_mm512_castps256_ps512(lo)), _mm256_castps_pd(hi), 1));
+        }
+        const f16 nv = ema_v(old, r, P.alpha, P.alpha_c, P.ema, m_v);
+        __mmask16 s_wins = 0, a_wins = 0, a_second = 0, fell = 0;
+        if (K > 1) {
+            const i16 kn = key_v(nv);
+            const i16 kg = _mm512_mask_blend_epi32(isg, key_v(vg), kn), ks = _mm512_mask_blend_epi32(iss, key_v(vs), kn);
+            s_wins = beats_v(ks, si, kg, gi) & (isg | iss);
+            a_wins = beats_v(kn, ai, kg, gi) & other;
+            a_second = beats_v(kn, ai, ks, si) & other & (__mmask16)~a_wins;
+            fell = iss & (__mmask16)~s_wins & _mm512_cmplt_epi32_mask(kn, key_v(old));
+            i16 ng = _mm512_mask_blend_epi32(s_wins, gi, si);
+            ng = _mm512_mask_blend_epi32(a_wins, ng, ai);
+            i16 ns = _mm512_mask_blend_epi32(s_wins & iss, si, gi);
+            ns = _mm512_mask_blend_epi32(a_wins, ns, gi);
+            ns = _mm512_mask_blend_epi32(a_second, ns, ai);
+            _mm512_storeu_si512(greedy + i, ng);
+            _mm512_storeu_si512(second + i, ns);
+            const __mmask16 g_new = (isg & (__mmask16)~s_wins) | (iss & s_wins) | a_wins;
+            _mm512_storeu_ps(gv + i, _mm512_mask_blend_ps(g_new, _mm512_mask_blend_ps(isg & s_wins, vg, vs), nv));
+            const __mmask16 s_old_g = (iss & s_wins) | a_wins;
+            _mm512_storeu_ps(sv + i, _mm512_mask_blend_ps(s_old_g, _mm512_mask_blend_ps((iss & (__mmask16)~s_wins) | a_second, vs, nv), vg));
+        } else {
+            _mm512_storeu_ps(gv + i, nv);
+        }
+        /* D_hat: the entry is the greedy one where the action is or becomes greedy */
+        const __mmask16 h_greedy = (isg & (__mmask16)~s_wins) | (iss & s_wins) | a_wins;
+        if (REWARD == 2) _mm512_storeu_ps(hg + i, _mm512_mask_blend_ps(h_greedy, hga, entry));
+        /* the lanes that touch the rows: an entry leaves an agent's pair, one outside it
+         * changes, or (the greedy entry lost its place, the runner-up fell) the pair goes
+         * back to the row and the runner-up is rescanned: the best but the greedy */
+        const unsigned fix = (unsigned)(other | (s_wins & isg) | fell | (REWARD == 2 ? iss : 0));
+        if (fix) {
+            float n16[16], g16[16], s16[16], e16[16], h16[16];
+            int32_t gi16[16], si16[16];
+            _mm512_storeu_ps(n16, nv);
+            _mm512_storeu_ps(g16, vg);
+            _mm512_storeu_ps(s16, vs);
+            _mm512_storeu_si512(gi16, gi);
+            _mm512_storeu_si512(si16, si);
+            if (REWARD == 2) {
+                _mm512_storeu_ps(e16, entry);
+                _mm512_storeu_ps(h16, hga);
+            }
+            for (unsigned m = fix; m; m &= m - 1) {
+                const int j = __builtin_ctz(m), ij = i + j;
+                float *row = Vt + (size_t)ij * K;
+                if ((other >> j) & 1) {
+                    if (((a_wins | a_second) >> j) & 1) row[si16[j]] = s16[j]; /* the old runner-up leaves */
+                    else row[a[ij]] = n16[j];
+                } else if (((s_wins & isg) | fell) >> j & 1) {
+                    row[gi16[j]] = (isg >> j) & 1 ? n16[j] : g16[j];
+                    row[si16[j]] = (iss >> j) & 1 ? n16[j] : s16[j];
+                    second[ij] = best_but(row, K, greedy[ij]);
+                    sv[ij] = row[second[ij]];
+                }
+                if (REWARD == 2) {
+                    float *h = Ht + (size_t)ij * K;
+                    if (greedy[ij] != gi16[j]) { /* the greedy action moved: its G_hat entry goes back */
+                        h[gi16[j]] = (isg >> j) & 1 ? e16[j] : h16[j];
+                        if ((isg >> j) & 1) hg[ij] = h[greedy[ij]];
+                    }
+                    if (!((h_greedy >> j) & 1) && !((isg >> j) & 1)) h[a[ij]] = e16[j];
+                }
+            }
+        }
+        if (LAST) {
+            _mm512_storeu_si512(actions + i, _mm512_cvtepi32_epi64(_mm512_castsi512_si256(ai)));
+            _mm512_storeu_si512(actions + i + 8, _mm512_cvtepi32_epi64(_mm512_extracti64x4_epi64(ai, 1)));
+            _mm512_storeu_ps(r_out + i, r);
+        }
+    }
+    return n16;
+}
+
+/* The epsilon-greedy choice of agents 0..16*floor(N/16)-1 and their histogram into
+ * cnt[0..K-1], for K <= 16: one compare per night and a popcount per 16 agents (a
+ * memory histogram's increments on a busy night form a chain). Returns how many. */
+static int choose_and_count_v(const float *restrict ut, const int32_t *restrict greedy, const int N, const int K,
+                              const float eps, const float scale, const int explore, int32_t *restrict a,
+                              int32_t *restrict cnt) {
+    const int n16 = N - N % 16;
+    const f16 e = _mm512_set1_ps(eps), sc = _mm512_set1_ps(scale);
+    const i16 top = splat(K - 1);
+    int32_t c[16] = {0};
+    for (int i = 0; i < n16; i += 16) {
+        const f16 u = _mm512_loadu_ps(ut + i);
+        /* u / eps picks the random action; only lanes with u < eps use it, and there the
+         * product is below K + 1, so the int32 conversion cannot overflow */
+        const i16 rnd = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(u, sc)), top);
+        const __mmask16 ex = explore ? _mm512_cmp_ps_mask(u, e, _CMP_LT_OQ) : 0;
+        const i16 av = _mm512_mask_blend_epi32(ex, _mm512_loadu_si512(greedy + i), rnd);
+        _mm512_storeu_si512(a + i, av);
+        for (int k = 0; k < K; k++) c[k] += __builtin_popcount((unsigned)_mm512_cmpeq_epi32_mask(av, splat(k)));
+    }
+    for (int k = 0; k < K; k++) cnt[k] += c[k];
+    return n16;
+}
+#endif
+
+/* For tests: ema over arrays, as the kernel computes it: ``simd`` 1 in 16 lanes where
+ * this build has them (returns 1 then), 0 in scalar. */
+int32_t dr_bar_ema(int64_t n, const float *old, const float *target, float alpha, float alpha_c, int32_t form,
+                   int32_t simd, float *out) {
+    int64_t i = 0;
+    (void)simd;
+#ifdef DR_SIMD
+    if (simd)
+        for (; i + 16 <= n; i += 16)
+            _mm512_storeu_ps(out + i, ema_v(_mm512_loadu_ps(old + i), _mm512_loadu_ps(target + i), alpha, alpha_c,
+                                            form, alphas(alpha, alpha_c)));
+#endif
+    for (; i < n; i++) out[i] = ema(old[i], target[i], alpha, alpha_c, form);
+#ifdef DR_SIMD
+    return simd != 0;
+#else
+    return 0;
+#endif
+}
+
 /* Returns 0, or -1 if scratch memory could not be allocated.
  *
  * Loop order: one trial at a time through its n steps, so its tables stay in cache.
  * Each agent's greedy action g and runner-up s (the best action other than g) are
  * kept current through the updates; a full scan of a row is needed only when the
  * greedy entry falls below the runner-up or the runner-up itself falls. */
-int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, int32_t *greedy_tab, double *window,
-                 double *g_last, int64_t *actions, float *r_out) {
+int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, int32_t *greedy_tab, int32_t *second_tab,
+                 double *window, double *g_last, int64_t *actions, float *r_out) {
     const BarParams P = *p;
     const int T = P.T, N = P.N, K = P.K;
-    int32_t *a = malloc(sizeof(int32_t) * (size_t)N * 2);
+    int32_t *a = malloc(sizeof(int32_t) * (size_t)N);
+    /* V at each agent's greedy action and runner-up, G_hat at the greedy action */
+    float *gv = malloc(sizeof(float) * 4 * (size_t)N), *sv = gv ? gv + N : NULL, *hg = gv ? gv + 2 * (size_t)N : NULL;
+    float *hd = gv ? gv + 3 * (size_t)N : NULL; /* G_hat at the default action, mirrored */
     int32_t *cnt = malloc(sizeof(int32_t) * 4 * (size_t)K);
     double *x = malloc(sizeof(double) * 2 * (size_t)K);
-    float *df = malloc(sizeof(float) * (size_t)K);
+    double *F = malloc(sizeof(double) * ((size_t)N + 1)); /* each attendance's night value, once per call */
+    float *df = calloc((size_t)(K > 16 ? K : 16), sizeof(float));
     uint8_t *dtiny = malloc((size_t)K);
-    if (!a || !cnt || !x || !df || !dtiny) { free(a); free(cnt); free(x); free(df); free(dtiny); return -1; }
-    int32_t *second = a + N;
+    if (!a || !gv || !cnt || !x || !F || !df || !dtiny) {
+        free(a); free(gv); free(cnt); free(x); free(F); free(df); free(dtiny);
+        return -1;
+    }
+    for (int c = 0; c <= N; c++) F[c] = night_value((double)c, P.capacity);
     double *d = x + K;
     const float eps = P.epsilon, scale = P.scale;
     const int explore = eps > 0;
+#ifdef DR_SIMD
+    /* the lanes' indices are int32; D_hat's expected counterfactual runs in scalar */
+    const int simd = (int64_t)N * K < INT32_MAX - 16 && !(P.reward == 2 && P.counterfactual == 2);
+    const int n_pair = simd ? N - N % 16 : 0; /* the agents whose pair is in gv, sv */
+#else
+    const int n_pair = 0;
+#endif
     for (int t = 0; t < T; t++) {
         float *Vt = V + (size_t)t * N * K;
         float *Ht = G_hat ? G_hat + (size_t)t * N * K : NULL;
         int32_t *greedy = greedy_tab + (size_t)t * N;
-        for (int i = 0; i < N; i++) second[i] = K > 1 ? best_but(Vt + (size_t)i * K, K, greedy[i]) : 0;
+        int32_t *second = second_tab + (size_t)t * N;
+        if (P.second_fresh)
+            for (int i = 0; i < N; i++) second[i] = K > 1 ? best_but(Vt + (size_t)i * K, K, greedy[i]) : 0;
+        for (int i = 0; i < n_pair; i++) {
+            gv[i] = Vt[(size_t)i * K + greedy[i]];
+            sv[i] = Vt[(size_t)i * K + second[i]];
+            if (Ht) {
+                hg[i] = Ht[(size_t)i * K + greedy[i]];
+                hd[i] = Ht[(size_t)i * K + P.default_action];
+            }
+        }
         for (int s = 0; s < P.n; s++) {
             const float *restrict ut = u + ((size_t)t * P.block + P.first + s) * N;
-            /* branch-free and vectorized: exploring is a coin flip the predictor cannot learn */
-            for (int i = 0; i < N; i++) {
-                const int64_t ra = (int64_t)(ut[i] * scale);
-                const int rnd = ra < K - 1 ? (int)ra : K - 1;
-                a[i] = (explore && ut[i] < eps) ? rnd : greedy[i];
-            }
-            /* four histograms: no store-to-load chain on a busy night */
             memset(cnt, 0, sizeof(int32_t) * 4 * (size_t)K);
             int i = 0;
+#ifdef DR_SIMD
+            if (simd && K <= 16) i = choose_and_count_v(ut, greedy, N, K, eps, scale, explore, a, cnt);
+#endif
+            /* branch-free and vectorized: exploring is a coin flip the predictor cannot learn */
+            for (int j = i; j < N; j++) {
+                const int64_t ra = (int64_t)(ut[j] * scale);
+                const int rnd = ra < K - 1 ? (int)ra : K - 1;
+                a[j] = (explore && ut[j] < eps) ? rnd : greedy[j];
+            }
+            /* four histograms: no store-to-load chain on a busy night */
             for (; i + 4 <= N; i += 4) {
                 cnt[a[i]]++;
                 cnt[K + a[i + 1]]++;
@@ -288,8 +604,9 @@ int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, int
             for (; i < N; i++) cnt[a[i]]++;
             for (int k = 0; k < K; k++) {
                 x[k] = (double)(cnt[k] + cnt[K + k] + cnt[2 * K + k] + cnt[3 * K + k]);
-                double f = night_value(x[k], P.capacity);
-                d[k] = x[k] > 0 ? f - night_value(x[k] - 1.0 > 0 ? x[k] - 1.0 : 0.0, P.capacity) : 0.0;
+                const int c = (int)x[k];
+                const double f = F[c];
+                d[k] = c > 0 ? f - F[c - 1] : 0.0;
                 x[k] = f; /* x now holds each night's share of G */
                 df[k] = (float)d[k];
                 dtiny[k] = (uint8_t)tiny(df[k]);
@@ -298,7 +615,16 @@ int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, int
             window[t] += g;
             int64_t *act_t = actions + (size_t)t * N;
             float *r_t = r_out + (size_t)t * N;
+#ifdef DR_SIMD
+#define UPDATE(R, L)                                                                                      \
+    do {                                                                                                  \
+        const int v = simd ? update_agents_v(R, L, P, N, K, a, Vt, Ht, greedy, second, gv, sv, hg, hd, df, g, act_t, r_t) : 0; \
+        update_agents(R, L, P, N - v, K, a + v, Vt + (size_t)v * K, Ht ? Ht + (size_t)v * K : NULL, greedy + v,  \
+                      second + v, df, dtiny, g, act_t + v, r_t + v);                                      \
+    } while (0)
+#else
 #define UPDATE(R, L) update_agents(R, L, P, N, K, a, Vt, Ht, greedy, second, df, dtiny, g, act_t, r_t)
+#endif
             if (s == P.n - 1) {
                 g_last[t] = g;
                 if (P.reward == 0) UPDATE(0, 1); else if (P.reward == 1) UPDATE(1, 1); else UPDATE(2, 1);
@@ -307,10 +633,17 @@ int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, int
             }
 #undef UPDATE
         }
+        for (int i = 0; i < n_pair; i++) { /* the pairs back into V (second first: with one action they coincide) */
+            Vt[(size_t)i * K + second[i]] = sv[i];
+            Vt[(size_t)i * K + greedy[i]] = gv[i];
+            if (Ht) Ht[(size_t)i * K + greedy[i]] = hg[i];
+        }
     }
     free(a);
+    free(gv);
     free(cnt);
     free(x);
+    free(F);
     free(df);
     free(dtiny);
     return 0;

@@ -99,9 +99,12 @@ def load(name: str) -> ctypes.CDLL:
     if cc is None:
         raise KernelUnavailable("no C compiler (set CC, or install gcc)")
     source = (HERE / f"{name}.c").read_bytes()
+    # DR_SIMD=0 builds the kernels' scalar loops only (the AVX-512 ones are the default
+    # where the CPU has them); the tests run both
+    own = KERNEL_FLAGS.get(name, []) + (["-DDR_NO_SIMD"] if os.environ.get("DR_SIMD", "1") == "0" else [])
     errors = []
     for flags in FLAG_SETS:
-        flags = [*flags[:1], *KERNEL_FLAGS.get(name, []), *flags[1:]]
+        flags = [*flags[:1], *own, *flags[1:]]
         key = hashlib.sha256(b"\0".join([source, " ".join(flags).encode(), _version(cc).encode(),
                                          _cpu_id().encode()])).hexdigest()[:20]
         target = cache_dir() / f"{name}-{key}.so"

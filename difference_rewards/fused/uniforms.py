@@ -27,8 +27,11 @@ def uniform_filler() -> Callable[[np.random.Generator, np.ndarray], None]:
         return _numpy_fill
     fn = lib.dr_pcg64_fill_f32
     fn.restype = None
-    fn.argtypes = [ctypes.POINTER(ctypes.c_uint64), ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_uint32),
-                   ctypes.POINTER(ctypes.c_float), ctypes.c_int64]
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64]
+    # the call's state words and spare bits, allocated once: a block's fill is short
+    # enough that building them per call cost a third of its time
+    words, has, buf = (ctypes.c_uint64 * 4)(), ctypes.c_int32(), ctypes.c_uint32()
+    at = [ctypes.addressof(x) for x in (words, has, buf)]
 
     def fill(rng: np.random.Generator, out: np.ndarray) -> None:
         bg = rng.bit_generator
@@ -36,11 +39,12 @@ def uniform_filler() -> Callable[[np.random.Generator, np.ndarray], None]:
                                                    and out.dtype == np.float32):
             return _numpy_fill(rng, out)
         state = bg.state
-        s, inc = state["state"]["state"], state["state"]["inc"]
-        words = (ctypes.c_uint64 * 4)(s >> 64, s & _MASK, inc >> 64, inc & _MASK)
-        has, buf = ctypes.c_int32(state["has_uint32"]), ctypes.c_uint32(state["uinteger"])
-        fn(words, ctypes.byref(has), ctypes.byref(buf), out.ctypes.data_as(ctypes.POINTER(ctypes.c_float)), out.size)
-        state["state"]["state"] = (words[0] << 64) | words[1]
+        inner = state["state"]
+        s, inc = inner["state"], inner["inc"]
+        words[0], words[1], words[2], words[3] = s >> 64, s & _MASK, inc >> 64, inc & _MASK
+        has.value, buf.value = state["has_uint32"], state["uinteger"]
+        fn(at[0], at[1], at[2], out.ctypes.data, out.size)
+        inner["state"] = (words[0] << 64) | words[1]
         state["has_uint32"], state["uinteger"] = has.value, buf.value
         bg.state = state
 
