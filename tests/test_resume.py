@@ -134,3 +134,34 @@ def test_a_checkpoint_left_by_a_kill_after_its_run_finished_is_removed_on_rerun(
     c = MlflowClient(store)
     (run,) = c.search_runs([c.get_experiment_by_name("difference-rewards").experiment_id])
     assert run.info.status == "FINISHED"
+
+
+def test_a_store_left_with_a_hot_journal_by_a_kill_is_used_not_refused(tmp_path):
+    """A process killed inside a sqlite write leaves a hot journal; the rerun's store
+    check must let sqlite roll it back (keeping every committed run), not call the
+    store damaged and refuse the rerun."""
+    import signal
+    import subprocess
+    import sys
+
+    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    first = dr_train(["experiment=bar_paper", "scale=smoke", "progress=off", f"tracking.uri={store}"], tmp_path)
+    assert first.returncode == 0, first.stderr
+    kill_mid_write = (
+        "import os, signal, sqlite3\n"
+        f"con = sqlite3.connect({str(tmp_path / 'mlflow.db')!r}, isolation_level=None)\n"
+        "con.execute('PRAGMA cache_size=1')\n"  # spill: the journal is written, the file changed
+        "con.execute('BEGIN IMMEDIATE')\n"
+        "con.execute(\"UPDATE metrics SET value = value + 1\")\n"
+        "con.execute(\"INSERT INTO tags (key, value, run_uuid) SELECT 'x' || rowid, randomblob(2000), run_uuid FROM metrics\")\n"
+        "os.kill(os.getpid(), signal.SIGKILL)\n")
+    assert subprocess.run([sys.executable, "-c", kill_mid_write]).returncode == -signal.SIGKILL
+    assert (tmp_path / "mlflow.db-journal").stat().st_size > 0  # a hot journal
+    again = dr_train(["experiment=bar_paper", "scale=smoke", "progress=off", "seed=1", f"tracking.uri={store}"],
+                     tmp_path)
+    assert again.returncode == 0, again.stderr
+    client = MlflowClient(store)
+    runs = client.search_runs([client.get_experiment_by_name("figure2-bar").experiment_id])
+    assert sorted(r.data.params["seed"] for r in runs) == ["0", "1"] and all(r.info.status == "FINISHED" for r in runs)
+    first_run = next(r for r in runs if r.data.params["seed"] == "0")
+    assert f"final G           {first_run.data.metrics['G']:.4g}" in first.stdout  # the kill's +1 rolled back

@@ -77,12 +77,23 @@ def _check_sqlite(uri: str, thorough: bool) -> None:
 
 def _check_sqlite_file(uri: str, db: Path) -> None:
     """A sqlite file that opens and passes sqlite's own quick check (a truncated copy,
-    say, has the right header and fails here)."""
+    say, has the right header and fails here). A process killed inside a write leaves
+    a hot journal, which a read-only connection cannot roll back ("attempt to write a
+    readonly database"): then the check opens it read-write, and sqlite restores the
+    last committed state, as MLflow's own connection would."""
     import sqlite3
 
+    def quick_check(mode: str) -> str:
+        with sqlite3.connect(f"file:{db}?mode={mode}", uri=True, timeout=30) as con:
+            return con.execute("PRAGMA quick_check").fetchone()[0]
+
     try:
-        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=30) as con:
-            ok = con.execute("PRAGMA quick_check").fetchone()[0]
+        try:
+            ok = quick_check("ro")
+        except sqlite3.OperationalError as e:
+            if "readonly" not in str(e):
+                raise
+            ok = quick_check("rw")
     except sqlite3.DatabaseError as e:
         raise TrackingStoreError(uri, f"{str(db)!r} is a damaged sqlite database ({e})") from None
     if ok != "ok":
