@@ -145,23 +145,24 @@ def test_a_store_left_with_a_hot_journal_by_a_kill_is_used_not_refused(tmp_path)
     import sys
 
     store = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    first = dr_train(["experiment=bar_paper", "scale=smoke", "progress=off", f"tracking.uri={store}"], tmp_path)
-    assert first.returncode == 0, first.stderr
+    client = MlflowClient(store)  # a real MLflow store with one finished run in it
+    run = client.create_run(client.create_experiment("figure2-bar"))
+    client.log_metric(run.info.run_id, "G", 2.5, step=1)
+    client.set_terminated(run.info.run_id)
     kill_mid_write = (
         "import os, signal, sqlite3\n"
         f"con = sqlite3.connect({str(tmp_path / 'mlflow.db')!r}, isolation_level=None)\n"
         "con.execute('PRAGMA cache_size=1')\n"  # spill: the journal is written, the file changed
         "con.execute('BEGIN IMMEDIATE')\n"
         "con.execute(\"UPDATE metrics SET value = value + 1\")\n"
-        "con.execute(\"INSERT INTO tags (key, value, run_uuid) SELECT 'x' || rowid, randomblob(2000), run_uuid FROM metrics\")\n"
+        "con.execute(\"INSERT INTO tags (key, value, run_uuid) SELECT 'x' || n, randomblob(2000), run_uuid FROM "
+        "metrics, (WITH RECURSIVE c(n) AS (SELECT 1 UNION ALL SELECT n + 1 FROM c WHERE n < 200) SELECT n FROM c)\")\n"
         "os.kill(os.getpid(), signal.SIGKILL)\n")
     assert subprocess.run([sys.executable, "-c", kill_mid_write]).returncode == -signal.SIGKILL
     assert (tmp_path / "mlflow.db-journal").stat().st_size > 0  # a hot journal
-    again = dr_train(["experiment=bar_paper", "scale=smoke", "progress=off", "seed=1", f"tracking.uri={store}"],
-                     tmp_path)
+    again = dr_train(["experiment=bar_paper", "scale=smoke", "progress=off", f"tracking.uri={store}"], tmp_path)
     assert again.returncode == 0, again.stderr
-    client = MlflowClient(store)
     runs = client.search_runs([client.get_experiment_by_name("figure2-bar").experiment_id])
-    assert sorted(r.data.params["seed"] for r in runs) == ["0", "1"] and all(r.info.status == "FINISHED" for r in runs)
-    first_run = next(r for r in runs if r.data.params["seed"] == "0")
-    assert f"final G           {first_run.data.metrics['G']:.4g}" in first.stdout  # the kill's +1 rolled back
+    assert len(runs) == 2 and all(r.info.status == "FINISHED" for r in runs)
+    kept = client.get_run(run.info.run_id)
+    assert kept.data.metrics == {"G": 2.5} and not any(k.startswith("x") for k in kept.data.tags)  # rolled back
