@@ -90,6 +90,7 @@ def test_every_combination_smoke_runs(reward, exploration, ema, cf):
         ("domain.capacity=-1.5", "domain.capacity"),
         ("domain.n_nights=1", "domain.n_nights"),
         ("learner.epsilon=1.5", "learner.epsilon"),
+        ("learner.epsilon=1e-39", "learner.epsilon"),  # u * n_nights / epsilon overflows float32
         ("learner.alpha=0", "learner.alpha"),
         ("learner.steps=0", "learner.steps"),
         ("approximator.alpha=2", "approximator.alpha"),

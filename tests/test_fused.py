@@ -227,6 +227,23 @@ def test_the_scalar_kernels_match_the_reference_too(name, monkeypatch):
         build.load.cache_clear()
 
 
+def test_the_bar_kernel_never_picks_a_night_outside_the_row():
+    """u * K / epsilon beyond float32 (validation keeps it finite; forced here) with
+    u = 0, which a run draws once in 2^24 numbers: inf * 0 is NaN, whose integer is
+    negative. The kernel clamps the random night into the row instead of writing
+    outside the table."""
+    cfg = to_config(compose(BAR + BAR_SETTINGS["G"] + ["learner.epsilon=1e-30", "domain.n_agents=40",
+                                                        "learner.steps=64", "log_every=64"]))
+    _, _, _, learner = Experiment(cfg).build()
+    learner.fused.base["scale"] = float("inf")
+    learner.fused.fill = lambda rng, out: out.fill(0.0)  # every agent explores, at u = 0
+    before = learner.V.copy()
+    learner.run(64, 64, lambda step, metrics: None)
+    assert np.isfinite(learner.V).all() and set(np.unique(learner._greedy)) <= set(range(learner.V.shape[-1]))
+    # night 0 (the clamp's) is the only one taken
+    assert (learner.V[:, :, 1:] == before[:, :, 1:]).all() and (learner.V[:, :, 0] != before[:, :, 0]).all()
+
+
 def _float32s(bits):
     return np.asarray(bits, dtype=np.uint32).view(np.float32)
 

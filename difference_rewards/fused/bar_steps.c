@@ -500,8 +500,9 @@ static int choose_and_count_v(const float *restrict ut, const int32_t *restrict 
     for (int i = 0; i < n16; i += 16) {
         const f16 u = _mm512_loadu_ps(ut + i);
         /* u / eps picks the random action; only lanes with u < eps use it, and there the
-         * product is below K + 1, so the int32 conversion cannot overflow */
-        const i16 rnd = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(u, sc)), top);
+         * product is below K + 1 (validation keeps K / eps finite) */
+        const i16 rnd = _mm512_max_epi32(_mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(u, sc)), top),
+                                         _mm512_setzero_si512()); /* never outside the row, whatever scale is */
         const __mmask16 ex = explore ? _mm512_cmp_ps_mask(u, e, _CMP_LT_OQ) : 0;
         const i16 av = _mm512_mask_blend_epi32(ex, _mm512_loadu_si512(greedy + i), rnd);
         _mm512_storeu_si512(a + i, av);
@@ -591,7 +592,7 @@ int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, int
             /* branch-free and vectorized: exploring is a coin flip the predictor cannot learn */
             for (int j = i; j < N; j++) {
                 const int64_t ra = (int64_t)(ut[j] * scale);
-                const int rnd = ra < K - 1 ? (int)ra : K - 1;
+                const int rnd = ra < 0 ? 0 : ra < K - 1 ? (int)ra : K - 1;
                 a[j] = (explore && ut[j] < eps) ? rnd : greedy[j];
             }
             /* four histograms: no store-to-load chain on a busy night */

@@ -52,6 +52,9 @@ class ValueTableConfig(LearnerConfig):
         checks.one_of(f"{prefix}.ema", self.ema, EMA_FORMS)
         checks.one_of(f"{prefix}.exploration", self.exploration, EXPLORATION)
         checks.probability(f"{prefix}.epsilon", self.epsilon)
+        if 0 < self.epsilon < MIN_EPSILON:  # u / epsilon picks the random night, in float32
+            raise ConfigError(f"{prefix}.epsilon", f"must be 0 (no exploration) or at least {MIN_EPSILON:g}: below "
+                              f"it the random action u * n_nights / epsilon overflows float32, got {self.epsilon!r}")
         checks.positive(f"{prefix}.temperature", self.temperature)
         checks.non_negative(f"{prefix}.tie_break", self.tie_break)
         checks.non_negative(f"{prefix}.checkpoint_every", self.checkpoint_every)
@@ -60,6 +63,10 @@ class ValueTableConfig(LearnerConfig):
 
 # beyond this, a noisy move's float32 norm overflows (about 1.8e19) and rovers stop dead
 MAX_ACTION_NOISE = 1e6
+
+
+# value_table: the smallest exploring epsilon (256 actions / 1e-30 is far inside float32)
+MIN_EPSILON = 1e-30
 
 
 @dataclass
