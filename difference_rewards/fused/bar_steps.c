@@ -244,13 +244,11 @@ update_agents(const int REWARD, const int LAST, const BarParams P, const int N, 
 #if defined(__AVX512F__) && !defined(DR_NO_SIMD)
 #include <immintrin.h>
 #define DR_SIMD 1
-/* The same updates, 16 agents at a time in AVX-512 lanes (compiled where the CPU has
- * it; DR_NO_SIMD builds the scalar loop only, as tests/test_fused.py does too). The
- * entries are gathered and scattered (the 16 agents' rows are distinct), ema() is
- * computed with the scaled method in every lane (it rounds as the plain ops do, see
- * above, and no lane then takes the CPU's subnormal path), and the greedy bookkeeping
- * is beats() on order keys: a float comparison never disagrees with them. A lane whose
- * runner-up must be rescanned is done in scalar after the vector stores. */
+/* The same choice and updates, 16 agents at a time in AVX-512 lanes (compiled where
+ * the CPU has it; DR_NO_SIMD builds the scalar loops only, as tests/test_fused.py does
+ * too). ema_v() rounds as ema() does; the greedy bookkeeping is beats() on order keys
+ * (a float comparison never disagrees with them); a lane whose row must be touched or
+ * whose runner-up must be rescanned is done in scalar after the vector stores. */
 typedef __m512 f16;
 typedef __m512i i16;
 
@@ -430,16 +428,13 @@ update_agents_v(const int REWARD, const int LAST, const BarParams P, const int N
             ns = _mm512_mask_blend_epi32(a_second, ns, ai);
             _mm512_storeu_si512(greedy + i, ng);
             _mm512_storeu_si512(second + i, ns);
-            const __mmask16 g_new = (isg & (__mmask16)~s_wins) | (iss & s_wins) | a_wins;
-            _mm512_storeu_ps(gv + i, _mm512_mask_blend_ps(g_new, _mm512_mask_blend_ps(isg & s_wins, vg, vs), nv));
             const __mmask16 s_old_g = (iss & s_wins) | a_wins;
             _mm512_storeu_ps(sv + i, _mm512_mask_blend_ps(s_old_g, _mm512_mask_blend_ps((iss & (__mmask16)~s_wins) | a_second, vs, nv), vg));
-        } else {
-            _mm512_storeu_ps(gv + i, nv);
         }
-        /* D_hat: the entry is the greedy one where the action is or becomes greedy */
-        const __mmask16 h_greedy = (isg & (__mmask16)~s_wins) | (iss & s_wins) | a_wins;
-        if (REWARD == 2) _mm512_storeu_ps(hg + i, _mm512_mask_blend_ps(h_greedy, hga, entry));
+        /* the lanes whose action is, or becomes, the greedy one: their new entry is greedy */
+        const __mmask16 to_greedy = (isg & (__mmask16)~s_wins) | (iss & s_wins) | a_wins;
+        _mm512_storeu_ps(gv + i, _mm512_mask_blend_ps(to_greedy, _mm512_mask_blend_ps(isg & s_wins, vg, vs), nv));
+        if (REWARD == 2) _mm512_storeu_ps(hg + i, _mm512_mask_blend_ps(to_greedy, hga, entry));
         /* the lanes that touch the rows: an entry leaves an agent's pair, one outside it
          * changes, or (the greedy entry lost its place, the runner-up fell) the pair goes
          * back to the row and the runner-up is rescanned: the best but the greedy */
@@ -474,7 +469,7 @@ update_agents_v(const int REWARD, const int LAST, const BarParams P, const int N
                         h[gi16[j]] = (isg >> j) & 1 ? e16[j] : h16[j];
                         if ((isg >> j) & 1) hg[ij] = h[greedy[ij]];
                     }
-                    if (!((h_greedy >> j) & 1) && !((isg >> j) & 1)) h[a[ij]] = e16[j];
+                    if (!((to_greedy >> j) & 1) && !((isg >> j) & 1)) h[a[ij]] = e16[j];
                 }
             }
         }
@@ -587,7 +582,7 @@ int dr_bar_steps(const BarParams *p, float *V, float *G_hat, const float *u, int
             memset(cnt, 0, sizeof(int32_t) * 4 * (size_t)K);
             int i = 0;
 #ifdef DR_SIMD
-            if (simd && K <= 16) i = choose_and_count_v(ut, greedy, N, K, eps, scale, explore, a, cnt);
+            if (K <= 16) i = choose_and_count_v(ut, greedy, N, K, eps, scale, explore, a, cnt);
 #endif
             /* branch-free and vectorized: exploring is a coin flip the predictor cannot learn */
             for (int j = i; j < N; j++) {

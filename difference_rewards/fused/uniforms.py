@@ -28,8 +28,7 @@ def uniform_filler() -> Callable[[np.random.Generator, np.ndarray], None]:
     fn = lib.dr_pcg64_fill_f32
     fn.restype = None
     fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64]
-    # the call's state words and spare bits, allocated once: a block's fill is short
-    # enough that building them per call cost a third of its time
+    # the call's state words and spare bits, allocated once per filler, not per call
     words, has, buf = (ctypes.c_uint64 * 4)(), ctypes.c_int32(), ctypes.c_uint32()
     at = [ctypes.addressof(x) for x in (words, has, buf)]
 

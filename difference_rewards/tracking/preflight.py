@@ -82,9 +82,10 @@ def _check_sqlite_file(uri: str, db: Path) -> None:
     readonly database"): then the check opens it read-write, and sqlite restores the
     last committed state, as MLflow's own connection would."""
     import sqlite3
+    from contextlib import closing
 
-    def quick_check(mode: str) -> str:
-        with sqlite3.connect(f"file:{db}?mode={mode}", uri=True, timeout=30) as con:
+    def quick_check(mode: str) -> str:  # closed at once: a read-write handle must not linger
+        with closing(sqlite3.connect(f"file:{db}?mode={mode}", uri=True, timeout=30)) as con:
             return con.execute("PRAGMA quick_check").fetchone()[0]
 
     try:
