@@ -14,6 +14,7 @@ from omegaconf import DictConfig
 from .config import Config, option, to_config, trial_seeds, validate
 from .runtime.checkpoints import check_shapes, load_state, save_state
 from .runtime.faults import inject, injected_fault
+from .runtime.heap import frozen_heap
 from .runtime.progress import progress_bar
 
 
@@ -121,7 +122,7 @@ class Experiment:
         if self.tracker is not None:
             self.tracker.set_tag("engine", result.engine)
         budget = learner.budget
-        with progress_bar(budget, self.cfg.reward.name, self.cfg.progress, self.in_worker) as bar:
+        with progress_bar(budget, self.cfg.reward.name, self.cfg.progress, self.in_worker) as bar, frozen_heap():
             learner.run(budget, self.cfg.log_every, on_log, progress=bar, on_checkpoint=on_checkpoint)
         result.state = dict(learner.state_dict())
         if approximator is not None:

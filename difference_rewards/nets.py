@@ -85,10 +85,11 @@ def take_rows(x: Tensor, index: Tensor) -> Tensor:
     """``x [R, N, M, P]`` rows picked along M by ``index [R, N, K]`` -> ``[R, N, K, P]``.
 
     The same as ``torch.gather`` with the index expanded over P, as one row copy
-    per pick (several times faster on a CPU than an elementwise gather)."""
+    per pick: several times faster on a CPU than an elementwise gather, and
+    ``index_select`` about twice as fast as indexing with ``[]``."""
     R, N, M, P = x.shape
     base = torch.arange(R * N, device=x.device).view(R, N, 1) * M
-    return x.reshape(R * N * M, P)[(base + index).reshape(-1)].view(R, N, index.shape[-1], P)
+    return x.reshape(R * N * M, P).index_select(0, (base + index).reshape(-1)).view(R, N, index.shape[-1], P)
 
 
 @dataclass

@@ -323,6 +323,30 @@ def test_uniforms_drawn_in_c_are_numpys_numbers_and_leave_its_state():
     np.testing.assert_array_equal(got, want)
 
 
+def test_torch_uniforms_drawn_in_c_are_torch_rands_numbers_and_leave_its_state():
+    """mt19937.c draws the CCEA's uniforms from a torch Generator's own state: the same
+    float32 numbers as torch.rand and the same state after, across the 624-word
+    regenerations, with normal draws (and their cached spare) in between."""
+    from difference_rewards.fused.torch_uniforms import _torch_rand, rand_fn
+
+    rand = rand_fn()
+    assert rand is not _torch_rand, "mt19937.c did not build or disagreed with torch"
+    for seed in (0, 1, 2**63 - 1):
+        ours, theirs = torch.Generator().manual_seed(seed), torch.Generator().manual_seed(seed)
+        for shape in [(10, 25, 178), (1,), (623,), (624,), (625,), (0,), (3, 7, 11), (1, 1248)]:
+            got, want = rand(ours, *shape), torch.rand(*shape, generator=theirs)
+            assert got.shape == want.shape and torch.equal(got, want), (seed, shape)
+            assert torch.equal(torch.randn(3, generator=ours), torch.randn(3, generator=theirs))
+            assert torch.equal(ours.get_state(), theirs.get_state()), (seed, shape)
+
+
+def test_the_fused_learner_draws_its_uniforms_in_c_and_the_eager_one_in_torch():
+    fused = Experiment(to_config(compose(BASE + SETTINGS["G"] + ["learner.engine=fused"]))).build()[3]
+    eager = Experiment(to_config(compose(BASE + SETTINGS["G"] + ["learner.engine=eager"]))).build()[3]
+    assert fused._rand is not None and eager._rand is None
+    torch.testing.assert_close(fused._uniform(4, 9), eager._uniform(4, 9), rtol=0, atol=0)
+
+
 def test_bar_softmax_runs_eager_and_fused_is_refused():
     over = BAR + ["reward=global", "approximator=none", "learner.exploration=softmax"]
     assert Experiment(to_config(compose(over))).build()[3].engine == "eager (learner.exploration=softmax)"

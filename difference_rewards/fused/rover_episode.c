@@ -40,89 +40,115 @@ typedef struct {
     float lr;
 } Params;
 
-/* add value / max(d2, delta_min^2) of the objects at (ox, oy) [B] to rover quadrants q [4][B] */
-static inline void sense_one(int B, const float *restrict xi, const float *restrict yi, const float *restrict ox,
-                             const float *restrict oy, int shared, float val, float dmin2, int limit, float r2,
-                             float *restrict q) {
-#pragma omp simd
-    for (int b = 0; b < B; b++) {
-        float dx = ox[shared ? 0 : b] - xi[b];
-        float dy = oy[shared ? 0 : b] - yi[b];
-        float d2 = dx * dx + dy * dy;
-        float c = val / (d2 > dmin2 ? d2 : dmin2);
-        c = (limit && !(d2 <= r2)) ? 0.0f : c;
-        float sx = (float)(dx > 0) - (float)(dx < 0), sy = (float)(dy > 0) - (float)(dy < 0);
-        int up = sx + 2.0f * sy >= 0.0f, right = 2.0f * sx - sy >= 0.0f;
-        float cu = up ? c : 0.0f, cd = c - cu;
-        q[0 * B + b] += right ? cu : 0.0f;
-        q[1 * B + b] += right ? 0.0f : cu;
-        q[2 * B + b] += right ? 0.0f : cd;
-        q[3 * B + b] += right ? cd : 0.0f;
-    }
+#define V 8 /* lanes per block: the Python side pads B to a multiple */
+/* V floats as one value: GCC and clang map it to whatever vectors the CPU has */
+typedef float vf __attribute__((vector_size(4 * V), aligned(4)));
+#define LD(ptr) (*(const vf *)(ptr))
+#define ST(ptr) (*(vf *)(ptr))
+typedef int32_t vi __attribute__((vector_size(4 * V), aligned(4)));
+/* m ? a : b, lane by lane, for a comparison's mask m (GCC and clang lower it to a blend) */
+#define SEL(m, a, b) ((vf)(((m) & (vi)(a)) | (~(m) & (vi)(b))))
+
+/* add value / max(d2, delta_min^2) of an object at (ox, oy) to the quadrant sums q[4]
+ * of V lanes of a rover at (xi, yi). The sign tests are the eager path's: sign(dx)
+ * and sign(dy) pick the quadrant, so an object on an axis goes where it goes there. */
+static inline void sense_v(vf xi, vf yi, vf ox, vf oy, float val, float dmin2, int limit, float r2, vf *q) {
+    const vf zero = {0};
+    vf dx = ox - xi, dy = oy - yi;
+    vf d2 = dx * dx + dy * dy;
+    vf c = val / SEL(d2 > dmin2, d2, zero + dmin2);
+    if (limit) c = SEL(d2 <= r2, c, zero);
+    vi sx = (dx < 0) - (dx > 0), sy = (dy < 0) - (dy > 0); /* comparisons give -1 for true */
+    vi up = sx + 2 * sy >= 0, right = 2 * sx - sy >= 0;
+    vf cu = SEL(up, c, zero), cd = c - cu;
+    q[0] += SEL(right, cu, zero);
+    q[1] += SEL(right, zero, cu);
+    q[2] += SEL(right, zero, cd);
+    q[3] += SEL(right, cd, zero);
 }
 
-/* sensors of every rover at (x, y) [N][B] -> s [N][OBS][B] (POI quadrants, then rover ones) */
+/* sensors of every rover at (x, y) [N][B] -> s [N][OBS][B] (POI quadrants, then rover
+ * ones), V lanes at a time so the eight sums stay in registers over all objects */
 static void sense(const Params *p, const float *x, const float *y, const float *px, const float *py,
                   const float *pv, float *s) {
     const int B = p->B, N = p->N, P = p->P;
     const float dmin2 = p->delta_min * p->delta_min;
     const int limit = p->sensor_radius > 0;
     const float r2 = p->sensor_radius * p->sensor_radius;
-    memset(s, 0, sizeof(float) * (size_t)N * OBS * B);
-    for (int i = 0; i < N; i++) {
-        const float *xi = x + (size_t)i * B, *yi = y + (size_t)i * B;
-        float *si = s + (size_t)i * OBS * B;
-        for (int j = 0; j < P; j++) sense_one(B, xi, yi, px + j, py + j, 1, pv[j], dmin2, limit, r2, si);
-        for (int j = 0; j < N; j++) /* a rover does not sense itself */
-            if (j != i) sense_one(B, xi, yi, x + (size_t)j * B, y + (size_t)j * B, 0, 1.0f, dmin2, limit, r2, si + 4 * B);
-    }
+    const vf zero = {0};
+    for (int i = 0; i < N; i++)
+        for (int b0 = 0; b0 < B; b0 += V) {
+            const vf xi = LD(x + (size_t)i * B + b0), yi = LD(y + (size_t)i * B + b0);
+            vf q[OBS] = {0};
+            for (int j = 0; j < P; j++) sense_v(xi, yi, zero + px[j], zero + py[j], pv[j], dmin2, limit, r2, q);
+            for (int j = 0; j < N; j++) /* a rover does not sense itself */
+                if (j != i)
+                    sense_v(xi, yi, LD(x + (size_t)j * B + b0), LD(y + (size_t)j * B + b0), 1.0f, dmin2, limit, r2,
+                            q + 4);
+            for (int k = 0; k < OBS; k++) ST(s + ((size_t)i * OBS + k) * B + b0) = q[k];
+        }
 }
 
-/* G_t [B] and, if d != NULL, D_i,t [N][B] at (x, y) */
+/* G_t [B] and, if d != NULL, D_i,t [N][B] at (x, y); V lanes at a time, each POI's
+ * nearest and second-nearest rover kept in registers */
 static void evaluate(const Params *p, const float *x, const float *y, const float *px, const float *py,
-                     const float *pv, float *g, float *d, float *first, float *second, int32_t *near) {
+                     const float *pv, float *g, float *d) {
     const int B = p->B, N = p->N, P = p->P;
     const float dmin2 = p->delta_min * p->delta_min;
     const int limit = p->radius > 0;
     const float r2 = p->radius * p->radius;
-    memset(g, 0, sizeof(float) * B);
+    const vf zero = {0}, inf = zero + INFINITY;
     if (d) memset(d, 0, sizeof(float) * (size_t)N * B);
-    for (int j = 0; j < P; j++) {
-        for (int b = 0; b < B; b++) { first[b] = INFINITY; second[b] = INFINITY; near[b] = 0; }
-        for (int i = 0; i < N; i++) {
-            const float *xi = x + (size_t)i * B, *yi = y + (size_t)i * B;
-#pragma omp simd
-            for (int b = 0; b < B; b++) {
-                float dx = px[j] - xi[b], dy = py[j] - yi[b];
-                float d2 = dx * dx + dy * dy;
-                float v = d2 > dmin2 ? d2 : dmin2;
-                if (limit && d2 > r2) v = INFINITY;
-                int closer = v < first[b];
-                second[b] = closer ? first[b] : (v < second[b] ? v : second[b]);
-                near[b] = closer ? i : near[b];
-                first[b] = closer ? v : first[b];
+    for (int b0 = 0; b0 < B; b0 += V) {
+        vf gb = zero;
+        for (int j = 0; j < P; j++) {
+            vf first = inf, second = inf;
+            vi near = {0};
+            for (int i = 0; i < N; i++) {
+                vf dx = px[j] - LD(x + (size_t)i * B + b0), dy = py[j] - LD(y + (size_t)i * B + b0);
+                vf d2 = dx * dx + dy * dy;
+                vf v = SEL(d2 > dmin2, d2, zero + dmin2);
+                if (limit) v = SEL(d2 > r2, inf, v);
+                vi closer = v < first;
+                second = SEL(closer, first, SEL(v < second, v, second));
+                near = (closer & i) | (~closer & near);
+                first = SEL(closer, v, first);
+            }
+            vf near_term = pv[j] / first;
+            gb += near_term;
+            if (d) {
+                vf gap = near_term - pv[j] / second;
+                for (int l = 0; l < V; l++) d[(size_t)near[l] * B + b0 + l] += gap[l];
             }
         }
-#pragma omp simd
-        for (int b = 0; b < B; b++) g[b] += pv[j] / first[b];
-        if (d)
-            for (int b = 0; b < B; b++) d[(size_t)near[b] * B + b] += pv[j] / first[b] - pv[j] / second[b];
+        ST(g + b0) = gb;
     }
 }
 
-#define V 8 /* lanes per block: the Python side pads B to a multiple */
-/* V floats as one value: GCC and clang map it to whatever vectors the CPU has */
-typedef float vf __attribute__((vector_size(4 * V), aligned(4)));
-#define LD(ptr) (*(const vf *)(ptr))
-#define ST(ptr) (*(vf *)(ptr))
+/* tanh of V lanes, inline: within 1 ulp of the correctly rounded value for every float
+ * (checked exhaustively), odd, NaN to NaN. |x| < 0.625 takes x + x^3 P(x^2), else
+ * 1 - 2 / (e^2|x| + 1); P and e^r's polynomial are least-squares fits in relative error.
+ * Inline, so the units stay in registers (a libmvec call clobbers every vector register). */
+static inline vf vtanh(vf x) {
+    const vf zero = {0}, one = zero + 1.0f;
+    const vi sign = (vi)x & (int32_t)0x80000000;
+    const vf a = (vf)((vi)x & 0x7fffffff);
+    const vf s = a * a;
+    const vf small = a + a * s * (-0.333333283662796f + s * (0.13332770764827728f + s * (-0.05385094881057739f
+                     + s * (0.020997339859604836f + s * -0.006096919998526573f))));
+    const vf y = 2.0f * SEL(a < 9.0f, a, zero + 9.0f); /* tanh(9) rounds to 1 */
+    const vf n = (y * 1.44269504088896341f + 12582912.0f) - 12582912.0f; /* round(y / ln 2) */
+    const vf r = (y - n * 0.693359375f) - n * -2.12194440e-4f;           /* ln 2 in two parts */
+    vf e = 1.0f + r + r * r * (0.5f + r * (0.16666577756404877f + r * (0.04166685417294502f
+           + r * (0.008363140746951103f + r * 0.0013901268830522895f))));
+    e = (vf)((vi)e + (__builtin_convertvector(n, vi) << 23)); /* times 2^n */
+    const vf big = one - 2.0f / (e + one);
+    const vf t = (vf)((vi)SEL(a < 0.625f, small, big) | sign);
+    return SEL(x == x, t, x);
+}
 
-
-/* tanh of n blocks in place. One loop of calls: a call clobbers every vector
- * register, so calling per unit would spill the inputs each time. */
-static void vtanh_n(vf *x, int n) {
-    float *t = (float *)x;
-#pragma omp simd
-    for (int l = 0; l < n * V; l++) t[l] = tanhf(t[l]);
+static inline void vtanh_n(vf *x, int n) {
+    for (int u = 0; u < n; u++) x[u] = vtanh(x[u]);
 }
 
 /* policy of rover i: s [OBS][B] -> move [ACT][B] (tanh, times the move limit),
@@ -402,7 +428,7 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
     const int lanes_approx = (p->reward == 2 || p->reward == 3) && !p->population;
     /* the fitness critic's inputs of every step, fitted after the episode: [T][N][XIN][B] */
     float *xs = p->reward == 3 ? malloc(sizeof(float) * (size_t)T * N * XIN * B) : NULL;
-    /* s, a, g, d, r, first, second, near, hidden/scratch, X, Y, PX, PY, f, policy and approximator lanes */
+    /* s, a, g, d, r, first, second, (unused), hidden/scratch, X, Y, PX, PY, f, policy and approximator lanes */
     size_t n_float = NB * OBS + NB * ACT + B + NB + B + 2 * (size_t)B + (size_t)B + (size_t)(2 * H + 5) * B
                      + 2 * NB + 2 * (size_t)P + NB + NB * NP + (lanes_approx ? NB * NA : 0);
     float *buf = calloc(n_float, sizeof(float)); /* padded lanes stay zero: finite, and never read out */
@@ -411,7 +437,6 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
     float *s = buf, *a = s + NB * OBS, *g = a + NB * ACT, *d = g + B, *r = d + NB, *first = r + B,
           *second = first + B, *scratch = second + B + B, *X = scratch + (size_t)(2 * H + 5) * B, *Y = X + NB,
           *PX = Y + NB, *PY = PX + P, *f = PY + P, *PL = f + NB, *AL = PL + NB * NP;
-    int32_t *near = (int32_t *)(second + B);
     const int want_d = p->reward == 1 || (p->reward == 2 && p->measure);
     for (int rr = 0; rr < R; rr++) {
         const int64_t *pr = perm + (size_t)rr * N * Bv;
@@ -452,7 +477,7 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
             }
             for (int i = 0; i < N; i++)
                 move(p, X + (size_t)i * B, Y + (size_t)i * B, a + (size_t)i * ACT * B, a + (size_t)i * ACT * B + B);
-            evaluate(p, X, Y, PX, PY, pv, g, want_d ? d : NULL, first, second, near);
+            evaluate(p, X, Y, PX, PY, pv, g, want_d ? d : NULL);
             for (int b = 0; b < Bv; b++) gs[b] += g[b];
             double err_abs = 0.0;
             for (int i = 0; i < N && p->reward == 3; i++) { /* the critic's score, before it is fitted */

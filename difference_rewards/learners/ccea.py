@@ -70,6 +70,12 @@ class CCEALearner:
 
         # episodes and selection in C where supported; the eager torch code is the reference
         self.fused, self.engine = fused_or_reason(self, cfg.engine)
+        # with the kernel, torch.rand's numbers drawn in C (the same numbers and states)
+        self._rand = None
+        if self.fused is not None and self.dtype == torch.float32:
+            from ..fused.torch_uniforms import rand_fn
+
+            self._rand = rand_fn()
 
     @property
     def budget(self) -> int:
@@ -77,6 +83,8 @@ class CCEALearner:
 
     # -- per-trial random draws (each trial its own stream) -----------------------
     def _uniform(self, *shape) -> torch.Tensor:
+        if self._rand is not None:
+            return torch.stack([self._rand(g, *shape) for g in self.gens])
         return torch.stack([torch.rand(*shape, generator=g, device=self.device, dtype=self.dtype) for g in self.gens])
 
     def _normal(self, *shape) -> torch.Tensor:
