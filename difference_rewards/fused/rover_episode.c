@@ -125,25 +125,23 @@ static void evaluate(const Params *p, const float *x, const float *y, const floa
     }
 }
 
-/* tanh of V lanes, inline: within 1 ulp of the correctly rounded value for every float
- * (checked exhaustively), odd, NaN to NaN. |x| < 0.625 takes x + x^3 P(x^2), else
- * 1 - 2 / (e^2|x| + 1); P and e^r's polynomial are least-squares fits in relative error.
- * Inline, so the units stay in registers (a libmvec call clobbers every vector register). */
+/* tanh of V lanes, inline: within 2 ulp of the correctly rounded value for every
+ * float (96% exact; checked exhaustively), odd, NaN to NaN. tanh|x| = m / (m + 2) with
+ * m = e^(2|x|) - 1, which keeps small |x| accurate; e^r - 1's polynomial is a
+ * least-squares fit in relative error. Inline, so the units stay in registers (a
+ * libmvec call clobbers every vector register), and 1.3-1.6x as fast as one. */
 static inline vf vtanh(vf x) {
-    const vf zero = {0}, one = zero + 1.0f;
+    const vf zero = {0};
     const vi sign = (vi)x & (int32_t)0x80000000;
     const vf a = (vf)((vi)x & 0x7fffffff);
-    const vf s = a * a;
-    const vf small = a + a * s * (-0.333333283662796f + s * (0.13332770764827728f + s * (-0.05385094881057739f
-                     + s * (0.020997339859604836f + s * -0.006096919998526573f))));
-    const vf y = 2.0f * SEL(a < 9.0f, a, zero + 9.0f); /* tanh(9) rounds to 1 */
+    const vf y = 2.0f * SEL(a < 9.0f, a, zero + 9.0f);                    /* tanh(9) rounds to 1 */
     const vf n = (y * 1.44269504088896341f + 12582912.0f) - 12582912.0f; /* round(y / ln 2) */
     const vf r = (y - n * 0.693359375f) - n * -2.12194440e-4f;           /* ln 2 in two parts */
-    vf e = 1.0f + r + r * r * (0.5f + r * (0.16666577756404877f + r * (0.04166685417294502f
-           + r * (0.008363140746951103f + r * 0.0013901268830522895f))));
-    e = (vf)((vi)e + (__builtin_convertvector(n, vi) << 23)); /* times 2^n */
-    const vf big = one - 2.0f / (e + one);
-    const vf t = (vf)((vi)SEL(a < 0.625f, small, big) | sign);
+    const vf er = r + r * r * (0.5f + r * (0.16666577756404877f + r * (0.04166685417294502f
+                  + r * (0.008363140746951103f + r * 0.0013901268830522895f)))); /* e^r - 1 */
+    const vf scale = (vf)((__builtin_convertvector(n, vi) + 127) << 23); /* 2^n */
+    const vf m = scale * er + (scale - 1.0f);
+    const vf t = (vf)((vi)(m / (m + 2.0f)) | sign);
     return SEL(x == x, t, x);
 }
 
@@ -573,22 +571,48 @@ void dr_select(int32_t M, int32_t k, const float *fitness, const uint8_t *greedy
 }
 
 /* The mutation's weights (CCEALearner.mutate): per row of u [rows][P], the indices of
- * its m largest values, largest first (torch.topk's order; ties, which torch leaves
- * unspecified, to the lower index). idx [rows][m] out. */
+ * its m largest values, largest first (torch.topk's order: NaN above every number;
+ * ties, which torch leaves unspecified, to the lower index). idx [rows][m] out.
+ * Each value becomes a distinct 64-bit key, the float's order in the high half and
+ * P - 1 - its index in the low one, so a max names its pick. A tournament over blocks
+ * of 16 keys: each pick takes the best block maximum, then rescans only that block
+ * (an insertion list took 4-5x as long: its shifts and branches do not vectorise). */
+#define TOP_BLOCK 16
+static inline int64_t max_keys(const int64_t *k, int n) {
+    int64_t best = INT64_MIN;
+    for (int j = 0; j < n; j++) best = k[j] > best ? k[j] : best;
+    return best;
+}
+
 void dr_top_m(int64_t rows, int32_t P, int32_t m, const float *u, int64_t *idx) {
     if (m <= 0 || m > P) return;
+    const int nb = (P + TOP_BLOCK - 1) / TOP_BLOCK;
+    int64_t *key = malloc(sizeof(int64_t) * ((size_t)P + nb));
+    if (!key) return;
+    int64_t *block = key + P;
     for (int64_t row = 0; row < rows; row++) {
         const float *v = u + row * P;
         int64_t *out = idx + row * m;
-        float top[m > 0 ? m : 1];
-        int n = 0;
+#pragma omp simd
         for (int j = 0; j < P; j++) {
             float x = v[j];
-            if (n == m && !(x > top[m - 1])) continue;
-            int pos = n < m ? n++ : m - 1;
-            while (pos > 0 && x > top[pos - 1]) { top[pos] = top[pos - 1]; out[pos] = out[pos - 1]; pos--; }
-            top[pos] = x;
-            out[pos] = j;
+            int32_t b;
+            memcpy(&b, &x, sizeof b);
+            b = x != x ? 0x7fc00000 : (x == 0.0f ? 0 : b); /* one NaN, one zero */
+            b = b >= 0 ? b : b ^ 0x7fffffff;               /* ordered as the floats, above INT32_MIN */
+            key[j] = (int64_t)b * 4294967296LL + (P - 1 - j);
+        }
+        for (int c = 0; c < nb; c++) {
+            const int lo = c * TOP_BLOCK, n = P - lo < TOP_BLOCK ? P - lo : TOP_BLOCK;
+            block[c] = max_keys(key + lo, n);
+        }
+        for (int k = 0; k < m; k++) {
+            const int j = P - 1 - (int)(max_keys(block, nb) & 0xffffffff);
+            out[k] = j;
+            key[j] = INT64_MIN; /* taken */
+            const int c = j / TOP_BLOCK, lo = c * TOP_BLOCK, n = P - lo < TOP_BLOCK ? P - lo : TOP_BLOCK;
+            block[c] = max_keys(key + lo, n);
         }
     }
+    free(key);
 }
