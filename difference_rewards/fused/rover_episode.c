@@ -49,17 +49,16 @@ typedef int32_t vi __attribute__((vector_size(4 * V), aligned(4)));
 /* m ? a : b, lane by lane, for a comparison's mask m (GCC and clang lower it to a blend) */
 #define SEL(m, a, b) ((vf)(((m) & (vi)(a)) | (~(m) & (vi)(b))))
 
-/* add value / max(d2, delta_min^2) of an object at (ox, oy) to the quadrant sums q[4]
- * of V lanes of a rover at (xi, yi). The sign tests are the eager path's: sign(dx)
- * and sign(dy) pick the quadrant, so an object on an axis goes where it goes there. */
-static inline void sense_v(vf xi, vf yi, vf ox, vf oy, float val, float dmin2, int limit, float r2, vf *q) {
+/* the quadrant (0-3) masks of an object seen at sign(dx) = sx, sign(dy) = sy, as the
+ * eager path tests them, so an object on an axis goes where it goes there */
+static inline void quadrant(vi sx, vi sy, vi *up, vi *right) {
+    *up = sx + 2 * sy >= 0;
+    *right = 2 * sx - sy >= 0;
+}
+
+/* add c to the quadrant sums q[4] by the masks */
+static inline void add_quadrant(vf c, vi up, vi right, vf *q) {
     const vf zero = {0};
-    vf dx = ox - xi, dy = oy - yi;
-    vf d2 = dx * dx + dy * dy;
-    vf c = val / SEL(d2 > dmin2, d2, zero + dmin2);
-    if (limit) c = SEL(d2 <= r2, c, zero);
-    vi sx = (dx < 0) - (dx > 0), sy = (dy < 0) - (dy > 0); /* comparisons give -1 for true */
-    vi up = sx + 2 * sy >= 0, right = 2 * sx - sy >= 0;
     vf cu = SEL(up, c, zero), cd = c - cu;
     q[0] += SEL(right, cu, zero);
     q[1] += SEL(right, zero, cu);
@@ -67,8 +66,18 @@ static inline void sense_v(vf xi, vf yi, vf ox, vf oy, float val, float dmin2, i
     q[3] += SEL(right, cd, zero);
 }
 
+/* value / max(d2, delta_min^2) of an object (dx, dy) away, 0 past a sensor radius */
+static inline vf closeness(vf dx, vf dy, float val, float dmin2, int limit, float r2) {
+    const vf zero = {0};
+    vf d2 = dx * dx + dy * dy;
+    vf c = val / SEL(d2 > dmin2, d2, zero + dmin2);
+    return limit ? SEL(d2 <= r2, c, zero) : c;
+}
+
 /* sensors of every rover at (x, y) [N][B] -> s [N][OBS][B] (POI quadrants, then rover
- * ones), V lanes at a time so the eight sums stay in registers over all objects */
+ * ones), V lanes at a time so a rover's sums stay in registers. Each pair of rovers
+ * is measured once: j sees i at minus the offset at which i sees j (the same d2, the
+ * opposite signs), and its sums take the terms in the same ascending order as i's. */
 static void sense(const Params *p, const float *x, const float *y, const float *px, const float *py,
                   const float *pv, float *s) {
     const int B = p->B, N = p->N, P = p->P;
@@ -76,16 +85,35 @@ static void sense(const Params *p, const float *x, const float *y, const float *
     const int limit = p->sensor_radius > 0;
     const float r2 = p->sensor_radius * p->sensor_radius;
     const vf zero = {0};
+    const vi none = {0};
     for (int i = 0; i < N; i++)
-        for (int b0 = 0; b0 < B; b0 += V) {
+        for (int k = 4; k < OBS; k++) memset(s + ((size_t)i * OBS + k) * B, 0, sizeof(float) * B);
+    for (int b0 = 0; b0 < B; b0 += V)
+        for (int i = 0; i < N; i++) {
             const vf xi = LD(x + (size_t)i * B + b0), yi = LD(y + (size_t)i * B + b0);
-            vf q[OBS] = {0};
-            for (int j = 0; j < P; j++) sense_v(xi, yi, zero + px[j], zero + py[j], pv[j], dmin2, limit, r2, q);
-            for (int j = 0; j < N; j++) /* a rover does not sense itself */
-                if (j != i)
-                    sense_v(xi, yi, LD(x + (size_t)j * B + b0), LD(y + (size_t)j * B + b0), 1.0f, dmin2, limit, r2,
-                            q + 4);
-            for (int k = 0; k < OBS; k++) ST(s + ((size_t)i * OBS + k) * B + b0) = q[k];
+            float *si = s + (size_t)i * OBS * B + b0;
+            vf q[OBS];
+            for (int k = 0; k < OBS; k++) q[k] = k < 4 ? zero : LD(si + (size_t)k * B); /* rovers before i */
+            for (int j = 0; j < P; j++) {
+                vf dx = px[j] - xi, dy = py[j] - yi;
+                vi up, right;
+                quadrant((dx < 0) - (dx > 0), (dy < 0) - (dy > 0), &up, &right); /* true is -1 */
+                add_quadrant(closeness(dx, dy, pv[j], dmin2, limit, r2), up, right, q);
+            }
+            for (int j = i + 1; j < N; j++) {
+                float *sj = s + (size_t)j * OBS * B + b0;
+                vf dx = LD(x + (size_t)j * B + b0) - xi, dy = LD(y + (size_t)j * B + b0) - yi;
+                vf c = closeness(dx, dy, 1.0f, dmin2, limit, r2);
+                vi sx = (dx < 0) - (dx > 0), sy = (dy < 0) - (dy > 0), up, right;
+                quadrant(sx, sy, &up, &right);
+                add_quadrant(c, up, right, q + 4);
+                quadrant(none - sx, none - sy, &up, &right); /* i as j sees it */
+                vf qj[4];
+                for (int k = 0; k < 4; k++) qj[k] = LD(sj + (size_t)(4 + k) * B);
+                add_quadrant(c, up, right, qj);
+                for (int k = 0; k < 4; k++) ST(sj + (size_t)(4 + k) * B) = qj[k];
+            }
+            for (int k = 0; k < OBS; k++) ST(si + (size_t)k * B) = q[k];
         }
 }
 
