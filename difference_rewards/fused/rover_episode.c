@@ -3,9 +3,10 @@
  * learners/ccea.py), written as loops over the teams of a trial so the compiler
  * vectorises across teams. tests/test_fused.py checks it against the eager path.
  *
- * Layouts are "lane-last": the B teams of a trial are the innermost axis.
- *   policy  [R][N][NP][B]   flat 8 -> H tanh -> 2 tanh networks (nets.py layout)
- *   approx  [R][N][NA][B]   individual scope, or [R][N][NA] population scope;
+ * Layouts are "lane-last": the B teams of a trial are the innermost axis. The teams'
+ * networks are tiled by blocks of V lanes, so a block's weights are one contiguous run:
+ *   policy  [N][B/V][NP][V] flat 8 -> H tanh -> 2 tanh networks (nets.py layout)
+ *   approx  [N][B/V][NA][V] individual scope, or [R][N][NA] population scope;
  *                           10 -> HA tanh -> 1 networks
  *   pos     [R][N][2][B]    starts in, final positions out
  *   pois    [R][P][2], values [R][P]
@@ -181,22 +182,24 @@ static inline void vtanh_n(vf *x, int n) {
  * V lanes at a time so each unit's sum stays in a register */
 static void act(const Params *p, const float *w, const float *s, float *out, vf *hid) {
     const int B = p->B, H = p->H;
-    const float *W1 = w, *b1 = w + (size_t)OBS * H * B, *W2 = b1 + (size_t)H * B, *b2 = W2 + (size_t)H * ACT * B;
+    const size_t NP = (size_t)OBS * H + H + (size_t)H * ACT + ACT;
     for (int b0 = 0; b0 < B; b0 += V) {
+        const float *W1 = w + (size_t)b0 * NP, *b1 = W1 + (size_t)OBS * H * V, *W2 = b1 + (size_t)H * V,
+                    *b2 = W2 + (size_t)H * ACT * V; /* this block's networks */
         vf x[OBS];
         for (int k = 0; k < OBS; k++) x[k] = LD(s + (size_t)k * B + b0);
         vf o[ACT];
         for (int h = 0; h < H; h++) {
-            vf acc = LD(b1 + (size_t)h * B + b0);
-            for (int k = 0; k < OBS; k++) acc += x[k] * LD(W1 + ((size_t)k * H + h) * B + b0);
+            vf acc = LD(b1 + (size_t)h * V);
+            for (int k = 0; k < OBS; k++) acc += x[k] * LD(W1 + ((size_t)k * H + h) * V);
             hid[h] = acc;
         }
         vtanh_n(hid, H);
-        o[0] = LD(b2 + b0);
-        o[1] = LD(b2 + B + b0);
+        o[0] = LD(b2);
+        o[1] = LD(b2 + V);
         for (int h = 0; h < H; h++) {
-            o[0] += hid[h] * LD(W2 + ((size_t)h * ACT) * B + b0);
-            o[1] += hid[h] * LD(W2 + ((size_t)h * ACT + 1) * B + b0);
+            o[0] += hid[h] * LD(W2 + ((size_t)h * ACT) * V);
+            o[1] += hid[h] * LD(W2 + ((size_t)h * ACT + 1) * V);
         }
         vtanh_n(o, ACT);
         ST(out + b0) = o[0] * p->move_limit;
@@ -232,16 +235,17 @@ static void move(const Params *p, float *x, float *y, float *ax, float *ay) {
 
 /* G_hat of one block of V lanes on the first n_in inputs (the rest 0); pre: H blocks */
 static vf forward_lanes(const Params *p, const float *w, const vf *x, int n_in, int b0, vf *pre) {
-    const int B = p->B, H = p->HA;
-    const float *W1 = w, *b1 = w + (size_t)XIN * H * B, *W2 = b1 + (size_t)H * B, *b2 = W2 + (size_t)H * B;
+    const int H = p->HA;
+    const size_t NA = (size_t)XIN * H + 2 * (size_t)H + 1;
+    const float *W1 = w + (size_t)b0 * NA, *b1 = W1 + (size_t)XIN * H * V, *W2 = b1 + (size_t)H * V, *b2 = W2 + (size_t)H * V;
     for (int j = 0; j < H; j++) {
-        vf acc = LD(b1 + (size_t)j * B + b0);
-        for (int k = 0; k < n_in; k++) acc += x[k] * LD(W1 + ((size_t)k * H + j) * B + b0);
+        vf acc = LD(b1 + (size_t)j * V);
+        for (int k = 0; k < n_in; k++) acc += x[k] * LD(W1 + ((size_t)k * H + j) * V);
         pre[j] = acc;
     }
     vtanh_n(pre, H);
-    vf y = LD(b2 + b0);
-    for (int j = 0; j < H; j++) y += pre[j] * LD(W2 + (size_t)j * B + b0);
+    vf y = LD(b2);
+    for (int j = 0; j < H; j++) y += pre[j] * LD(W2 + (size_t)j * V);
     return y;
 }
 
@@ -249,31 +253,33 @@ static vf forward_lanes(const Params *p, const float *w, const vf *x, int n_in, 
 static void approx_step_lanes(const Params *p, float *w, const float *s, const float *a, const float *g,
                               float *r, double *sq_err, vf *hid, vf *pre) {
     const int B = p->B, Bv = p->Bv, H = p->HA;
-    float *W1 = w, *b1 = w + (size_t)XIN * H * B, *W2 = b1 + (size_t)H * B, *b2 = W2 + (size_t)H * B;
+    const size_t NA = (size_t)XIN * H + 2 * (size_t)H + 1;
     const float lr = p->lr;
     double sq = 0.0;
     for (int b0 = 0; b0 < B; b0 += V) {
+        float *W1 = w + (size_t)b0 * NA, *b1 = W1 + (size_t)XIN * H * V, *W2 = b1 + (size_t)H * V,
+              *b2 = W2 + (size_t)H * V; /* this block's networks */
         vf x[XIN];
         for (int k = 0; k < XIN; k++) x[k] = LD((k < OBS ? s + (size_t)k * B : a + (size_t)(k - OBS) * B) + b0);
-        vf y = LD(b2 + b0);
+        vf y = LD(b2);
         for (int j = 0; j < H; j++) {
-            vf acc = LD(b1 + (size_t)j * B + b0);
-            for (int k = 0; k < XIN; k++) acc += x[k] * LD(W1 + ((size_t)k * H + j) * B + b0);
+            vf acc = LD(b1 + (size_t)j * V);
+            for (int k = 0; k < XIN; k++) acc += x[k] * LD(W1 + ((size_t)k * H + j) * V);
             hid[j] = acc;
         }
         vtanh_n(hid, H);
-        for (int j = 0; j < H; j++) y += hid[j] * LD(W2 + (size_t)j * B + b0);
+        for (int j = 0; j < H; j++) y += hid[j] * LD(W2 + (size_t)j * V);
         vf err = y - LD(g + b0);
         for (int l = 0; l < V && b0 + l < Bv; l++) sq += (double)err[l] * err[l];
         const int n_cf = p->cf_actual ? OBS : 0;
         vf first = p->local ? y : LD(g + b0), cf_before = y;
         if (p->before) cf_before = forward_lanes(p, w, x, n_cf, b0, pre);
         /* backpropagation (dh with W2 before its update), then G_hat(c) with the updated net */
-        vf c2 = LD(b2 + b0) - lr * err;
-        ST(b2 + b0) = c2;
+        vf c2 = LD(b2) - lr * err;
+        ST(b2) = c2;
         vf y0 = c2;
         for (int j = 0; j < H; j++) {
-            float *wj = W2 + (size_t)j * B + b0, *bj = b1 + (size_t)j * B + b0;
+            float *wj = W2 + (size_t)j * V, *bj = b1 + (size_t)j * V;
             vf w2 = LD(wj);
             vf dh = err * w2 * (1.0f - hid[j] * hid[j]);
             w2 -= lr * err * hid[j];
@@ -282,7 +288,7 @@ static void approx_step_lanes(const Params *p, float *w, const float *s, const f
             ST(bj) = bias;
             vf acc = bias;
             for (int k = 0; k < XIN; k++) {
-                float *wk = W1 + ((size_t)k * H + j) * B + b0;
+                float *wk = W1 + ((size_t)k * H + j) * V;
                 vf wv = LD(wk) - lr * x[k] * dh;
                 ST(wk) = wv;
                 if (k < OBS) acc += x[k] * wv;
@@ -294,7 +300,7 @@ static void approx_step_lanes(const Params *p, float *w, const float *s, const f
             continue;
         }
         vtanh_n(pre, H);
-        for (int j = 0; j < H; j++) y0 += pre[j] * LD(W2 + (size_t)j * B + b0);
+        for (int j = 0; j < H; j++) y0 += pre[j] * LD(W2 + (size_t)j * V);
         if (p->local) first = forward_lanes(p, w, x, XIN, b0, pre);
         ST(r + b0) = first - y0;
     }
@@ -470,12 +476,12 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
         for (int i = 0; i < N; i++)
             for (int b = 0; b < Bv; b++) {
                 const float *src = members + (((size_t)rr * N + i) * M + pr[(size_t)i * Bv + b]) * NP;
-                float *dst = PL + (size_t)i * NP * B + b;
-                for (size_t q = 0; q < NP; q++) dst[q * B] = src[q];
+                float *dst = PL + (size_t)i * NP * B + (size_t)(b - b % V) * NP + b % V;
+                for (size_t q = 0; q < NP; q++) dst[q * V] = src[q];
                 if (lanes_approx) {
                     const float *sa = approx + (((size_t)rr * N + i) * M + pr[(size_t)i * Bv + b]) * NA;
-                    float *da = AL + (size_t)i * NA * B + b;
-                    for (size_t q = 0; q < NA; q++) da[q * B] = sa[q];
+                    float *da = AL + (size_t)i * NA * B + (size_t)(b - b % V) * NA + b % V;
+                    for (size_t q = 0; q < NA; q++) da[q * V] = sa[q];
                 }
             }
         for (int i = 0; i < N; i++)
@@ -510,8 +516,14 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
                 float *fi = f + (size_t)i * B, *xt = xs + ((size_t)t * N + i) * XIN * B;
                 memcpy(xt, s + (size_t)i * OBS * B, sizeof(float) * OBS * B);
                 memcpy(xt + (size_t)OBS * B, a + (size_t)i * ACT * B, sizeof(float) * ACT * B);
-                const float *w = p->population ? approx + ((size_t)rr * N + i) * NA : AL + (size_t)i * NA * B;
-                forward_generic(p, w, xt, xt + (size_t)OBS * B, XIN, r, scratch);
+                if (p->population)
+                    forward_generic(p, approx + ((size_t)rr * N + i) * NA, xt, xt + (size_t)OBS * B, XIN, r, scratch);
+                else
+                    for (int b0 = 0; b0 < B; b0 += V) {
+                        vf xv[XIN];
+                        for (int k = 0; k < XIN; k++) xv[k] = LD(xt + (size_t)k * B + b0);
+                        ST(r + b0) = forward_lanes(p, AL + (size_t)i * NA * B, xv, XIN, b0, units);
+                    }
                 for (int b = 0; b < B; b++)
                     fi[b] = t == 0 ? r[b] : p->critic == 2 ? fi[b] + r[b] : (r[b] > fi[b] || isnan(r[b])) ? r[b] : fi[b];
             }
@@ -554,8 +566,8 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
             for (int i = 0; i < N; i++)
                 for (int b = 0; b < Bv; b++) {
                     float *da = approx + (((size_t)rr * N + i) * M + pr[(size_t)i * Bv + b]) * NA;
-                    const float *sa = AL + (size_t)i * NA * B + b;
-                    for (size_t q = 0; q < NA; q++) da[q] = sa[q * B];
+                    const float *sa = AL + (size_t)i * NA * B + (size_t)(b - b % V) * NA + b % V;
+                    for (size_t q = 0; q < NA; q++) da[q] = sa[q * V];
                 }
     }
     free(buf);
