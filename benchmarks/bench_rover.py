@@ -165,14 +165,18 @@ def main() -> None:
     for n in rovers:
         gens = args.generations if n <= 10 else max(2, args.generations // 6)
         for reward in rewards():
-            # each repeat measures every batch size in turn, and each cell is the median of
-            # its repeats: the machine's speed drifts between measurements, not within a round
-            rounds = [{t: {e: rate(n, reward, t, gens, args.device, e) for e in engines} for t in batches}
-                      for _ in range(args.repeats)]
+            # each repeat measures every batch size and engine (the previous code too) in
+            # turn, and each cell is the median of its repeats: the machine's speed drifts
+            # between measurements by more than the gaps measured, not within a round
+            def one_round(n=n, reward=reward, gens=gens):
+                cells = {t: {e: rate(n, reward, t, gens, args.device, e) for e in engines} for t in batches}
+                for t in batches if args.previous else ():
+                    cells[t]["previous"] = previous_rate(args.previous, n, reward, t, gens)
+                return cells
+
+            rounds = [one_round() for _ in range(args.repeats)]
             for t in batches:
-                r = {e: statistics.median(rd[t][e] for rd in rounds) for e in engines}
-                if args.previous:
-                    r["previous"] = previous_rate(args.previous, n, reward, t, gens)
+                r = {c: statistics.median(rd[t][c] for rd in rounds) for c in cols}
                 top = r[engines[0]]
                 best[(n, reward)] = max(best.get((n, reward), (0.0, 1)), (top, t))
                 cells = [f"{r[c]:,.0f}" for c in cols]
