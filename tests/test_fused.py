@@ -114,6 +114,9 @@ def test_selection_and_mutation_indices_equal_torch():
     for shape, m in (((3, 7, 25, 178), 10), ((2, 5, 1), 1), ((4, 178), 178)):
         u = torch.rand(*shape, generator=g)
         assert torch.equal(lf.fused.top_m(u, m), u.topk(m, dim=-1).indices)
+    for u, m in ((torch.rand(2, 3), 4), (torch.rand(2, 3), 0), (torch.rand(2, 3, dtype=torch.float64), 2)):
+        with pytest.raises(ValueError, match="top_m takes float32 rows and 0 < m <= 3"):
+            lf.fused.top_m(u, m)  # not left to read out of the row or misread the floats
 
 
 def test_the_engine_is_chosen_and_reported():

@@ -30,3 +30,14 @@ def test_the_block_skips_older_objects_collects_its_own_cycles_and_hands_all_bac
         assert before() is None, "after the run the older objects are collectable again"
     finally:
         gc.enable()
+
+
+def test_a_heap_the_caller_froze_stays_frozen():
+    gc.freeze()
+    try:
+        held = gc.get_freeze_count()
+        with frozen_heap():
+            pass
+        assert gc.get_freeze_count() == held
+    finally:
+        gc.unfreeze()

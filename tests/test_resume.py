@@ -166,3 +166,32 @@ def test_a_store_left_with_a_hot_journal_by_a_kill_is_used_not_refused(tmp_path)
     assert len(runs) == 2 and all(r.info.status == "FINISHED" for r in runs)
     kept = client.get_run(run.info.run_id)
     assert kept.data.metrics == {"G": 2.5} and not any(k.startswith("x") for k in kept.data.tags)  # rolled back
+
+
+def test_points_sent_before_a_kill_saved_their_checkpoint_are_not_sent_twice(tmp_path):
+    """A kill can land after a step's points reached MLflow and before its checkpoint
+    was saved (the checkpoint artifact's upload sends them first; so can the final
+    flush). The resumed run computes those steps again: each point stays once."""
+    from difference_rewards.tracking.mlflow_store import RunTracker
+
+    uri = f"sqlite:///{tmp_path}/mlflow.db"
+    first = RunTracker(uri, "resume", "job", checkpointed=True)
+    run_id = first.start({}, {})
+    seeds = [0, 1]
+    for step in (10, 20):  # 20 was sent; the kill came before its checkpoint
+        first.log_step(step, {"G": np.array([step, step + 1.0])}, seeds)
+        first.flush()
+    first.log_step(20, {"late": np.array([1.0, 2.0])}, seeds)  # a metric the checkpoint's rows lack
+    first.flush()
+    rows_at_checkpoint = [r for r in first.rows if r["step"] <= 10]
+
+    second = RunTracker(uri, "resume", "job", checkpointed=True)
+    second.reopen(run_id, rows_at_checkpoint, {})
+    for step in (20, 30):  # the resumed run, from the checkpoint at 10
+        second.log_step(step, {"G": np.array([step, step + 1.0]), "late": np.array([1.0, 2.0])}, seeds)
+    second.flush()
+    c = MlflowClient(uri)
+    for name in ("G", "G/seed_1", "late", "late/seed_0"):
+        steps = sorted(m.step for m in c.get_metric_history(run_id, name))
+        assert steps == ([10, 20, 30] if name.startswith("G") else [20, 30]), (name, steps)
+    assert [r["step"] for r in second.rows if r["metric"] == "G"] == [10, 10, 20, 20, 30, 30]

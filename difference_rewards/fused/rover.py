@@ -148,6 +148,8 @@ class FusedRover:
 
     def top_m(self, u: torch.Tensor, m: int) -> torch.Tensor:
         """``u.topk(m, dim=-1).indices`` for float32 ``u`` (ties to the lower index)."""
+        if u.dtype != torch.float32 or not 0 < m <= u.shape[-1]:
+            raise ValueError(f"top_m takes float32 rows and 0 < m <= {u.shape[-1]}, got {u.dtype} and m={m}")
         u = u.contiguous()
         idx = torch.empty(*u.shape[:-1], m, dtype=torch.int64)
         self.lib.dr_top_m(u.numel() // u.shape[-1], u.shape[-1], m, _ptr(u), ctypes.c_void_p(idx.data_ptr()))

@@ -155,7 +155,8 @@ static void evaluate(const Params *p, const float *x, const float *y, const floa
 }
 
 /* tanh of V lanes, inline: within 2 ulp of the correctly rounded value for every
- * float (96% exact; checked exhaustively), odd, NaN to NaN. tanh|x| = m / (m + 2) with
+ * float (96% exact; checked exhaustively), odd, NaN to NaN; not monotonic at the last
+ * ulp (adjacent floats can come out 1 ulp out of order). tanh|x| = m / (m + 2) with
  * m = e^(2|x|) - 1, which keeps small |x| accurate; e^r - 1's polynomial is a
  * least-squares fit in relative error. Inline, so the units stay in registers (a
  * libmvec call clobbers every vector register), and 1.3-1.6x as fast as one. */

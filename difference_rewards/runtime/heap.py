@@ -13,7 +13,11 @@ def frozen_heap():
     off a full collection, which walks all the objects torch, Hydra and MLflow made at
     import (about 200,000; 0.12 s a walk here, several percent of a rover run). The
     block's own garbage is still collected; the frozen objects are handed back after.
+    A caller that froze the heap itself keeps its freeze as it was.
     """
+    if gc.get_freeze_count():
+        yield
+        return
     gc.freeze()
     try:
         yield

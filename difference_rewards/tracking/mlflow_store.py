@@ -176,6 +176,10 @@ class RunTracker:
         self.checkpointed = checkpointed
         self._buffer: list = []
         self.rows: list[dict[str, Any]] = []  # the learning curve, also saved as curve.csv
+        # after reopen: each metric's last step MLflow holds (None: not reopened). A kill
+        # can land after points were sent and before their checkpoint was saved; the
+        # resumed run computes those steps again, and they are not sent twice.
+        self._held: dict[str, int] | None = None
         self.run_id: str | None = None
         self.experiment_id: str | None = None
 
@@ -216,19 +220,24 @@ class RunTracker:
         by_step: dict[tuple[int, str], dict[int, float]] = {}
         for r in rows:
             by_step.setdefault((int(r["step"]), r["metric"]), {})[r["seed"]] = r["value"]
-        last = {}
-        for name in {m for _, m in by_step}:
-            history = self._client.get_metric_history(self.run_id, name)
-            last[name] = max((h.step for h in history), default=-1)
+        self._held = {}
         for (step, name), values in sorted(by_step.items()):
-            if step > last[name]:
+            if step > self._last_held(name):
                 self._buffer.extend(metric_entities(step, {name: [values[s] for s in seeds]}, seeds))
         self.flush()
+
+    def _last_held(self, name: str) -> int:
+        """The last step of ``name`` that MLflow held when the run was reopened."""
+        if name not in self._held:
+            history = self._client.get_metric_history(self.run_id, name)
+            self._held[name] = max((h.step for h in history), default=-1)
+        return self._held[name]
 
     def log_step(self, step: int, metrics: dict[str, np.ndarray], seeds: list[int]) -> None:
         """Per-trial arrays -> ``name`` (mean over the job's trials) and, with several
         trials, ``name/seed_<s>`` for each."""
-        self._buffer.extend(metric_entities(step, metrics, seeds))
+        fresh = metrics if self._held is None else {n: v for n, v in metrics.items() if step > self._last_held(n)}
+        self._buffer.extend(metric_entities(step, fresh, seeds))
         for name, values in metrics.items():
             for s, v in zip(seeds, np.asarray(values, dtype=np.float64).reshape(-1)):
                 self.rows.append({"step": step, "seed": s, "metric": name, "value": float(v)})
