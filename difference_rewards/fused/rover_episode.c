@@ -461,14 +461,14 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
     const int lanes_approx = (p->reward == 2 || p->reward == 3) && !p->population;
     /* the fitness critic's inputs of every step, fitted after the episode: [T][N][XIN][B] */
     float *xs = p->reward == 3 ? malloc(sizeof(float) * (size_t)T * N * XIN * B) : NULL;
-    /* s, a, g, d, r, first, second, (unused), hidden/scratch, X, Y, PX, PY, f, policy and approximator lanes */
-    size_t n_float = NB * OBS + NB * ACT + B + NB + B + 2 * (size_t)B + (size_t)B + (size_t)(2 * H + 5) * B
+    /* s, a, g, d, r, first, second, hidden/scratch, X, Y, PX, PY, f, policy and approximator lanes */
+    size_t n_float = NB * OBS + NB * ACT + B + NB + B + 2 * (size_t)B + (size_t)(2 * H + 5) * B
                      + 2 * NB + 2 * (size_t)P + NB + NB * NP + (lanes_approx ? NB * NA : 0);
     float *buf = calloc(n_float, sizeof(float)); /* padded lanes stay zero: finite, and never read out */
     vf *units = malloc(sizeof(vf) * 2 * (size_t)H); /* hidden units of one block (heap: H is the user's) */
     if (!buf || !units || (p->reward == 3 && !xs)) { free(buf); free(units); free(xs); return -1; }
     float *s = buf, *a = s + NB * OBS, *g = a + NB * ACT, *d = g + B, *r = d + NB, *first = r + B,
-          *second = first + B, *scratch = second + B + B, *X = scratch + (size_t)(2 * H + 5) * B, *Y = X + NB,
+          *second = first + B, *scratch = second + B, *X = scratch + (size_t)(2 * H + 5) * B, *Y = X + NB,
           *PX = Y + NB, *PY = PX + P, *f = PY + P, *PL = f + NB, *AL = PL + NB * NP;
     const int want_d = p->reward == 1 || (p->reward == 2 && p->measure);
     for (int rr = 0; rr < R; rr++) {
