@@ -23,6 +23,7 @@ from conftest import compose
 from difference_rewards import Experiment
 from difference_rewards.config import ConfigError, to_config, validate
 from difference_rewards.fused import build
+from difference_rewards.nets import take_rows
 
 BASE = ["experiment=rover10_paper", "trials=2", "seed=5", "tracking.enabled=false", "progress=off",
         "learner.population_size=6", "domain.steps=6"]
@@ -72,6 +73,7 @@ def test_a_generation_matches_the_eager_reference(name):
         for key in ("fitness", "team_fitness", "G_team"):
             torch.testing.assert_close(lf.last[key], le.last[key], rtol=1e-4, atol=1e-4, msg=f"{name}: {key}")
         assert torch.equal(lf.last["keep"], le.last["keep"]), f"{name}: survivors differ in generation {gen}"
+        assert torch.equal(lf.pop, le.pop), f"{name}: the mutations differ in generation {gen}"
         assert me.keys() == mf.keys()
         for key in me:
             torch.testing.assert_close(mf[key], me[key], rtol=1e-4, atol=1e-4, msg=f"{name}: {key}")
@@ -117,6 +119,43 @@ def test_selection_and_mutation_indices_equal_torch():
     for u, m in ((torch.rand(2, 3), 4), (torch.rand(2, 3), 0), (torch.rand(2, 3, dtype=torch.float64), 2)):
         with pytest.raises(ValueError, match="top_m takes float32 rows and 0 < m <= 3"):
             lf.fused.top_m(u, m)  # not left to read out of the row or misread the floats
+
+
+def test_the_generations_bookkeeping_in_c_is_the_eager_learners_bitwise():
+    """ccea_ops.c's mutation, successor approximators, starts, member fitness, survivors
+    and champion equal the eager learner's from the same generator states: noise * std
+    + weight and the starts round as torch's float32 operations do, and a greedy draw
+    at exactly float32(epsilon) counts as greedy, as torch's >= in float32 says."""
+    (_, ae, _, le), (_, _, _, lf) = learners(SETTINGS["D_hat"] + ["learner.epsilon=0.7", "learner.mutation_std=0.3",
+                                                                  "domain.start_box=3.3"])
+    R, N, k, P = le.pop.shape
+    u, z, rest, _ = lf.fused._draw()
+    pop2 = torch.cat([le.pop, le.mutate(le.pop)], dim=2)  # the eager draws, in the eager order
+    ae.extend(torch.arange(k).expand(R, N, k))
+    team_keys, starts = le._uniform(N, 2 * k), le.domain.draw_starts(le.gens, 2 * k)
+    greedy_u, pick_keys = le._uniform(N, k), le._uniform(N, k, 2 * k)
+    pop2_c, params2_c, starts_c = lf.fused.prepare(u, z, rest)
+    assert not torch.equal(pop2[:, :, k:], pop2[:, :, :k])
+    assert torch.equal(pop2_c, pop2) and torch.equal(params2_c, ae.params) and torch.equal(starts_c, starts)
+    head = N * 2 * k + 2 * k * N * 2
+    assert torch.equal(rest[:, :N * 2 * k].view(R, N, 2 * k), team_keys)
+    assert torch.equal(rest[:, head:head + N * k].view(R, N, k), greedy_u)
+    assert torch.equal(rest[:, head + N * k:].view(R, N, k, 2 * k), pick_keys)
+    greedy_u[0, :, :3] = torch.tensor(0.7)  # float32(0.7) < 0.7
+    rest[:, head:head + N * k] = greedy_u.view(R, -1)
+    perm = torch.argsort(team_keys, dim=-1)
+    g = torch.Generator().manual_seed(3)
+    team_fitness = torch.randn(R, N, 2 * k, generator=g).round()  # ties
+    team_fitness[0, 1, 3], team_fitness[1, 0, :4] = float("nan"), float("-inf")
+    fitness, keep, pop_new, params_new, champion = lf.fused.finish(team_fitness, perm, rest, pop2_c, params2_c)
+    fit_ref = torch.empty(R, N, 2 * k).scatter_(2, perm, team_fitness)
+    torch.testing.assert_close(fitness, fit_ref, rtol=0, atol=0, equal_nan=True)
+    draws = iter([greedy_u, pick_keys])
+    le._uniform = lambda *shape: next(draws)
+    keep_ref = le.select(fit_ref)
+    assert torch.equal(keep, keep_ref) and torch.equal(pop_new, take_rows(pop2, keep_ref))
+    assert torch.equal(params_new, take_rows(ae.params, keep_ref))
+    assert torch.equal(champion, take_rows(pop2, fit_ref.argmax(-1, keepdim=True)).squeeze(2))
 
 
 def test_the_engine_is_chosen_and_reported():

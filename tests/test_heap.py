@@ -33,11 +33,17 @@ def test_the_block_skips_older_objects_collects_its_own_cycles_and_hands_all_bac
 
 
 def test_a_heap_the_caller_froze_stays_frozen():
-    gc.freeze()
+    gc.disable()
     try:
-        held = gc.get_freeze_count()
+        before = _cycle()
+        gc.freeze()  # the caller's own freeze
         with frozen_heap():
             pass
-        assert gc.get_freeze_count() == held
+        gc.collect()
+        assert before() is not None, "the caller's frozen objects were handed back to the collector"
+        gc.unfreeze()
+        gc.collect()
+        assert before() is None
     finally:
         gc.unfreeze()
+        gc.enable()

@@ -30,8 +30,8 @@ FLAG_SETS = (
 
 
 # a kernel's own flags, added to each set: the bar's float32 updates must round as
-# numpy's do, so no fused multiply-adds there
-KERNEL_FLAGS = {"bar_steps": ["-ffp-contract=off"]}
+# numpy's do, and the CCEA's mutations and starts as torch's, so no fused multiply-adds there
+KERNEL_FLAGS = {"bar_steps": ["-ffp-contract=off"], "ccea_ops": ["-ffp-contract=off"]}
 
 
 class KernelUnavailable(RuntimeError):

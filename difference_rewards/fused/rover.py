@@ -69,6 +69,25 @@ def _ptr(t: torch.Tensor | None, kind=_f32):
     return None if t is None else ctypes.cast(t.data_ptr(), kind)
 
 
+def _ops() -> ctypes.CDLL:
+    """``ccea_ops.c``: the generation's bookkeeping, with its C signatures."""
+    lib = load("ccea_ops")
+    i32, i64, f32, ptr = ctypes.c_int32, ctypes.c_int64, ctypes.c_float, ctypes.c_void_p
+    lib.dr_top_m.restype = ctypes.c_int
+    lib.dr_top_m.argtypes = [i64, i32, i32, _f32, ptr]
+    lib.dr_select.restype = None
+    lib.dr_select.argtypes = [i32, i32, _f32, ptr, _f32, ptr]
+    lib.dr_ccea_prepare.restype = ctypes.c_int
+    lib.dr_ccea_prepare.argtypes = [i32] * 6 + [ptr, ptr, ptr, f32, ptr, ptr, ptr, ptr, i64, i64, i32, f32, f32, ptr]
+    lib.dr_ccea_finish.restype = ctypes.c_int
+    lib.dr_ccea_finish.argtypes = [i32] * 5 + [f32, ptr, ptr, ptr, i64, i64, i64] + [ptr] * 7
+    return lib
+
+
+def _addr(t: torch.Tensor | None) -> int | None:
+    return None if t is None else t.data_ptr()
+
+
 class FusedRover:
     """Episodes and selection of one CCEALearner, in C."""
 
@@ -77,10 +96,7 @@ class FusedRover:
         self.lib.dr_rover_episode.restype = ctypes.c_int
         self.lib.dr_rover_episode.argtypes = [ctypes.POINTER(_Params), _f32, ctypes.c_int32, ctypes.c_void_p,
                                               _f32, _f32, _f32, _f32, _f32, _f32, _f64, _f32, _f32]
-        self.lib.dr_select.restype = None
-        self.lib.dr_select.argtypes = [ctypes.c_int32, ctypes.c_int32, _f32, ctypes.c_void_p, _f32, ctypes.c_void_p]
-        self.lib.dr_top_m.restype = None
-        self.lib.dr_top_m.argtypes = [ctypes.c_int64, ctypes.c_int32, ctypes.c_int32, _f32, ctypes.c_void_p]
+        self.ops = _ops()
         self.learner = learner
         dom, c = learner.domain, learner.domain.cfg
         approx = learner.approximator
@@ -106,15 +122,31 @@ class FusedRover:
         ``members [R, N, M, P]``, from fresh starts -> fitness ``[R, B, N]`` or None,
         G ``[R, B]``, D_hat_error ``[R]`` or None."""
         L = self.learner
+        B = perm.shape[2]
+        starts = L.domain.draw_starts(L.gens, B)
+        noise = self._action_noise(B) if train else None
+        fitness, g_sum, d_err = self._episode(members, perm, starts, noise, train, measure)
+        return (fitness.permute(0, 2, 1) if train else None), g_sum, d_err
+
+    def _action_noise(self, B: int) -> torch.Tensor | None:
+        """The eager step's exploration draws, in its order (one per step): ``[R, T, B, N, 2]``."""
+        L = self.learner
+        if L.cfg.action_noise <= 0:
+            return None
+        noise = [L._normal(B, L.domain.n_agents, 2) * L.cfg.action_noise for _ in range(L.domain.cfg.steps)]
+        return torch.stack(noise, dim=1)
+
+    def _episode(self, members, perm, starts, noise, train: bool, measure: bool):
+        """The kernel on teams ``perm [R, N, B]`` of ``members [R, N, M, P]`` from ``starts
+        [R, B, N, 2]`` -> fitness ``[R, N, B]`` or None, G ``[R, B]``, D_hat_error ``[R]`` or None."""
+        L = self.learner
         R, N, B = perm.shape
         p = _Params(R=R, B=padded(B), Bv=B, **self.base)
         p.measure = int(measure and train and p.reward == 2)
         if not train:
             p.reward = -1
-        starts = L.domain.draw_starts(L.gens, B).contiguous()
-        noise = None
-        if train and L.cfg.action_noise > 0:  # the eager step's draws, in its order: one per step
-            noise = torch.stack([L._normal(B, N, 2) * L.cfg.action_noise for _ in range(p.T)], dim=1).contiguous()
+        starts = starts.contiguous()
+        noise = noise.contiguous() if noise is not None else None
         members, perm = members.contiguous(), perm.contiguous()
         poi_pos, poi_val = (t.contiguous() for t in L.pois)
         fitness = torch.empty(R, N, B, dtype=torch.float32) if train else None
@@ -132,12 +164,94 @@ class FusedRover:
             raise MemoryError("the fused rover episode could not allocate its scratch memory")
         if approx is not None:
             approx.sq_err_count += R * B * N * p.T
-        return (fitness.permute(0, 2, 1) if train else None), g_sum, (d_err.mean(0) if p.measure else None)
+        return fitness, g_sum, (d_err.mean(0) if p.measure else None)
 
-    def generation(self, pop2: torch.Tensor, perm: torch.Tensor, measure: bool):
-        """The training episodes of teams ``perm [R, N, 2k]`` drawn from ``pop2 [R, N, 2k, P]``."""
-        fitness, g, d_err = self._run(pop2, perm, True, measure)
-        return fitness, g, ({"D_hat_error": d_err} if d_err is not None else {})
+    def generation_step(self, measure: bool) -> dict[str, torch.Tensor]:
+        """CCEALearner.generation_step with its bookkeeping in C (``ccea_ops.c``): the
+        same random draws from each trial's generator, in the same order, and the same
+        mutations, teams, survivors and champion."""
+        L, approx = self.learner, self.learner.approximator
+        u, z, rest, noise = self._draw()
+        pop2, params2, starts = self.prepare(u, z, rest)
+        R, N, K2, _ = pop2.shape
+        perm = torch.argsort(rest[:, :N * K2].view(R, N, K2), dim=-1)  # torch's own order of ties
+        if params2 is not None:
+            approx.params = params2  # trained in place by the kernel
+        team_fitness, G_team, d_err = self._episode(pop2, perm, starts, noise, True, measure)
+        fitness, keep, L.pop, params_new, L.champion = self.finish(team_fitness, perm, rest, pop2, params2)
+        if params_new is not None:
+            approx.params = params_new
+        team_fitness = team_fitness.permute(0, 2, 1)
+        L.last = {"perm": perm, "fitness": fitness, "team_fitness": team_fitness, "G_team": G_team, "keep": keep}
+        L.generation += 1
+        metrics = {"G_best_team": G_team.max(-1).values, "fitness_mean": fitness.mean((1, 2))}
+        if d_err is not None:
+            metrics["D_hat_error"] = d_err
+        return metrics
+
+    def _sizes(self):
+        L = self.learner
+        R, N, k, P = L.pop.shape
+        n_head = N * 2 * k + 2 * k * N * 2  # team keys, starts
+        return R, N, k, P, n_head, n_head + N * k + N * k * 2 * k  # + greedy draws, pick keys
+
+    def _draw(self):
+        """A generation's random numbers, each trial's from its generator in the eager
+        order: the mutation's uniforms ``u`` and normals ``z``, then ``rest`` (team keys,
+        starts, greedy draws, pick keys; the action noise, if any, after the starts)."""
+        L, rand = self.learner, self.learner._rand
+        R, N, k, P, n_head, n_rest = self._sizes()
+        m = L.cfg.mutation_count
+        u = torch.empty(R, N * k * P) if m else None
+        z = torch.empty(R, N * k * m) if m else None
+        rest = torch.empty(R, n_rest)
+        noise = [] if L.cfg.action_noise > 0 else None
+        for r, g in enumerate(L.gens):
+            if m:
+                rand(g, out=u[r])
+                torch.randn(N * k * m, generator=g, out=z[r])
+            if noise is None:
+                rand(g, out=rest[r])
+                continue
+            rand(g, out=rest[r, :n_head])
+            noise.append(torch.stack([torch.randn(2 * k, N, 2, generator=g) for _ in range(L.domain.cfg.steps)]))
+            rand(g, out=rest[r, n_head:])
+        if noise is not None:
+            noise = torch.stack(noise) * L.cfg.action_noise  # as _normal(...) * action_noise
+        return u, z, rest, noise
+
+    def prepare(self, u, z, rest):
+        """pop2 ``[R, N, 2k, P]`` (parents, then mutated successors), the successors'
+        approximators (individual scope, else None) and the starts ``[R, 2k, N, 2]``."""
+        L, approx = self.learner, self.learner.approximator
+        R, N, k, P, _, n_rest = self._sizes()
+        individual = approx is not None and approx.per_individual
+        NA = approx.params.shape[-1] if individual else 0
+        params = approx.params.contiguous() if individual else None
+        pop, c = L.pop.contiguous(), L.domain.cfg
+        pop2, starts = torch.empty(R, N, 2 * k, P), torch.empty(R, 2 * k, N, 2)
+        params2 = torch.empty(R, N, 2 * k, NA) if individual else None
+        if self.ops.dr_ccea_prepare(R, N, k, P, L.cfg.mutation_count, NA, pop.data_ptr(), _addr(u), _addr(z),
+                                    L.cfg.mutation_std, _addr(params), pop2.data_ptr(), _addr(params2),
+                                    rest.data_ptr(), n_rest, N * 2 * k, 2 * k, c.world_size / 2, c.start_box,
+                                    starts.data_ptr()):
+            raise MemoryError("the CCEA's mutation could not allocate its scratch memory")
+        return pop2, params2, starts
+
+    def finish(self, team_fitness, perm, rest, pop2, params2):
+        """Members' fitness ``[R, N, 2k]`` from the teams' ``[R, N, 2k]``, the survivors
+        ``keep [R, N, k]``, their networks and approximators, and the champion ``[R, N, P]``."""
+        R, N, k, P, n_head, n_rest = self._sizes()
+        NA = params2.shape[-1] if params2 is not None else 0
+        fitness, keep = torch.empty(R, N, 2 * k), torch.empty(R, N, k, dtype=torch.int64)
+        pop_new, champion = torch.empty(R, N, k, P), torch.empty(R, N, P)
+        params_new = torch.empty(R, N, k, NA) if params2 is not None else None
+        if self.ops.dr_ccea_finish(R, N, k, P, NA, self.learner.cfg.epsilon, team_fitness.data_ptr(),
+                                   perm.data_ptr(), rest.data_ptr(), n_rest, n_head, n_head + N * k,
+                                   pop2.data_ptr(), _addr(params2), fitness.data_ptr(), keep.data_ptr(),
+                                   pop_new.data_ptr(), _addr(params_new), champion.data_ptr()):
+            raise MemoryError("the CCEA's selection could not allocate its scratch memory")
+        return fitness, keep, pop_new, params_new, champion
 
     def evaluate(self, champion: torch.Tensor) -> torch.Tensor:
         """G of one episode of each trial's champion team ``[R, N, P]`` -> ``[R]``."""
@@ -152,7 +266,8 @@ class FusedRover:
             raise ValueError(f"top_m takes float32 rows and 0 < m <= {u.shape[-1]}, got {u.dtype} and m={m}")
         u = u.contiguous()
         idx = torch.empty(*u.shape[:-1], m, dtype=torch.int64)
-        self.lib.dr_top_m(u.numel() // u.shape[-1], u.shape[-1], m, _ptr(u), ctypes.c_void_p(idx.data_ptr()))
+        if self.ops.dr_top_m(u.numel() // u.shape[-1], u.shape[-1], m, _ptr(u), ctypes.c_void_p(idx.data_ptr())):
+            raise MemoryError("top_m could not allocate its scratch memory")
         return idx
 
     def select(self, fitness: torch.Tensor, greedy: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
@@ -162,7 +277,7 @@ class FusedRover:
         k = two_k // 2
         f, g, kk = fitness.contiguous(), greedy.to(torch.uint8).contiguous(), keys.contiguous()
         keep = torch.empty(R, N, k, dtype=torch.int64)
-        self.lib.dr_select(R * N, k, _ptr(f), ctypes.c_void_p(g.data_ptr()), _ptr(kk), ctypes.c_void_p(keep.data_ptr()))
+        self.ops.dr_select(R * N, k, _ptr(f), ctypes.c_void_p(g.data_ptr()), _ptr(kk), ctypes.c_void_p(keep.data_ptr()))
         return keep
 
 

@@ -1,9 +1,9 @@
 """torch.rand's float32 numbers drawn in C (``mt19937.c``) from a Generator's own state.
 
 torch draws them one call per number (about 18 ns each here); a CCEA generation of
-10 rovers draws about 57,000. :func:`rand_fn` returns ``rand(generator, *shape)``,
-which gives the same numbers and leaves the generator in the same state as
-``torch.rand(*shape, generator=generator)``. It checks that against torch itself
+10 rovers draws about 57,000. :func:`rand_fn` returns ``rand(generator, *shape,
+out=None)``, which gives the same numbers and leaves the generator in the same state
+as ``torch.rand(*shape, generator=generator)``. It checks that against torch itself
 first, so a torch whose generator state is laid out otherwise gets torch's own draw.
 """
 from __future__ import annotations
@@ -18,7 +18,9 @@ from .build import KernelUnavailable, load
 STATE_BYTES = 5056  # sizeof(CPUGeneratorImplState) in the torch versions whose layout mt19937.c reads
 
 
-def _torch_rand(generator: torch.Generator, *shape: int) -> torch.Tensor:
+def _torch_rand(generator: torch.Generator, *shape: int, out: torch.Tensor | None = None) -> torch.Tensor:
+    if out is not None:
+        return torch.rand(out.shape, generator=generator, out=out)
     return torch.rand(*shape, generator=generator)
 
 
@@ -32,9 +34,13 @@ def rand_fn() -> Callable[..., torch.Tensor]:
     fn.restype = None
     fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64]
 
-    def rand(generator: torch.Generator, *shape: int) -> torch.Tensor:
+    def rand(generator: torch.Generator, *shape: int, out: torch.Tensor | None = None) -> torch.Tensor:
+        """``torch.rand(*shape)``, or into ``out`` (contiguous float32) in place"""
         state = generator.get_state()
-        out = torch.empty(*shape, dtype=torch.float32)
+        if out is None:
+            out = torch.empty(*shape, dtype=torch.float32)
+        elif out.dtype != torch.float32 or not out.is_contiguous():
+            raise ValueError("rand(out=...) takes a contiguous float32 tensor")
         fn(state.data_ptr(), out.data_ptr(), out.numel())
         generator.set_state(state)
         return out

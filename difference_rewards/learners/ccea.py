@@ -200,15 +200,12 @@ class CCEALearner:
             self.approximator.extend(torch.arange(k, device=self.device).expand(R, N, k))
         perm = torch.argsort(self._uniform(N, 2 * k), dim=-1)  # team b <- member perm[..., b]
         members = perm.permute(0, 2, 1)  # [R, B, N]
-        if self.fused is not None:
-            team_fitness, G_team, extras = self.fused.generation(pop2, perm, measure)
-        else:
-            team_params = take_rows(pop2, perm).permute(0, 2, 1, 3)
-            if self.approximator is not None:
-                self.approximator.gather(members)
-            team_fitness, G_team, extras = self.episode(team_params, train=True, measure=measure)
-            if self.approximator is not None:
-                self.approximator.scatter(members)
+        team_params = take_rows(pop2, perm).permute(0, 2, 1, 3)
+        if self.approximator is not None:
+            self.approximator.gather(members)
+        team_fitness, G_team, extras = self.episode(team_params, train=True, measure=measure)
+        if self.approximator is not None:
+            self.approximator.scatter(members)
         fitness = torch.empty(R, N, 2 * k, device=self.device, dtype=self.dtype)
         fitness.scatter_(2, perm, team_fitness.permute(0, 2, 1))
         return pop2, perm, fitness, team_fitness, G_team, extras
@@ -222,7 +219,9 @@ class CCEALearner:
         return G
 
     def generation_step(self, measure: bool = False) -> dict[str, torch.Tensor]:
-        R, N, k, P = self.pop.shape
+        """One generation (steps 1-4); its metrics per trial and ``self.last``."""
+        if self.fused is not None:  # the same generation, its bookkeeping in C too
+            return self.fused.generation_step(measure)
         pop2, perm, fitness, team_fitness, G_team, extras = self.candidates(measure)
         keep = self.select(fitness)
         self.pop = take_rows(pop2, keep)
