@@ -164,24 +164,50 @@ static inline vf vtanh(vf x) {
     const vf zero = {0};
     const vi sign = (vi)x & (int32_t)0x80000000;
     const vf a = (vf)((vi)x & 0x7fffffff);
-    const vf y = 2.0f * SEL(a < 9.0f, a, zero + 9.0f);                    /* tanh(9) rounds to 1 */
+    const vf y = 2.0f * SEL(a > 9.0f, zero + 9.0f, a); /* tanh(9) rounds to 1; NaN stays NaN to the end */
     const vf n = (y * 1.44269504088896341f + 12582912.0f) - 12582912.0f; /* round(y / ln 2) */
     const vf r = (y - n * 0.693359375f) - n * -2.12194440e-4f;           /* ln 2 in two parts */
     const vf er = r + r * r * (0.5f + r * (0.16666577756404877f + r * (0.04166685417294502f
                   + r * (0.008363140746951103f + r * 0.0013901268830522895f)))); /* e^r - 1 */
     const vf scale = (vf)((__builtin_convertvector(n, vi) + 127) << 23); /* 2^n */
     const vf m = scale * er + (scale - 1.0f);
-    const vf t = (vf)((vi)(m / (m + 2.0f)) | sign);
-    return SEL(x == x, t, x);
+    return (vf)((vi)(m / (m + 2.0f)) | sign);
 }
 
 static inline void vtanh_n(vf *x, int n) {
     for (int u = 0; u < n; u++) x[u] = vtanh(x[u]);
 }
 
+/* move(), for V lanes in registers: the displacement (mx, my) clipped, the position
+ * (x, y) moved and kept in the world, and the move made written to (ax, ay) */
+static inline void move_lanes(const Params *p, vf mx, vf my, float *x, float *y, float *ax, float *ay) {
+    const vf zero = {0}, lim = zero + p->move_limit, w = zero + p->world;
+    if (p->clip_axis) {
+        mx = SEL(mx < -lim, -lim, SEL(mx > lim, lim, mx));
+        my = SEL(my < -lim, -lim, SEL(my > lim, lim, my));
+    } else {
+        vf norm = mx * mx + my * my;
+        for (int l = 0; l < V; l++) norm[l] = sqrtf(norm[l]);
+        vf scale = lim / SEL(norm > 1e-12f, norm, zero + 1e-12f);
+        scale = SEL(scale < 1.0f, scale, zero + 1.0f);
+        mx *= scale;
+        my *= scale;
+    }
+    const vf x0 = LD(x), y0 = LD(y);
+    vf nx = x0 + mx, ny = y0 + my;
+    nx = SEL(nx < 0.0f, zero, SEL(nx > w, w, nx));
+    ny = SEL(ny < 0.0f, zero, SEL(ny > w, w, ny));
+    ST(ax) = nx - x0;
+    ST(ay) = ny - y0;
+    ST(x) = nx;
+    ST(y) = ny;
+}
+
 /* policy of rover i: s [OBS][B] -> move [ACT][B] (tanh, times the move limit),
- * V lanes at a time so each unit's sum stays in a register */
-static void act(const Params *p, const float *w, const float *s, float *out, vf *hid) {
+ * V lanes at a time so each unit's sum stays in a register; with the rover's position
+ * (rx, ry) (no action noise to add first) the move is made too, and `out` holds the
+ * move made */
+static void act(const Params *p, const float *w, const float *s, float *out, vf *hid, float *rx, float *ry) {
     const int B = p->B, H = p->H;
     const size_t NP = (size_t)OBS * H + H + (size_t)H * ACT + ACT;
     for (int b0 = 0; b0 < B; b0 += V) {
@@ -203,6 +229,10 @@ static void act(const Params *p, const float *w, const float *s, float *out, vf 
             o[1] += hid[h] * LD(W2 + ((size_t)h * ACT + 1) * V);
         }
         vtanh_n(o, ACT);
+        if (rx) {
+            move_lanes(p, o[0] * p->move_limit, o[1] * p->move_limit, rx + b0, ry + b0, out + b0, out + B + b0);
+            continue;
+        }
         ST(out + b0) = o[0] * p->move_limit;
         ST(out + B + b0) = o[1] * p->move_limit;
     }
@@ -498,8 +528,9 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
         memset(gs, 0, sizeof(float) * Bv);
         sense(p, X, Y, PX, PY, pv, s);
         for (int t = 0; t < T; t++) {
-            for (int i = 0; i < N; i++)
-                act(p, PL + (size_t)i * NP * B, s + (size_t)i * OBS * B, a + (size_t)i * ACT * B, units);
+            for (int i = 0; i < N; i++) /* moving in act unless the noise is added in between */
+                act(p, PL + (size_t)i * NP * B, s + (size_t)i * OBS * B, a + (size_t)i * ACT * B, units,
+                    noise ? NULL : X + (size_t)i * B, noise ? NULL : Y + (size_t)i * B);
             if (noise) {
                 const float *nz = noise + ((size_t)rr * T + t) * Bv * N * 2;
                 for (int i = 0; i < N; i++)
@@ -508,7 +539,7 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
                         a[(size_t)i * ACT * B + B + b] += nz[((size_t)b * N + i) * 2 + 1];
                     }
             }
-            for (int i = 0; i < N; i++)
+            for (int i = 0; i < N && noise; i++)
                 move(p, X + (size_t)i * B, Y + (size_t)i * B, a + (size_t)i * ACT * B, a + (size_t)i * ACT * B + B);
             evaluate(p, X, Y, PX, PY, pv, g, want_d ? d : NULL);
             for (int b = 0; b < Bv; b++) gs[b] += g[b];
