@@ -193,3 +193,31 @@ int dr_ccea_finish(int32_t R, int32_t N, int32_t k, int32_t P, int32_t NA, float
     free(scratch);
     return 0;
 }
+
+/* rover_episode.c's dr_rover_episode, passed in by address (its own build's flags) */
+typedef int (*episode_fn)(const void *p, const float *members, int32_t M, const int64_t *perm, float *approx,
+                          const float *starts, const float *pois, const float *poi_val, float *fitness,
+                          float *g_sum, double *sq_err, float *d_err, const float *noise);
+
+/* A whole generation in one call, for a run's speed at one trial: dr_ccea_prepare,
+ * the episodes of teams perm [R][N][2k] (torch.argsort of the team keys, drawn by the
+ * caller so ties fall in torch's order), then dr_ccea_finish. dims: R, N, k, P, m, NA;
+ * at: rest's row stride and where its starts, greedy draws and pick keys begin; hyper:
+ * mutation std, epsilon, world / 2, start box. `approx` is what the episodes train:
+ * params2 in individual scope, else the per-population networks (or NULL).
+ * Returns 0, or -1 if scratch memory could not be allocated. */
+int dr_ccea_generation(const int32_t *dims, const int64_t *at, const float *hyper, const float *pop, const float *u,
+                       const float *z, const float *params, const float *rest, const int64_t *perm, float *pop2,
+                       float *params2, float *starts, episode_fn episode, const void *ep, float *approx,
+                       const float *pois, const float *poi_val, float *team_fitness, float *g_sum, double *sq_err,
+                       float *d_err, const float *noise, float *fitness, int64_t *keep, float *pop_new,
+                       float *params_new, float *champion) {
+    const int32_t R = dims[0], N = dims[1], k = dims[2], P = dims[3], m = dims[4], NA = dims[5];
+    if (dr_ccea_prepare(R, N, k, P, m, NA, pop, u, z, hyper[0], params, pop2, params2, rest, at[0], at[1], 2 * k,
+                        hyper[2], hyper[3], starts))
+        return -1;
+    if (episode(ep, pop2, 2 * k, perm, approx, starts, pois, poi_val, team_fitness, g_sum, sq_err, d_err, noise))
+        return -1;
+    return dr_ccea_finish(R, N, k, P, NA, hyper[1], team_fitness, perm, rest, at[0], at[2], at[3], pop2, params2,
+                          fitness, keep, pop_new, params_new, champion);
+}

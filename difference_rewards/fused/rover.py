@@ -81,6 +81,8 @@ def _ops() -> ctypes.CDLL:
     lib.dr_ccea_prepare.argtypes = [i32] * 6 + [ptr, ptr, ptr, f32, ptr, ptr, ptr, ptr, i64, i64, i32, f32, f32, ptr]
     lib.dr_ccea_finish.restype = ctypes.c_int
     lib.dr_ccea_finish.argtypes = [i32] * 5 + [f32, ptr, ptr, ptr, i64, i64, i64] + [ptr] * 7
+    lib.dr_ccea_generation.restype = ctypes.c_int
+    lib.dr_ccea_generation.argtypes = [ptr] * 27
     return lib
 
 
@@ -97,6 +99,7 @@ class FusedRover:
         self.lib.dr_rover_episode.argtypes = [ctypes.POINTER(_Params), _f32, ctypes.c_int32, ctypes.c_void_p,
                                               _f32, _f32, _f32, _f32, _f32, _f32, _f64, _f32, _f32]
         self.ops = _ops()
+        self._episode_fn = ctypes.cast(self.lib.dr_rover_episode, ctypes.c_void_p).value
         self.learner = learner
         dom, c = learner.domain, learner.domain.cfg
         approx = learner.approximator
@@ -136,15 +139,29 @@ class FusedRover:
         noise = [L._normal(B, L.domain.n_agents, 2) * L.cfg.action_noise for _ in range(L.domain.cfg.steps)]
         return torch.stack(noise, dim=1)
 
+    def _params(self, R: int, B: int, train: bool, measure: bool) -> _Params:
+        p = _Params(R=R, B=padded(B), Bv=B, **self.base)
+        p.measure = int(measure and train and p.reward == 2)
+        if not train:
+            p.reward = -1
+        return p
+
+    def _trained(self, p: _Params):
+        """The approximator networks that training episodes ``p`` update in place, or None;
+        counts the squared errors they will add."""
+        approx = self.learner.approximator
+        if approx is None:
+            return None
+        approx.params = approx.params.contiguous()
+        approx.sq_err_count += p.R * p.Bv * p.N * p.T
+        return approx.params
+
     def _episode(self, members, perm, starts, noise, train: bool, measure: bool):
         """The kernel on teams ``perm [R, N, B]`` of ``members [R, N, M, P]`` from ``starts
         [R, B, N, 2]`` -> fitness ``[R, N, B]`` or None, G ``[R, B]``, D_hat_error ``[R]`` or None."""
         L = self.learner
         R, N, B = perm.shape
-        p = _Params(R=R, B=padded(B), Bv=B, **self.base)
-        p.measure = int(measure and train and p.reward == 2)
-        if not train:
-            p.reward = -1
+        p = self._params(R, B, train, measure)
         starts = starts.contiguous()
         noise = noise.contiguous() if noise is not None else None
         members, perm = members.contiguous(), perm.contiguous()
@@ -153,40 +170,58 @@ class FusedRover:
         g_sum = torch.empty(R, B, dtype=torch.float32)
         d_err = torch.zeros(p.T, R, dtype=torch.float32)
         approx = L.approximator if train else None
-        if approx is not None:
-            approx.params = approx.params.contiguous()  # trained in place by the kernel
+        trained = self._trained(p) if train else None
         rc = self.lib.dr_rover_episode(
-            ctypes.byref(p), _ptr(members), members.shape[2], ctypes.c_void_p(perm.data_ptr()),
-            _ptr(approx.params if approx is not None else None), _ptr(starts), _ptr(poi_pos), _ptr(poi_val),
-            _ptr(fitness), _ptr(g_sum), _ptr(approx.sq_err_sum if approx is not None else None, _f64), _ptr(d_err),
-            _ptr(noise))
+            ctypes.byref(p), _ptr(members), members.shape[2], ctypes.c_void_p(perm.data_ptr()), _ptr(trained),
+            _ptr(starts), _ptr(poi_pos), _ptr(poi_val), _ptr(fitness), _ptr(g_sum),
+            _ptr(approx.sq_err_sum if approx is not None else None, _f64), _ptr(d_err), _ptr(noise))
         if rc != 0:
             raise MemoryError("the fused rover episode could not allocate its scratch memory")
-        if approx is not None:
-            approx.sq_err_count += R * B * N * p.T
         return fitness, g_sum, (d_err.mean(0) if p.measure else None)
 
     def generation_step(self, measure: bool) -> dict[str, torch.Tensor]:
-        """CCEALearner.generation_step with its bookkeeping in C (``ccea_ops.c``): the
-        same random draws from each trial's generator, in the same order, and the same
-        mutations, teams, survivors and champion."""
+        """CCEALearner.generation_step with its bookkeeping in C (``ccea_ops.c``), in one
+        call: the same random draws from each trial's generator, in the same order, and
+        the same mutations, teams, survivors and champion."""
         L, approx = self.learner, self.learner.approximator
+        R, N, k, P, n_head, n_rest = self._sizes()
+        K2, m, c = 2 * k, L.cfg.mutation_count, L.domain.cfg
         u, z, rest, noise = self._draw()
-        pop2, params2, starts = self.prepare(u, z, rest)
-        R, N, K2, _ = pop2.shape
         perm = torch.argsort(rest[:, :N * K2].view(R, N, K2), dim=-1)  # torch's own order of ties
-        if params2 is not None:
-            approx.params = params2  # trained in place by the kernel
-        team_fitness, G_team, d_err = self._episode(pop2, perm, starts, noise, True, measure)
-        fitness, keep, L.pop, params_new, L.champion = self.finish(team_fitness, perm, rest, pop2, params2)
-        if params_new is not None:
+        individual = approx is not None and approx.per_individual
+        NA = approx.params.shape[-1] if individual else 0
+        params = approx.params.contiguous() if individual else None
+        pop2, starts = torch.empty(R, N, K2, P), torch.empty(R, K2, N, 2)
+        params2 = torch.empty(R, N, K2, NA) if individual else None
+        if individual:
+            approx.params = params2  # the successors' networks, trained in place by the episodes
+        p = self._params(R, K2, True, measure)
+        trained = self._trained(p)
+        team_fitness, G_team, d_err = torch.empty(R, N, K2), torch.empty(R, K2), torch.zeros(p.T, R)
+        fitness, keep = torch.empty(R, N, K2), torch.empty(R, N, k, dtype=torch.int64)
+        pop_new, champion = torch.empty(R, N, k, P), torch.empty(R, N, P)
+        params_new = torch.empty(R, N, k, NA) if individual else None
+        poi_pos, poi_val = (t.contiguous() for t in L.pois)
+        noise = noise.contiguous() if noise is not None else None
+        rc = self.ops.dr_ccea_generation(
+            (ctypes.c_int32 * 6)(R, N, k, P, m, NA), (ctypes.c_int64 * 4)(n_rest, N * K2, n_head, n_head + N * k),
+            (ctypes.c_float * 4)(L.cfg.mutation_std, L.cfg.epsilon, c.world_size / 2, c.start_box),
+            L.pop.contiguous().data_ptr(), _addr(u), _addr(z), _addr(params), rest.data_ptr(), perm.data_ptr(),
+            pop2.data_ptr(), _addr(params2), starts.data_ptr(), self._episode_fn, ctypes.addressof(p), _addr(trained),
+            poi_pos.data_ptr(), poi_val.data_ptr(), team_fitness.data_ptr(), G_team.data_ptr(),
+            _addr(approx.sq_err_sum if approx is not None else None), d_err.data_ptr(), _addr(noise),
+            fitness.data_ptr(), keep.data_ptr(), pop_new.data_ptr(), _addr(params_new), champion.data_ptr())
+        if rc != 0:
+            raise MemoryError("the CCEA generation could not allocate its scratch memory")
+        L.pop, L.champion = pop_new, champion
+        if individual:
             approx.params = params_new
-        team_fitness = team_fitness.permute(0, 2, 1)
-        L.last = {"perm": perm, "fitness": fitness, "team_fitness": team_fitness, "G_team": G_team, "keep": keep}
+        L.last = {"perm": perm, "fitness": fitness, "team_fitness": team_fitness.permute(0, 2, 1), "G_team": G_team,
+                  "keep": keep}
         L.generation += 1
         metrics = {"G_best_team": G_team.max(-1).values, "fitness_mean": fitness.mean((1, 2))}
-        if d_err is not None:
-            metrics["D_hat_error"] = d_err
+        if p.measure:
+            metrics["D_hat_error"] = d_err.mean(0)
         return metrics
 
     def _sizes(self):
