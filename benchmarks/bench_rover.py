@@ -3,8 +3,9 @@
 One rover acting for one step in one team, with its reward and (for D_hat) its
 approximator update, is one agent-step. Each generation runs 2k = 50 teams x 25
 steps x N rovers, plus the champion's evaluation episode on logged generations.
-Runs whole Experiments (no MLflow) on one thread: the fused kernel and the eager
-torch engine of this checkout, optionally the code of an earlier checkout
+Times whole Experiment runs (no MLflow; the job's config checks and digest are made
+before the clock starts, as they are once per job) on one thread: the fused kernel and
+the eager torch engine of this checkout, optionally the code of an earlier checkout
 (``--previous``) and the public pure-Python rover code (``--peer``, a checkout of
 github.com/AADILab/AADI-Rover-Domain, timed with G at the same sizes); then two
 processes at once (this machine's 2 cores) to project Figures 3 and 4.
@@ -27,7 +28,7 @@ import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from benchlib import concurrent_total, figure  # noqa: E402
+from benchlib import concurrent_total, figure, machine_clock  # noqa: E402
 
 # the pinned paper settings benchmarked, by rover count (sizes and generations from conf/)
 EXPERIMENTS = {10: "rover10_paper", 100: "rover100_paper"}
@@ -72,8 +73,9 @@ def rate(n_rovers: int, reward: str, trials: int, generations: int, device: str 
     torch.set_num_threads(1)
     Experiment(build(n_rovers, reward, trials, 2, device, engine)).run()  # warm-up: kernel build, caches
     cfg = build(n_rovers, reward, trials, generations, device, engine)
+    job = Experiment(cfg)  # the config's validation and digest: once per job, not per generation
     t0 = time.perf_counter()
-    Experiment(cfg).run()
+    job.run()
     if device.startswith("cuda"):
         torch.cuda.synchronize()
     return agent_steps(cfg) / (time.perf_counter() - t0)
@@ -88,7 +90,8 @@ from difference_rewards.config import compose, to_config
 over = json.loads(sys.argv[1])
 Experiment(to_config(compose(over + ["learner.generations=2"]))).run()
 cfg = to_config(compose(over))
-t0 = time.perf_counter(); Experiment(cfg).run(); dt = time.perf_counter() - t0
+job = Experiment(cfg)
+t0 = time.perf_counter(); job.run(); dt = time.perf_counter() - t0
 d, k = cfg.domain, cfg.learner.population_size
 print(cfg.trials * cfg.learner.generations * 2 * k * d.steps * d.n_rovers / dt)
 """
@@ -157,6 +160,7 @@ def main() -> None:
     engines = ["auto"] if gpu else ["fused"] + ([] if args.no_eager else ["eager"])
     print(f"# rover benchmark, device {args.device}, 1 thread, {args.generations} generations per measurement, "
           f"median of {args.repeats} round(s)\n")
+    print(f"At the start, {machine_clock()}\n", flush=True)
     cols = engines + (["previous"] if args.previous else [])
     print("| rovers | reward | trials batched | " + " | ".join(f"{c} (agent-steps/s)" for c in cols)
           + ("" if gpu or args.no_eager else " | fused / eager") + (" | fused / previous" if args.previous else "") + " |")
@@ -209,7 +213,7 @@ def main() -> None:
             t = best[(n, reward)][1]
             both[(n, reward)] = concurrent_total(rate, (n, reward, t, 2, args.device), (n, reward, t, gens, args.device))
             print(f"| {n} | {reward} | {t} | {both[(n, reward)]:,.0f} |", flush=True)
-    print()
+    print(f"\nAt the end, {machine_clock()}\n")
     for n in rovers:
         fig = 3 if n == 10 else 4
         h = hours(n, {rw: both[(n, rw)] for rw in rewards()})

@@ -32,3 +32,43 @@ def concurrent_total(fn, warmup_args: tuple, args: tuple, n_proc: int = 2) -> fl
     for p in procs:
         p.join()
     return sum(rates)
+
+
+# one dependent multiply-add per iteration: its time is the core's FMA latency (4 cycles
+# on x86 since Skylake) at the clock this machine gives us right now
+_CLOCK_C = r"""
+#include <stdio.h>
+#include <time.h>
+int main(void) {
+    volatile float seed = 1.0f;
+    float a = seed;
+    struct timespec t0, t1;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    for (long i = 0; i < 100000000L; i++) a = a * 0.999999f + 1e-7f;
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    printf("%.9f %g\n", (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec), a);
+    return 0;
+}
+"""
+
+
+def machine_clock() -> str:
+    """This machine's speed now, independent of our code: ns per dependent float
+    multiply-add (a shared or throttled core shows it as a slower clock)."""
+    import os
+    import subprocess
+    import tempfile
+
+    from difference_rewards.fused.build import compiler
+
+    cc = compiler()
+    if cc is None:
+        return "machine clock: not measured (no C compiler)"
+    with tempfile.TemporaryDirectory() as tmp:
+        src, exe = os.path.join(tmp, "clock.c"), os.path.join(tmp, "clock")
+        with open(src, "w") as f:
+            f.write(_CLOCK_C)
+        subprocess.run([cc, "-O2", "-march=native", src, "-o", exe], check=True, capture_output=True)
+        seconds = float(subprocess.run([exe], check=True, capture_output=True, text=True).stdout.split()[0])
+    ns = seconds / 1e8 * 1e9
+    return f"machine clock: {ns:.2f} ns per dependent multiply-add (a 4-cycle FMA at {4 / ns:.2f} GHz)"
