@@ -158,6 +158,30 @@ def test_the_generations_bookkeeping_in_c_is_the_eager_learners_bitwise():
     assert torch.equal(champion, take_rows(pop2, fit_ref.argmax(-1, keepdim=True)).squeeze(2))
 
 
+def test_tied_team_keys_take_torchs_order_of_the_teams():
+    """The C sort of the team keys is used only where they are distinct; equal keys
+    (about once in 1,400 generations of 10 populations of 50) get torch.argsort's order,
+    which for more than 16 keys is not the stable one."""
+    (_, _, _, le), (_, _, _, lf) = learners(SETTINGS["D_hat"] + ["learner.population_size=25"])
+    for _ in range(2):  # distinct keys, sorted in C
+        le.generation_step(), lf.generation_step()
+        assert torch.equal(lf.last["perm"], le.last["perm"])
+    R, N, k, _ = lf.pop.shape
+    draw, keys = lf.fused._draw, []
+
+    def tied():
+        u, z, rest, noise = draw()
+        rest[:, :N * 2 * k] = (rest[:, :N * 2 * k] * 4).floor() / 4
+        keys.append(rest[:, :N * 2 * k].view(R, N, 2 * k).clone())
+        return u, z, rest, noise
+
+    lf.fused._draw = tied
+    lf.generation_step()
+    assert torch.equal(lf.last["perm"], torch.argsort(keys[0], dim=-1))
+    stable = torch.from_numpy(np.argsort(keys[0].numpy(), axis=-1, kind="stable"))
+    assert not torch.equal(lf.last["perm"], stable)
+
+
 def test_the_engine_is_chosen_and_reported():
     auto = Experiment(to_config(compose(BASE + ["domain.aggregate=max", "reward=global", "approximator=none"])))
     assert auto.build()[3].engine == "eager (domain.aggregate=max)"

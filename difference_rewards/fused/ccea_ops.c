@@ -199,25 +199,61 @@ typedef int (*episode_fn)(const void *p, const float *members, int32_t M, const 
                           const float *starts, const float *pois, const float *poi_val, float *fitness,
                           float *g_sum, double *sq_err, float *d_err, const float *noise);
 
-/* A whole generation in one call, for a run's speed at one trial: dr_ccea_prepare,
- * the episodes of teams perm [R][N][2k] (torch.argsort of the team keys, drawn by the
- * caller so ties fall in torch's order), then dr_ccea_finish. dims: R, N, k, P, m, NA;
- * at: rest's row stride and where its starts, greedy draws and pick keys begin; hyper:
- * mutation std, epsilon, world / 2, start box. `approx` is what the episodes train:
- * params2 in individual scope, else the per-population networks (or NULL).
- * Returns 0, or -1 if scratch memory could not be allocated. */
+/* Each population's teams: perm [R][N][2k] = the argsort of its team keys rest[r][i*2k
+ * ...] (ascending, as torch.argsort). Returns 1, with perm unspecified, if a row has two
+ * equal keys (or a NaN): torch orders those its own way, so the caller sorts with torch. */
+static int team_order(int32_t R, int32_t N, int32_t K2, const float *rest, int64_t rs, int64_t *perm) {
+    for (int r = 0; r < R; r++)
+        for (int i = 0; i < N; i++) {
+            const float *key = rest + r * rs + (size_t)i * K2;
+            int64_t *out = perm + ((size_t)r * N + i) * K2;
+            for (int b = 0; b < K2; b++) { /* insertion sort of the indices by key */
+                int q = b;
+                while (q > 0 && key[out[q - 1]] > key[b]) { out[q] = out[q - 1]; q--; }
+                out[q] = b;
+            }
+            for (int b = 0; b < K2; b++)
+                if ((b > 0 && !(key[out[b - 1]] < key[out[b]])) || key[out[b]] != key[out[b]]) return 1;
+        }
+    return 0;
+}
+
+/* A whole generation in one call, for a run's speed at one trial: the teams (unless
+ * `perm_given`; returns 1 with nothing else done where torch must sort them),
+ * dr_ccea_prepare, the episodes of teams perm [R][N][2k], dr_ccea_finish, then each
+ * trial's best team G and mean member fitness (stats [2][R]; the mean summed in
+ * double) and the approximators' squared-error count (sq_count, R * 2k * N * T more).
+ * dims: R, N, k, P, m, NA, T; at: rest's row stride and where its starts, greedy
+ * draws and pick keys begin; hyper: mutation std, epsilon, world / 2, start box.
+ * `approx` is what the episodes train: params2 in individual scope, else the
+ * per-population networks (or NULL). Returns 0, or -1 if scratch memory could not be
+ * allocated. */
 int dr_ccea_generation(const int32_t *dims, const int64_t *at, const float *hyper, const float *pop, const float *u,
-                       const float *z, const float *params, const float *rest, const int64_t *perm, float *pop2,
-                       float *params2, float *starts, episode_fn episode, const void *ep, float *approx,
+                       const float *z, const float *params, const float *rest, int32_t perm_given, int64_t *perm,
+                       float *pop2, float *params2, float *starts, episode_fn episode, const void *ep, float *approx,
                        const float *pois, const float *poi_val, float *team_fitness, float *g_sum, double *sq_err,
-                       float *d_err, const float *noise, float *fitness, int64_t *keep, float *pop_new,
-                       float *params_new, float *champion) {
-    const int32_t R = dims[0], N = dims[1], k = dims[2], P = dims[3], m = dims[4], NA = dims[5];
-    if (dr_ccea_prepare(R, N, k, P, m, NA, pop, u, z, hyper[0], params, pop2, params2, rest, at[0], at[1], 2 * k,
+                       double *sq_count, float *d_err, const float *noise, float *fitness, int64_t *keep,
+                       float *pop_new, float *params_new, float *champion, float *stats) {
+    const int32_t R = dims[0], N = dims[1], k = dims[2], P = dims[3], m = dims[4], NA = dims[5], T = dims[6];
+    const int K2 = 2 * k;
+    if (!perm_given && team_order(R, N, K2, rest, at[0], perm)) return 1;
+    if (dr_ccea_prepare(R, N, k, P, m, NA, pop, u, z, hyper[0], params, pop2, params2, rest, at[0], at[1], K2,
                         hyper[2], hyper[3], starts))
         return -1;
-    if (episode(ep, pop2, 2 * k, perm, approx, starts, pois, poi_val, team_fitness, g_sum, sq_err, d_err, noise))
+    if (episode(ep, pop2, K2, perm, approx, starts, pois, poi_val, team_fitness, g_sum, sq_err, d_err, noise))
         return -1;
-    return dr_ccea_finish(R, N, k, P, NA, hyper[1], team_fitness, perm, rest, at[0], at[2], at[3], pop2, params2,
-                          fitness, keep, pop_new, params_new, champion);
+    if (sq_count) *sq_count += (double)R * K2 * N * T;
+    if (dr_ccea_finish(R, N, k, P, NA, hyper[1], team_fitness, perm, rest, at[0], at[2], at[3], pop2, params2,
+                       fitness, keep, pop_new, params_new, champion))
+        return -1;
+    for (int r = 0; r < R; r++) {
+        const float *gr = g_sum + (size_t)r * K2, *fr = fitness + (size_t)r * N * K2;
+        float best = gr[0];
+        for (int b = 1; b < K2; b++) best = (gr[b] > best || gr[b] != gr[b]) && best == best ? gr[b] : best;
+        double sum = 0.0;
+        for (int q = 0; q < N * K2; q++) sum += fr[q];
+        stats[r] = best;
+        stats[R + r] = (float)(sum / ((double)N * K2));
+    }
+    return 0;
 }

@@ -82,7 +82,7 @@ def _ops() -> ctypes.CDLL:
     lib.dr_ccea_finish.restype = ctypes.c_int
     lib.dr_ccea_finish.argtypes = [i32] * 5 + [f32, ptr, ptr, ptr, i64, i64, i64] + [ptr] * 7
     lib.dr_ccea_generation.restype = ctypes.c_int
-    lib.dr_ccea_generation.argtypes = [ptr] * 27
+    lib.dr_ccea_generation.argtypes = [ptr] * 8 + [i32] + [ptr] * 21
     return lib
 
 
@@ -99,6 +99,8 @@ class FusedRover:
         self.lib.dr_rover_episode.argtypes = [ctypes.POINTER(_Params), _f32, ctypes.c_int32, ctypes.c_void_p,
                                               _f32, _f32, _f32, _f32, _f32, _f32, _f64, _f32, _f32]
         self.ops = _ops()
+        self._param_cache: dict[tuple, _Params] = {}
+        self._buffers: dict[str, torch.Tensor] = {}
         self._episode_fn = ctypes.cast(self.lib.dr_rover_episode, ctypes.c_void_p).value
         self.learner = learner
         dom, c = learner.domain, learner.domain.cfg
@@ -140,11 +142,21 @@ class FusedRover:
         return torch.stack(noise, dim=1)
 
     def _params(self, R: int, B: int, train: bool, measure: bool) -> _Params:
-        p = _Params(R=R, B=padded(B), Bv=B, **self.base)
-        p.measure = int(measure and train and p.reward == 2)
-        if not train:
-            p.reward = -1
+        key = (R, B, train, measure)
+        p = self._param_cache.get(key)
+        if p is None:
+            p = self._param_cache[key] = _Params(R=R, B=padded(B), Bv=B, **self.base)
+            p.measure = int(measure and train and p.reward == 2)
+            if not train:
+                p.reward = -1
         return p
+
+    def _scratch(self, name: str, *shape: int, dtype=torch.float32) -> torch.Tensor:
+        """A buffer this object keeps between generations (never handed out)."""
+        t = self._buffers.get(name)
+        if t is None or t.shape != shape:
+            t = self._buffers[name] = torch.empty(*shape, dtype=dtype)
+        return t
 
     def _trained(self, p: _Params):
         """The approximator networks that training episodes ``p`` update in place, or None;
@@ -182,35 +194,45 @@ class FusedRover:
     def generation_step(self, measure: bool) -> dict[str, torch.Tensor]:
         """CCEALearner.generation_step with its bookkeeping in C (``ccea_ops.c``), in one
         call: the same random draws from each trial's generator, in the same order, and
-        the same mutations, teams, survivors and champion."""
+        the same teams, mutations, survivors and champion. Few torch calls: between two
+        kernel calls torch's own code and data are out of the caches (an argsort of the
+        team keys took 135 us there, 30 us in a loop of its own)."""
         L, approx = self.learner, self.learner.approximator
         R, N, k, P, n_head, n_rest = self._sizes()
         K2, m, c = 2 * k, L.cfg.mutation_count, L.domain.cfg
         u, z, rest, noise = self._draw()
-        perm = torch.argsort(rest[:, :N * K2].view(R, N, K2), dim=-1)  # torch's own order of ties
         individual = approx is not None and approx.per_individual
         NA = approx.params.shape[-1] if individual else 0
         params = approx.params.contiguous() if individual else None
-        pop2, starts = torch.empty(R, N, K2, P), torch.empty(R, K2, N, 2)
-        params2 = torch.empty(R, N, K2, NA) if individual else None
+        pop2, starts = self._scratch("pop2", R, N, K2, P), self._scratch("starts", R, K2, N, 2)
+        params2 = self._scratch("params2", R, N, K2, NA) if individual else None
         if individual:
             approx.params = params2  # the successors' networks, trained in place by the episodes
+        trained = approx.params.contiguous() if approx is not None else None
+        if approx is not None:
+            approx.params = trained
         p = self._params(R, K2, True, measure)
-        trained = self._trained(p)
-        team_fitness, G_team, d_err = torch.empty(R, N, K2), torch.empty(R, K2), torch.zeros(p.T, R)
+        d_err = self._scratch("d_err", p.T, R)
+        perm, team_fitness, G_team = torch.empty(R, N, K2, dtype=torch.int64), torch.empty(R, N, K2), torch.empty(R, K2)
         fitness, keep = torch.empty(R, N, K2), torch.empty(R, N, k, dtype=torch.int64)
-        pop_new, champion = torch.empty(R, N, k, P), torch.empty(R, N, P)
+        pop_new, champion, stats = torch.empty(R, N, k, P), torch.empty(R, N, P), torch.empty(2, R)
         params_new = torch.empty(R, N, k, NA) if individual else None
-        poi_pos, poi_val = (t.contiguous() for t in L.pois)
-        noise = noise.contiguous() if noise is not None else None
-        rc = self.ops.dr_ccea_generation(
-            (ctypes.c_int32 * 6)(R, N, k, P, m, NA), (ctypes.c_int64 * 4)(n_rest, N * K2, n_head, n_head + N * k),
-            (ctypes.c_float * 4)(L.cfg.mutation_std, L.cfg.epsilon, c.world_size / 2, c.start_box),
-            L.pop.contiguous().data_ptr(), _addr(u), _addr(z), _addr(params), rest.data_ptr(), perm.data_ptr(),
-            pop2.data_ptr(), _addr(params2), starts.data_ptr(), self._episode_fn, ctypes.addressof(p), _addr(trained),
-            poi_pos.data_ptr(), poi_val.data_ptr(), team_fitness.data_ptr(), G_team.data_ptr(),
-            _addr(approx.sq_err_sum if approx is not None else None), d_err.data_ptr(), _addr(noise),
-            fitness.data_ptr(), keep.data_ptr(), pop_new.data_ptr(), _addr(params_new), champion.data_ptr())
+        poi_pos, poi_val = L.pois
+        args = [(ctypes.c_int32 * 7)(R, N, k, P, m, NA, p.T),
+                (ctypes.c_int64 * 4)(n_rest, N * K2, n_head, n_head + N * k),
+                (ctypes.c_float * 4)(L.cfg.mutation_std, L.cfg.epsilon, c.world_size / 2, c.start_box),
+                L.pop.contiguous().data_ptr(), _addr(u), _addr(z), _addr(params), rest.data_ptr(), 0, perm.data_ptr(),
+                pop2.data_ptr(), _addr(params2), starts.data_ptr(), self._episode_fn, ctypes.addressof(p),
+                _addr(trained), poi_pos.contiguous().data_ptr(), poi_val.contiguous().data_ptr(),
+                team_fitness.data_ptr(), G_team.data_ptr(), _addr(approx.sq_err_sum if approx is not None else None),
+                _addr(approx.sq_err_count if approx is not None else None), d_err.data_ptr(),
+                _addr(noise.contiguous() if noise is not None else None), fitness.data_ptr(), keep.data_ptr(),
+                pop_new.data_ptr(), _addr(params_new), champion.data_ptr(), stats.data_ptr()]
+        rc = self.ops.dr_ccea_generation(*args)
+        if rc == 1:  # two equal team keys: the teams in torch's own order of ties
+            perm.copy_(torch.argsort(rest[:, :N * K2].view(R, N, K2), dim=-1))
+            args[8] = 1
+            rc = self.ops.dr_ccea_generation(*args)
         if rc != 0:
             raise MemoryError("the CCEA generation could not allocate its scratch memory")
         L.pop, L.champion = pop_new, champion
@@ -219,7 +241,7 @@ class FusedRover:
         L.last = {"perm": perm, "fitness": fitness, "team_fitness": team_fitness.permute(0, 2, 1), "G_team": G_team,
                   "keep": keep}
         L.generation += 1
-        metrics = {"G_best_team": G_team.max(-1).values, "fitness_mean": fitness.mean((1, 2))}
+        metrics = {"G_best_team": stats[0], "fitness_mean": stats[1]}
         if p.measure:
             metrics["D_hat_error"] = d_err.mean(0)
         return metrics
@@ -237,9 +259,9 @@ class FusedRover:
         L, rand = self.learner, self.learner._rand
         R, N, k, P, n_head, n_rest = self._sizes()
         m = L.cfg.mutation_count
-        u = torch.empty(R, N * k * P) if m else None
-        z = torch.empty(R, N * k * m) if m else None
-        rest = torch.empty(R, n_rest)
+        u = self._scratch("u", R, N * k * P) if m else None
+        z = self._scratch("z", R, N * k * m) if m else None
+        rest = self._scratch("rest", R, n_rest)
         noise = [] if L.cfg.action_noise > 0 else None
         for r, g in enumerate(L.gens):
             if m:

@@ -174,9 +174,38 @@ static inline vf vtanh(vf x) {
     return (vf)((vi)(m / (m + 2.0f)) | sign);
 }
 
-static inline void vtanh_n(vf *x, int n) {
-    for (int u = 0; u < n; u++) x[u] = vtanh(x[u]);
+/* vtanh of G blocks at once, step by step across them: the same operations, so the same
+ * values, but the G independent chains side by side. One tanh is a chain of about 70
+ * cycles; in program order the core overlapped too few of them (29 cycles a tanh here,
+ * 12 interleaved by 4). */
+#define G 4
+static inline void vtanh_group(vf *x) {
+    const vf zero = {0};
+    vi sign[G];
+    vf y[G], n[G], r[G], er[G], m[G];
+    for (int q = 0; q < G; q++) {
+        sign[q] = (vi)x[q] & (int32_t)0x80000000;
+        const vf a = (vf)((vi)x[q] & 0x7fffffff);
+        y[q] = 2.0f * SEL(a > 9.0f, zero + 9.0f, a);
+    }
+    for (int q = 0; q < G; q++) n[q] = (y[q] * 1.44269504088896341f + 12582912.0f) - 12582912.0f;
+    for (int q = 0; q < G; q++) r[q] = (y[q] - n[q] * 0.693359375f) - n[q] * -2.12194440e-4f;
+    for (int q = 0; q < G; q++)
+        er[q] = r[q] + r[q] * r[q] * (0.5f + r[q] * (0.16666577756404877f + r[q] * (0.04166685417294502f
+                + r[q] * (0.008363140746951103f + r[q] * 0.0013901268830522895f))));
+    for (int q = 0; q < G; q++) {
+        const vf scale = (vf)((__builtin_convertvector(n[q], vi) + 127) << 23);
+        m[q] = scale * er[q] + (scale - 1.0f);
+    }
+    for (int q = 0; q < G; q++) x[q] = (vf)((vi)(m[q] / (m[q] + 2.0f)) | sign[q]);
 }
+
+static inline void vtanh_n(vf *x, int n) {
+    int u = 0;
+    for (; u + G <= n; u += G) vtanh_group(x + u);
+    for (; u < n; u++) x[u] = vtanh(x[u]);
+}
+#undef G
 
 /* move(), for V lanes in registers: the displacement (mx, my) clipped, the position
  * (x, y) moved and kept in the world, and the move made written to (ax, ay) */
