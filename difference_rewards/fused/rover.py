@@ -122,24 +122,22 @@ class FusedRover:
             lr=approx.cfg.lr if approx is not None else 0.0,
         )
 
-    def _run(self, members: torch.Tensor, perm: torch.Tensor, train: bool, measure: bool):
-        """Episodes of the teams ``perm [R, N, B]`` (member indices) drawn from
-        ``members [R, N, M, P]``, from fresh starts -> fitness ``[R, B, N]`` or None,
-        G ``[R, B]``, D_hat_error ``[R]`` or None."""
+    def team_G(self, members: torch.Tensor, perm: torch.Tensor) -> torch.Tensor:
+        """G ``[R, B]`` of evaluation episodes (no reward, no learning) of the teams ``perm
+        [R, N, B]`` (member indices) of ``members [R, N, M, P]``, from fresh starts."""
         L = self.learner
-        B = perm.shape[2]
-        starts = L.domain.draw_starts(L.gens, B)
-        noise = self._action_noise(B) if train else None
-        fitness, g_sum, d_err = self._episode(members, perm, starts, noise, train, measure)
-        return (fitness.permute(0, 2, 1) if train else None), g_sum, d_err
-
-    def _action_noise(self, B: int) -> torch.Tensor | None:
-        """The eager step's exploration draws, in its order (one per step): ``[R, T, B, N, 2]``."""
-        L = self.learner
-        if L.cfg.action_noise <= 0:
-            return None
-        noise = [L._normal(B, L.domain.n_agents, 2) * L.cfg.action_noise for _ in range(L.domain.cfg.steps)]
-        return torch.stack(noise, dim=1)
+        R, N, B = perm.shape
+        p = self._params(R, B, False, False)
+        starts = L.domain.draw_starts(L.gens, B).contiguous()
+        members, perm = members.contiguous(), perm.contiguous()
+        poi_pos, poi_val = (t.contiguous() for t in L.pois)
+        g_sum = torch.empty(R, B, dtype=torch.float32)
+        rc = self.lib.dr_rover_episode(ctypes.byref(p), _ptr(members), members.shape[2],
+                                       ctypes.c_void_p(perm.data_ptr()), None, _ptr(starts), _ptr(poi_pos),
+                                       _ptr(poi_val), None, _ptr(g_sum), None, None, None)
+        if rc != 0:
+            raise MemoryError("the fused rover episode could not allocate its scratch memory")
+        return g_sum
 
     def _params(self, R: int, B: int, train: bool, measure: bool) -> _Params:
         key = (R, B, train, measure)
@@ -157,39 +155,6 @@ class FusedRover:
         if t is None or t.shape != shape:
             t = self._buffers[name] = torch.empty(*shape, dtype=dtype)
         return t
-
-    def _trained(self, p: _Params):
-        """The approximator networks that training episodes ``p`` update in place, or None;
-        counts the squared errors they will add."""
-        approx = self.learner.approximator
-        if approx is None:
-            return None
-        approx.params = approx.params.contiguous()
-        approx.sq_err_count += p.R * p.Bv * p.N * p.T
-        return approx.params
-
-    def _episode(self, members, perm, starts, noise, train: bool, measure: bool):
-        """The kernel on teams ``perm [R, N, B]`` of ``members [R, N, M, P]`` from ``starts
-        [R, B, N, 2]`` -> fitness ``[R, N, B]`` or None, G ``[R, B]``, D_hat_error ``[R]`` or None."""
-        L = self.learner
-        R, N, B = perm.shape
-        p = self._params(R, B, train, measure)
-        starts = starts.contiguous()
-        noise = noise.contiguous() if noise is not None else None
-        members, perm = members.contiguous(), perm.contiguous()
-        poi_pos, poi_val = (t.contiguous() for t in L.pois)
-        fitness = torch.empty(R, N, B, dtype=torch.float32) if train else None
-        g_sum = torch.empty(R, B, dtype=torch.float32)
-        d_err = torch.zeros(p.T, R, dtype=torch.float32)
-        approx = L.approximator if train else None
-        trained = self._trained(p) if train else None
-        rc = self.lib.dr_rover_episode(
-            ctypes.byref(p), _ptr(members), members.shape[2], ctypes.c_void_p(perm.data_ptr()), _ptr(trained),
-            _ptr(starts), _ptr(poi_pos), _ptr(poi_val), _ptr(fitness), _ptr(g_sum),
-            _ptr(approx.sq_err_sum if approx is not None else None, _f64), _ptr(d_err), _ptr(noise))
-        if rc != 0:
-            raise MemoryError("the fused rover episode could not allocate its scratch memory")
-        return fitness, g_sum, (d_err.mean(0) if p.measure else None)
 
     def generation_step(self, measure: bool) -> dict[str, torch.Tensor]:
         """CCEALearner.generation_step with its bookkeeping in C (``ccea_ops.c``), in one
@@ -313,9 +278,7 @@ class FusedRover:
     def evaluate(self, champion: torch.Tensor) -> torch.Tensor:
         """G of one episode of each trial's champion team ``[R, N, P]`` -> ``[R]``."""
         R, N, _ = champion.shape
-        one = torch.zeros(R, N, 1, dtype=torch.int64)
-        _, g, _ = self._run(champion.unsqueeze(2), one, False, False)
-        return g[:, 0]
+        return self.team_G(champion.unsqueeze(2), torch.zeros(R, N, 1, dtype=torch.int64))[:, 0]
 
     def top_m(self, u: torch.Tensor, m: int) -> torch.Tensor:
         """``u.topk(m, dim=-1).indices`` for float32 ``u`` (ties to the lower index)."""

@@ -214,7 +214,7 @@ class CCEALearner:
         """G of one evaluation episode (no reward, no learning) of teams ``perm`` of
         ``pop2``, ``[R, B]``."""
         if self.fused is not None:
-            return self.fused._run(pop2, perm, False, False)[1]
+            return self.fused.team_G(pop2, perm)
         _, G, _ = self.episode(take_rows(pop2, perm).permute(0, 2, 1, 3), train=False)
         return G
 
