@@ -182,16 +182,19 @@ class FusedRover:
         fitness, keep = torch.empty(R, N, K2), torch.empty(R, N, k, dtype=torch.int64)
         pop_new, champion, stats = torch.empty(R, N, k, P), torch.empty(R, N, P), torch.empty(2, R)
         params_new = torch.empty(R, N, k, NA) if individual else None
-        poi_pos, poi_val = L.pois
+        # every array the call reads is bound here: a temporary's memory would be freed
+        # before the call reads it
+        pop, poi_pos, poi_val = L.pop.contiguous(), L.pois[0].contiguous(), L.pois[1].contiguous()
+        noise = noise.contiguous() if noise is not None else None
         args = [(ctypes.c_int32 * 7)(R, N, k, P, m, NA, p.T),
                 (ctypes.c_int64 * 4)(n_rest, N * K2, n_head, n_head + N * k),
                 (ctypes.c_float * 4)(L.cfg.mutation_std, L.cfg.epsilon, c.world_size / 2, c.start_box),
-                L.pop.contiguous().data_ptr(), _addr(u), _addr(z), _addr(params), rest.data_ptr(), 0, perm.data_ptr(),
+                pop.data_ptr(), _addr(u), _addr(z), _addr(params), rest.data_ptr(), 0, perm.data_ptr(),
                 pop2.data_ptr(), _addr(params2), starts.data_ptr(), self._episode_fn, ctypes.addressof(p),
-                _addr(trained), poi_pos.contiguous().data_ptr(), poi_val.contiguous().data_ptr(),
+                _addr(trained), poi_pos.data_ptr(), poi_val.data_ptr(),
                 team_fitness.data_ptr(), G_team.data_ptr(), _addr(approx.sq_err_sum if approx is not None else None),
                 _addr(approx.sq_err_count if approx is not None else None), d_err.data_ptr(),
-                _addr(noise.contiguous() if noise is not None else None), fitness.data_ptr(), keep.data_ptr(),
+                _addr(noise), fitness.data_ptr(), keep.data_ptr(),
                 pop_new.data_ptr(), _addr(params_new), champion.data_ptr(), stats.data_ptr()]
         rc = self.ops.dr_ccea_generation(*args)
         if rc == 1:  # two equal team keys: the teams in torch's own order of ties
@@ -199,6 +202,8 @@ class FusedRover:
             args[8] = 1
             rc = self.ops.dr_ccea_generation(*args)
         if rc != 0:
+            if individual:
+                approx.params = params
             raise MemoryError("the CCEA generation could not allocate its scratch memory")
         L.pop, L.champion = pop_new, champion
         if individual:
