@@ -171,11 +171,12 @@ class FusedRover:
         params = approx.params.contiguous() if individual else None
         pop2, starts = self._scratch("pop2", R, N, K2, P), self._scratch("starts", R, K2, N, 2)
         params2 = self._scratch("params2", R, N, K2, NA) if individual else None
-        if individual:
-            approx.params = params2  # the successors' networks, trained in place by the episodes
-        trained = approx.params.contiguous() if approx is not None else None
-        if approx is not None:
-            approx.params = trained
+        # what the episodes train in place: the successors' copies (individual scope; the
+        # approximator keeps its own until the call is done, so a Ctrl-C between two
+        # statements here leaves it whole) or the per-population networks
+        trained = params2 if individual else None
+        if approx is not None and not individual:
+            trained = approx.params = approx.params.contiguous()
         p = self._params(R, K2, True, measure)
         d_err = self._scratch("d_err", p.T, R)
         perm, team_fitness, G_team = torch.empty(R, N, K2, dtype=torch.int64), torch.empty(R, N, K2), torch.empty(R, K2)
@@ -202,8 +203,6 @@ class FusedRover:
             args[8] = 1
             rc = self.ops.dr_ccea_generation(*args)
         if rc != 0:
-            if individual:
-                approx.params = params
             raise MemoryError("the CCEA generation could not allocate its scratch memory")
         L.pop, L.champion = pop_new, champion
         if individual:
