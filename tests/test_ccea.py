@@ -190,3 +190,27 @@ def test_action_noise_must_be_finite_and_non_negative(value):
 
     with pytest.raises(ConfigError, match="learner.action_noise"):
         validate(rover_cfg(GlobalRewardConfig(), action_noise=value))
+
+
+@pytest.mark.parametrize("engine", ["fused", "eager"])
+def test_a_state_of_another_config_is_refused_not_read_out_of_bounds(engine):
+    """Through the Python API too: 3 rovers' state into a 5-rover learner segfaulted the
+    fused kernel, and 2 POIs' into a 6-POI one read past the POI arrays."""
+    import dataclasses
+
+    def learner(**domain):
+        cfg = rover_cfg(trials=2)
+        cfg = dataclasses.replace(cfg, domain=dataclasses.replace(cfg.domain, **domain),
+                                  learner=dataclasses.replace(cfg.learner, engine=engine))
+        return Experiment(cfg).build()
+
+    (_, a3, _, small), (_, a5, _, big) = learner(n_rovers=3), learner(n_rovers=5)
+    with pytest.raises(ValueError, match=r"'policy/\w+' has shape \(2, 3,"):
+        big.load_full_state(small.full_state())
+    with pytest.raises(ValueError, match="approximator state has shape"):
+        a5.load_state_dict({k: v.numpy() for k, v in a3.state_dict().items()})
+    (_, _, _, few_pois) = learner(n_pois=2)
+    with pytest.raises(ValueError, match="'domain/poi_pos' has shape"):
+        big.load_full_state({**big.full_state(), "domain/poi_pos": few_pois.full_state()["domain/poi_pos"]})
+    big.load_full_state(big.full_state())  # its own state still loads
+    big.generation_step()

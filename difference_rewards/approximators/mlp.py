@@ -117,4 +117,8 @@ class MLPApproximator:
         return {"approximator/params": self.params}
 
     def load_state_dict(self, state) -> None:
-        self.params = torch.as_tensor(state["approximator/params"], device=self.device, dtype=self.dtype)
+        params = torch.as_tensor(state["approximator/params"], device=self.device, dtype=self.dtype)
+        if self.params is not None and params.shape != self.params.shape:
+            raise ValueError(f"approximator state has shape {tuple(params.shape)}, this approximator's is "
+                             f"{tuple(self.params.shape)} (a state of another config?)")
+        self.params = params

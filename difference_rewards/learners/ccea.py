@@ -284,6 +284,14 @@ class CCEALearner:
         return {**self.state_dict(), "learner/rng_states": np.stack([g.get_state().numpy() for g in self.gens])}
 
     def load_full_state(self, state: dict[str, np.ndarray]) -> None:
+        """Continue from ``full_state()`` of a learner of the same config; a state of
+        another shape is refused (the fused kernel would read it out of bounds)."""
+        for key, mine in self.full_state().items():
+            if key not in state:
+                raise ValueError(f"learner state is missing {key!r}")
+            if np.shape(state[key]) != np.shape(mine):
+                raise ValueError(f"learner state {key!r} has shape {np.shape(state[key])}, this learner's is "
+                                 f"{np.shape(mine)} (a state of another config?)")
         put = lambda a: torch.as_tensor(a, device=self.device, dtype=self.dtype)  # noqa: E731
         self.pop = put(state["policy/population"])
         self.champion = put(state["policy/champion"])
