@@ -4,9 +4,17 @@ Recorded from the code of commit 7229081 (before any of that refactor) by compos
 each setting through conf/ exactly as below and running it; every logged metric's
 last point per trial, and the factoredness / learnability of every function where
 the setting measures them. Only an intended change of results may edit these.
+
+The eager rover engine's numbers depend on the CPU kernels torch dispatches to (its
+vectorised tanh and sums: ATEN_CPU_CAPABILITY=default and avx2 give different last
+bits on one machine). Most settings absorb that within rtol 1e-6; the rover D with
+max aggregation does not (a last-bit difference flips a selection). Its AVX2 row below
+was recorded with the code of 7229081 itself on an AVX2 machine (AMD EPYC, 2026-12-17):
+HEAD gave the same numbers there, so it is the machine, not the code, that differs.
 """
 import numpy as np
 import pytest
+import torch
 
 from conftest import compose
 from difference_rewards import Experiment
@@ -78,12 +86,24 @@ PINNED = {
     },
 }
 
+# the cases whose numbers differ by torch's CPU capability (see the module docstring)
+BY_CAPABILITY = {
+    "AVX2": {
+        'rover-difference': {
+            'G_best_team': [7.657790184020996, 7.290103912353516],
+            'fitness_mean': [0.3463779091835022, 0.33138445019721985],
+            'G': [7.150401592254639, 5.911291599273682],
+        },
+    },
+}
+
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_final_metrics_unchanged(case):
+    pinned = BY_CAPABILITY.get(torch.backends.cpu.get_cpu_capability(), {}).get(case, PINNED[case])
     result = Experiment(compose([*COMMON, *CASES[case]])).run()
     got = {k: v[-1] for k, v in result.curve.items()}
     got.update({k: v for k, v in result.measured.items() if k.startswith(("factoredness/", "learnability/"))})
-    assert sorted(got) == sorted(PINNED[case])
-    for name, want in PINNED[case].items():
+    assert sorted(got) == sorted(pinned)
+    for name, want in pinned.items():
         np.testing.assert_allclose(got[name], want, rtol=1e-6, err_msg=f"{case}: {name}")
