@@ -177,7 +177,7 @@ def test_a_killed_sweep_takes_its_workers_and_the_rerun_logs_every_point_once(tm
         assert parent.returncode == 130
         assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("dr-train: interrupted"), err[-3000:]
     killed = {r.info.run_id: r.info.status for r in _runs(store, "kill")}
-    assert sorted(killed.values()) == ["KILLED", "KILLED"], killed  # closed at once, not left RUNNING
+    assert sorted(killed.values()) == ["KILLED", "KILLED"], (killed, err[-3000:])  # closed at once, not left RUNNING
     rerun = dr_train(args, tmp_path)
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     assert rerun.stdout.count("resuming run") == 2  # from the checkpoints, into the same runs

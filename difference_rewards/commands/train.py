@@ -84,15 +84,19 @@ PARENT_ENV = "DR_TRAIN_PID"  # the dr-train process, as its workers see it
 
 
 def _terminate(signum, frame):
-    raise KeyboardInterrupt  # SIGTERM ends dr-train as Ctrl-C does: runs closed KILLED, one line
+    from ..runtime.interrupts import interrupt
+
+    interrupt(KeyboardInterrupt())  # SIGTERM ends dr-train as Ctrl-C does: runs closed KILLED, one line
 
 
 def main() -> None:
     import signal
 
+    from ..runtime.interrupts import hold_ctrl_c
     from ..tracking.callbacks import ACTIVE_SWEEPS, summarize_sweep
 
     signal.signal(signal.SIGTERM, _terminate)
+    hold_ctrl_c()  # Ctrl-C, like SIGTERM, waits for a store call in progress
     os.environ[PARENT_ENV] = str(os.getpid())
     # the resource tracker's note on semaphores of workers stopped by an interrupt is noise
     os.environ.setdefault("PYTHONWARNINGS", "ignore:resource_tracker:UserWarning")

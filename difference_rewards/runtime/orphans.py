@@ -14,6 +14,8 @@ import signal
 import threading
 import time
 
+from .interrupts import interrupt
+
 _WATCHING = False
 PARENT_GONE = threading.Event()
 
@@ -41,4 +43,4 @@ def watch_parent(interval: float = 0.5, grace: float = 20.0) -> None:
 
 
 def _interrupted(signum, frame):
-    raise KeyboardInterrupt
+    interrupt(KeyboardInterrupt())  # after a store call in progress (runtime/interrupts.py)

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from ..runtime.interrupts import atomic
+
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
 PARAM_LIMIT = 6000  # MLflow's longest param value; longer ones live in config.yaml
@@ -37,16 +39,35 @@ def client(uri: str):
     # command reports it in one line (a job's FAILED run keeps the traceback)
     logging.getLogger("mlflow.store.db.utils").setLevel(logging.CRITICAL)
     if not uri.startswith("sqlite:///") or uri in _READY:
-        return MlflowClient(tracking_uri=uri)
+        return AtomicClient(MlflowClient(tracking_uri=uri))
     import fcntl
 
     db = uri[len("sqlite:///"):]
-    with open(f"{db}.lock", "a") as lock:  # beside the db: every process on it finds the same file
+    with atomic(), open(f"{db}.lock", "a") as lock:  # beside the db: every process on it finds the same file
         fcntl.flock(lock, fcntl.LOCK_EX)
         c = MlflowClient(tracking_uri=uri)  # opens the store: the schema is created or migrated here
         c.search_experiments(max_results=1)
     _READY.add(uri)
-    return c
+    return AtomicClient(c)
+
+
+class AtomicClient:
+    """An MlflowClient whose calls an interrupt waits for: one raised inside a store call
+    can leave the sqlite file locked, and the run then cannot be closed (runtime/interrupts.py)."""
+
+    def __init__(self, inner):
+        self._inner = inner
+
+    def __getattr__(self, name):
+        attr = getattr(self._inner, name)
+        if not callable(attr):
+            return attr
+
+        def call(*args, **kwargs):
+            with atomic():
+                return attr(*args, **kwargs)
+
+        return call
 
 
 # The MLflow UI (3.x) opens an experiment without this tag on its GenAI page; with it,
@@ -274,6 +295,10 @@ class RunTracker:
         """Close the run ``status`` (FAILED, or KILLED when interrupted) with the traceback."""
         if self.run_id is None:
             return
+        with atomic():  # a second signal (SIGTERM after Ctrl-C) waits until the run is closed
+            self._close(message, status)
+
+    def _close(self, message: str, status: str) -> None:
         try:
             if self.checkpointed:
                 self._buffer = []
