@@ -76,3 +76,24 @@ def test_ctrl_c_inside_a_store_call_lets_the_call_finish(tmp_path):
     (run,) = c.search_runs([c.get_experiment_by_name("e").experiment_id])
     assert run.info.status == "KILLED"
     assert [m.value for m in c.get_metric_history(run.info.run_id, "G")] == [1.5]
+
+
+def test_a_strict_block_holds_a_second_interrupt_too():
+    """The store's schema creation: a second Ctrl-C inside it broke the file for good."""
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with atomic(strict=True):
+            interrupt(KeyboardInterrupt())
+            interrupt(KeyboardInterrupt())
+            done.append("finished")
+    assert done == ["finished"]
+
+
+def test_the_store_client_copies_and_pickles(tmp_path):
+    import copy
+    import pickle
+
+    from difference_rewards.tracking.mlflow_store import client
+
+    c = client(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    assert copy.copy(c).tracking_uri == pickle.loads(pickle.dumps(c)).tracking_uri == c.tracking_uri

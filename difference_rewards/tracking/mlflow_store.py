@@ -43,9 +43,9 @@ def client(uri: str):
     import fcntl
 
     db = uri[len("sqlite:///"):]
-    with atomic(), open(f"{db}.lock", "a") as lock:  # beside the db: every process on it finds the same file
+    with atomic(strict=True), open(f"{db}.lock", "a") as lock:  # a half-made schema breaks the file for good;  # beside the db: every process on it finds the same file
         fcntl.flock(lock, fcntl.LOCK_EX)
-        c = MlflowClient(tracking_uri=uri)  # opens the store: the schema is created or migrated here
+        c = MlflowClient(tracking_uri=uri)  # opens the store: the schema is created or migrated here (seconds)
         c.search_experiments(max_results=1)
     _READY.add(uri)
     return AtomicClient(c)
@@ -59,6 +59,8 @@ class AtomicClient:
         self._inner = inner
 
     def __getattr__(self, name):
+        if name == "_inner":  # not set yet (copy, pickle): no recursion
+            raise AttributeError(name)
         attr = getattr(self._inner, name)
         if not callable(attr):
             return attr
@@ -212,8 +214,9 @@ class RunTracker:
         tags = dict(tags)
         if parent_run_id:
             tags["mlflow.parentRunId"] = parent_run_id
-        run = self._client.create_run(exp_id, run_name=self.run_name, tags=tags)
-        self.run_id = run.info.run_id
+        with atomic():  # an interrupt held by create_run finds run_id set, so fail() closes the run
+            run = self._client.create_run(exp_id, run_name=self.run_name, tags=tags)
+            self.run_id = run.info.run_id
         items = [Param(k, v) for k, v in params.items() if len(v) <= PARAM_LIMIT]
         for i in range(0, len(items), 100):  # log_batch takes at most 100 params
             self._client.log_batch(self.run_id, params=items[i : i + 100])
@@ -295,11 +298,7 @@ class RunTracker:
         """Close the run ``status`` (FAILED, or KILLED when interrupted) with the traceback."""
         if self.run_id is None:
             return
-        with atomic():  # a second signal (SIGTERM after Ctrl-C) waits until the run is closed
-            self._close(message, status)
-
-    def _close(self, message: str, status: str) -> None:
-        try:
+        try:  # each store call holds an interrupt; the finally still closes the run
             if self.checkpointed:
                 self._buffer = []
             else:
