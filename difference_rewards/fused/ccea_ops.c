@@ -249,7 +249,8 @@ int dr_ccea_generation(const int32_t *dims, const int64_t *at, const float *hype
     for (int r = 0; r < R; r++) {
         const float *gr = g_sum + (size_t)r * K2, *fr = fitness + (size_t)r * N * K2;
         float best = gr[0];
-        for (int b = 1; b < K2; b++) best = (gr[b] > best || gr[b] != gr[b]) && best == best ? gr[b] : best;
+        for (int b = 1; b < K2; b++) /* a NaN wins, as in torch's max */
+            best = (gr[b] > best || gr[b] != gr[b]) && best == best ? gr[b] : best;
         double sum = 0.0;
         for (int q = 0; q < N * K2; q++) sum += fr[q];
         stats[r] = best;

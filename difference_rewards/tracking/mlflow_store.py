@@ -43,7 +43,9 @@ def client(uri: str):
     import fcntl
 
     db = uri[len("sqlite:///"):]
-    with atomic(strict=True), open(f"{db}.lock", "a") as lock:  # a half-made schema breaks the file for good;  # beside the db: every process on it finds the same file
+    # the lock file sits beside the db, so every process on it finds the same one; the
+    # block holds every interrupt, as a half-made schema breaks the file for good
+    with atomic(strict=True), open(f"{db}.lock", "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         c = MlflowClient(tracking_uri=uri)  # opens the store: the schema is created or migrated here (seconds)
         c.search_experiments(max_results=1)
