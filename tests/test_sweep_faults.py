@@ -116,9 +116,11 @@ def test_a_job_is_held_by_one_process_at_a_time(tmp_path):
         pass
 
 
-# ~8 s a job on the numpy engine (the fused one would finish before a test can kill it;
-# at 24,000 steps a job once finished before the Ctrl-C landed)
-LONG = ["scale=smoke", "learner.steps=48000", "log_every=1000", "learner.checkpoint_every=2000", "learner.engine=eager"]
+# ~12 s a job on the numpy engine (the fused one would finish before a test can kill it;
+# at 24,000 steps a job once finished before the Ctrl-C landed; with 6 busy processes
+# beside it the second worker started 5 s after the first, in 12 s jobs of 48,000 steps)
+STEPS = 80000
+LONG = ["scale=smoke", f"learner.steps={STEPS}", "log_every=1000", "learner.checkpoint_every=2000", "learner.engine=eager"]
 
 
 def _children(pid):
@@ -141,9 +143,9 @@ def _alive(pid):
     return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
 
 
-def _wait_running(store, experiment, n, timeout=120):
+def _wait_running(store, experiment, n, parent, timeout=120):
     deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    while time.monotonic() < deadline and parent.poll() is None:
         try:
             runs = [r for r in _runs(store, experiment) if r.info.status == "RUNNING"
                     and MlflowClient(store).get_metric_history(r.info.run_id, "G")]
@@ -152,7 +154,9 @@ def _wait_running(store, experiment, n, timeout=120):
         except Exception:  # the store is still being created
             pass
         time.sleep(0.5)
-    raise AssertionError(f"{n} jobs never got going")
+    if parent.poll() is None:
+        os.killpg(parent.pid, signal.SIGKILL)
+    raise AssertionError(f"{n} jobs never got going; the sweep said:\n{parent.communicate()[1][-3000:]}")
 
 
 @pytest.mark.parametrize("how", ["SIGKILL to the parent", "Ctrl-C (SIGINT to the process group)"])
@@ -160,7 +164,7 @@ def test_a_killed_sweep_takes_its_workers_and_the_rerun_logs_every_point_once(tm
     args = ["-m", *LONG, "seed=0,1", f"tracking.uri={store}", "tracking.experiment=kill",
             f"hydra.sweep.dir={tmp_path / 'sweep'}"]
     parent = _start(args, tmp_path)
-    _wait_running(store, "kill", 2)
+    _wait_running(store, "kill", 2, parent)
     workers = [k for k in _children(parent.pid) if "loky" in Path(f"/proc/{k}/cmdline").read_text()]
     if how.startswith("SIGKILL"):
         parent.kill()
@@ -186,7 +190,7 @@ def test_a_killed_sweep_takes_its_workers_and_the_rerun_logs_every_point_once(tm
     assert {r.info.run_id for r in runs} == set(killed) and all(r.info.status == "FINISHED" for r in runs)
     for r in runs:
         steps = [m.step for m in c.get_metric_history(r.info.run_id, "G")]
-        assert sorted(steps) == list(range(1000, 48001, 1000)), "a point is missing or logged twice"
+        assert sorted(steps) == list(range(1000, STEPS + 1, 1000)), "a point is missing or logged twice"
     first, second = sorted(_runs(store, "kill", "sweep"), key=lambda r: r.info.start_time)
     assert first.info.status == "KILLED" and second.info.status == "FINISHED"
 
@@ -292,10 +296,12 @@ def test_unusable_store_uris_are_named(uri, needle, tmp_path):
 
 
 def test_a_store_deleted_mid_sweep_fails_each_job_in_one_line(tmp_path, store):
-    parent = _start(["-m", "scale=smoke", "seed=0,1", "learner.steps=20000", "learner.engine=eager", "log_every=1000", "tracking.flush_every=3",
+    # long enough that neither job can finish before the store goes: under CI's load one
+    # worker started so late that the other had finished (20,000 steps), and failed alone
+    parent = _start(["-m", "scale=smoke", "seed=0,1", "learner.steps=400000", "learner.engine=eager", "log_every=1000", "tracking.flush_every=3",
                      f"tracking.uri={store}", "tracking.experiment=gone", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
                     tmp_path)
-    _wait_running(store, "gone", 2)
+    _wait_running(store, "gone", 2, parent)
     Path(store[len("sqlite:///"):]).unlink()
     _, err = parent.communicate(timeout=120)
     assert parent.returncode == 1 and "Traceback" not in err, err[-3000:]
