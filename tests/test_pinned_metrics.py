@@ -6,15 +6,16 @@ last point per trial, and the factoredness / learnability of every function wher
 the setting measures them. Only an intended change of results may edit these.
 
 The eager rover engine's numbers depend on the CPU kernels torch dispatches to (its
-vectorised tanh and sums: ATEN_CPU_CAPABILITY=default and avx2 give different last
-bits on one machine). Most settings absorb that within rtol 1e-6; the rover D with
-max aggregation does not (a last-bit difference flips a selection). Its AVX2 row below
-was recorded with the code of 7229081 itself on an AVX2 machine (AMD EPYC, 2026-12-17):
-HEAD gave the same numbers there, so it is the machine, not the code, that differs.
+vectorised tanh and sums, and its matrix products). Most settings absorb that within
+rtol 1e-6; the rover D with max aggregation does not: a last-bit difference flips a
+selection. It has one row per kernel set seen on a machine, each recorded from the
+code of 7229081 itself (PINNED: the machine of 41ca0a8; the other on AMD EPYC, where
+HEAD gave the same numbers). Torch's capability does not name the set: AVX2 and
+AVX512 gave the same numbers on AMD, and ATEN_CPU_CAPABILITY=default other ones again
+(in more cases than this one; no machine of ours runs that way).
 """
 import numpy as np
 import pytest
-import torch
 
 from conftest import compose
 from difference_rewards import Experiment
@@ -86,24 +87,38 @@ PINNED = {
     },
 }
 
-# the cases whose numbers differ by torch's CPU capability (see the module docstring)
-BY_CAPABILITY = {
-    "AVX2": {
-        'rover-difference': {
+# the case whose numbers differ by CPU kernel set (see the module docstring): any row
+# of its recorded ones; a change of code gives none of them
+OTHER_KERNELS = {
+    'rover-difference': [
+        {  # AMD EPYC, torch's CPU capability AVX2 (2026-12-17) and AVX512 (2026-12-20)
             'G_best_team': [7.657790184020996, 7.290103912353516],
             'fitness_mean': [0.3463779091835022, 0.33138445019721985],
             'G': [7.150401592254639, 5.911291599273682],
         },
-    },
+    ],
 }
+
+
+def _matches(got: dict, pinned: dict) -> bool:
+    return sorted(got) == sorted(pinned) and all(np.allclose(got[k], v, rtol=1e-6, atol=0) for k, v in pinned.items())
 
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_final_metrics_unchanged(case):
-    pinned = BY_CAPABILITY.get(torch.backends.cpu.get_cpu_capability(), {}).get(case, PINNED[case])
+    pinned = PINNED[case]
     result = Experiment(compose([*COMMON, *CASES[case]])).run()
     got = {k: v[-1] for k, v in result.curve.items()}
     got.update({k: v for k, v in result.measured.items() if k.startswith(("factoredness/", "learnability/"))})
+    if any(_matches(got, row) for row in OTHER_KERNELS.get(case, [])):
+        return
     assert sorted(got) == sorted(pinned)
     for name, want in pinned.items():
         np.testing.assert_allclose(got[name], want, rtol=1e-6, err_msg=f"{case}: {name}")
+
+
+def test_a_kernel_row_is_not_matched_by_other_numbers():
+    row = OTHER_KERNELS['rover-difference'][0]
+    assert _matches(dict(row), row)
+    assert not _matches({**row, 'G': [row['G'][0] * (1 + 1e-5), row['G'][1]]}, row)
+    assert not _matches({k: v for k, v in row.items() if k != 'G'}, row)
