@@ -351,14 +351,21 @@ def test_the_kernels_tiny_value_arithmetic_rounds_as_numpys_float32(alpha):
     a, a_c = np.float32(alpha), np.float32(1.0 - alpha)
     with np.errstate(all="ignore"):  # inf - inf and overflow are part of the check
         wants = ((0, old + a * (target - old)), (1, a * old + a_c * target))
+    # where both are NaN, which one's payload a sum keeps is the compiler's choice of
+    # operand order: numpy's own vector loops gave target's on an AVX-512 CPU, and
+    # old's in a 3-element array; either, quieted, is a right answer (IEEE 754)
+    both_nan = np.isnan(old) & np.isnan(target)
+    quiet = [v.view(np.uint32) | np.uint32(0x00400000) for v in (old, target)]
     paths = []
     for form, want in wants:
         for simd in (0, 1):  # the scalar ema() and, where the build has AVX-512, its 16-lane form
             got = np.empty_like(old)
             paths.append(lib.dr_bar_ema(len(old), old.ctypes.data_as(f32), target.ctypes.data_as(f32), a, a_c,
                                         form, simd, got.ctypes.data_as(f32)))
-            bad = np.flatnonzero(got.view(np.uint32) != want.view(np.uint32))
-            assert bad.size == 0, (form, simd, old[bad[:3]], target[bad[:3]], got[bad[:3]], want[bad[:3]])
+            bits = got.view(np.uint32)
+            either = both_nan & ((bits == quiet[0]) | (bits == quiet[1]))
+            bad = np.flatnonzero((bits != want.view(np.uint32)) & ~either)
+            assert bad.size == 0, (form, simd, [[hex(x) for x in v[bad[:3]].view(np.uint32)] for v in (old, target, got, want)])
     assert paths[0] == 0 and paths[1] == ("avx512f" in open("/proc/cpuinfo").read())
 
 
