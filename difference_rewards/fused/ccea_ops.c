@@ -194,10 +194,12 @@ int dr_ccea_finish(int32_t R, int32_t N, int32_t k, int32_t P, int32_t NA, float
     return 0;
 }
 
-/* rover_episode.c's dr_rover_episode, passed in by address (its own build's flags) */
-typedef int (*episode_fn)(const void *p, const float *members, int32_t M, const int64_t *perm, float *approx,
-                          const float *starts, const float *pois, const float *poi_val, float *fitness,
-                          float *g_sum, double *sq_err, float *d_err, const float *noise);
+/* rover_episode.c's dr_rover_episode_trials (trials r0 .. r1 - 1), passed in by address
+ * (its own build's flags) */
+typedef int (*episode_fn)(const void *p, int32_t r0, int32_t r1, const float *members, int32_t M,
+                          const int64_t *perm, float *approx, const float *starts, const float *pois,
+                          const float *poi_val, float *fitness, float *g_sum, double *sq_err, float *d_err,
+                          const float *noise);
 
 /* Each population's teams: perm [R][N][2k] = the argsort of its team keys rest[r][i*2k
  * ...] (ascending, as torch.argsort). Returns 1, with perm unspecified, if a row has two
@@ -219,10 +221,11 @@ static int team_order(int32_t R, int32_t N, int32_t K2, const float *rest, int64
 }
 
 /* A whole generation in one call, for a run's speed at one trial: the teams (unless
- * `perm_given`; returns 1 with nothing else done where torch must sort them),
- * dr_ccea_prepare, the episodes of teams perm [R][N][2k], dr_ccea_finish, then each
- * trial's best team G and mean member fitness (stats [2][R]; the mean summed in
- * double) and the approximators' squared-error count (sq_count, R * 2k * N * T more).
+ * `perm_given`; returns 1 with nothing else done where torch must sort them), then
+ * trial by trial dr_ccea_prepare, the episodes of teams perm [R][N][2k] and
+ * dr_ccea_finish, then each trial's best team G and mean member fitness (stats [2][R];
+ * the mean summed in double) and the approximators' squared-error count (sq_count,
+ * R * 2k * N * T more).
  * dims: R, N, k, P, m, NA, T; at: rest's row stride and where its starts, greedy
  * draws and pick keys begin; hyper: mutation std, epsilon, world / 2, start box.
  * `approx` is what the episodes train: params2 in individual scope, else the
@@ -237,15 +240,28 @@ int dr_ccea_generation(const int32_t *dims, const int64_t *at, const float *hype
     const int32_t R = dims[0], N = dims[1], k = dims[2], P = dims[3], m = dims[4], NA = dims[5], T = dims[6];
     const int K2 = 2 * k;
     if (!perm_given && team_order(R, N, K2, rest, at[0], perm)) return 1;
-    if (dr_ccea_prepare(R, N, k, P, m, NA, pop, u, z, hyper[0], params, pop2, params2, rest, at[0], at[1], K2,
-                        hyper[2], hyper[3], starts))
-        return -1;
-    if (episode(ep, pop2, K2, perm, approx, starts, pois, poi_val, team_fitness, g_sum, sq_err, d_err, noise))
-        return -1;
+    /* trial by trial: a trial's networks and approximators (1.5 MB at 10 rovers with
+     * D_hat) stay in the caches from the mutation to the survivors; phase by phase over
+     * 10 trials, a trial's C time was 1.23x that of one trial alone */
+    const size_t nk = (size_t)N * k, nk2 = (size_t)N * K2;
+    for (int r = 0; r < R; r++) {
+        const int64_t rs = at[0];
+        const float *rr = rest + r * rs;
+        float *pop2_r = pop2 + r * nk2 * P, *params2_r = NA > 0 ? params2 + r * nk2 * NA : NULL;
+        float *starts_r = starts + (size_t)r * K2 * N * 2;
+        if (dr_ccea_prepare(1, N, k, P, m, NA, pop + r * nk * P, u ? u + r * nk * P : NULL, z ? z + r * nk * m : NULL,
+                            hyper[0], NA > 0 ? params + r * nk * NA : NULL, pop2_r, params2_r, rr, rs, at[1], K2,
+                            hyper[2], hyper[3], starts_r))
+            return -1;
+        if (episode(ep, r, r + 1, pop2, K2, perm, approx, starts, pois, poi_val, team_fitness, g_sum, sq_err, d_err,
+                    noise))
+            return -1;
+        if (dr_ccea_finish(1, N, k, P, NA, hyper[1], team_fitness + r * nk2, perm + r * nk2, rr, rs, at[2], at[3],
+                           pop2_r, params2_r, fitness + r * nk2, keep + r * nk, pop_new + r * nk * P,
+                           NA > 0 ? params_new + r * nk * NA : NULL, champion + (size_t)r * N * P))
+            return -1;
+    }
     if (sq_count) *sq_count += (double)R * K2 * N * T;
-    if (dr_ccea_finish(R, N, k, P, NA, hyper[1], team_fitness, perm, rest, at[0], at[2], at[3], pop2, params2,
-                       fitness, keep, pop_new, params_new, champion))
-        return -1;
     for (int r = 0; r < R; r++) {
         const float *gr = g_sum + (size_t)r * K2, *fr = fitness + (size_t)r * N * K2;
         float best = gr[0];

@@ -101,7 +101,7 @@ class FusedRover:
         self.ops = _ops()
         self._param_cache: dict[tuple, _Params] = {}
         self._buffers: dict[str, torch.Tensor] = {}
-        self._episode_fn = ctypes.cast(self.lib.dr_rover_episode, ctypes.c_void_p).value
+        self._episode_fn = ctypes.cast(self.lib.dr_rover_episode_trials, ctypes.c_void_p).value
         self.learner = learner
         dom, c = learner.domain, learner.domain.cfg
         approx = learner.approximator

@@ -499,7 +499,7 @@ static void approx_step(const Params *p, float *w, const float *s, const float *
     for (int b = 0; b < B; b++) r[b] = first[b] - cf[b];
 }
 
-/* Run T steps of every team of every trial; B is the lane count (Bv teams, padded).
+/* Run T steps of every team of trials r0 .. r1 - 1 (of R); B is the lane count (Bv teams, padded).
  *   members [R][N][M][NP]  the populations' policies; team b of trial r takes member
  *                          perm[r][i][b] of population i (perm [R][N][Bv], int64)
  *   approx  [R][N][M][NA]  individual scope, the same members, trained in place; or
@@ -509,9 +509,10 @@ static void approx_step(const Params *p, float *w, const float *s, const float *
  *   noise   [R][T][Bv][N][2] added to each step's actions before the move clip
  *           (learner.action_noise, already scaled; NULL without)
  * Returns 0, or -1 if scratch memory could not be allocated. */
-int dr_rover_episode(const Params *p, const float *members, int32_t M, const int64_t *perm, float *approx,
-                     const float *starts, const float *pois, const float *poi_val, float *fitness, float *g_sum,
-                     double *sq_err, float *d_err, const float *noise) {
+int dr_rover_episode_trials(const Params *p, int32_t r0, int32_t r1, const float *members, int32_t M,
+                            const int64_t *perm, float *approx, const float *starts, const float *pois,
+                            const float *poi_val, float *fitness, float *g_sum, double *sq_err, float *d_err,
+                            const float *noise) {
     const int R = p->R, B = p->B, Bv = p->Bv, N = p->N, P = p->P, T = p->T;
     const int H = p->H > p->HA ? p->H : p->HA;
     const size_t NP = (size_t)OBS * p->H + p->H + (size_t)p->H * ACT + ACT;
@@ -530,7 +531,7 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
           *second = first + B, *scratch = second + B, *X = scratch + (size_t)(2 * H + 5) * B, *Y = X + NB,
           *PX = Y + NB, *PY = PX + P, *f = PY + P, *PL = f + NB, *AL = PL + NB * NP;
     const int want_d = p->reward == 1 || (p->reward == 2 && p->measure);
-    for (int rr = 0; rr < R; rr++) {
+    for (int rr = r0; rr < r1; rr++) {
         const int64_t *pr = perm + (size_t)rr * N * Bv;
         /* the teams' networks, lane-last */
         for (int i = 0; i < N; i++)
@@ -635,4 +636,12 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
     free(units);
     free(xs);
     return 0;
+}
+
+/* every trial's episodes: dr_rover_episode_trials over 0 .. R - 1 */
+int dr_rover_episode(const Params *p, const float *members, int32_t M, const int64_t *perm, float *approx,
+                     const float *starts, const float *pois, const float *poi_val, float *fitness, float *g_sum,
+                     double *sq_err, float *d_err, const float *noise) {
+    return dr_rover_episode_trials(p, 0, p->R, members, M, perm, approx, starts, pois, poi_val, fitness, g_sum,
+                                   sq_err, d_err, noise);
 }
