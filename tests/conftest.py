@@ -1,10 +1,17 @@
 import os
+import signal
 from pathlib import Path
 
 import pytest
 
 os.environ["MLFLOW_DISABLE_TELEMETRY"] = "true"
 os.environ.setdefault("CI", "true")  # keep progress bars quiet in tests
+# Ctrl-C as a terminal gives it, for the processes the tests start and interrupt: a shell
+# starts a background command (`make test &`) with SIGINT ignored, every child inherits
+# that across exec, and Python then installs no handler (seen: a policy node that
+# outlived its SIGINT, a store call never interrupted)
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 

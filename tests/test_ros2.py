@@ -337,8 +337,8 @@ def test_nodes_refuse_bad_parameters_in_one_line(ros_env, tmp_path, trained_bund
     f.write_text(json.dumps({"/**": {"ros__parameters": {"max_step": 5, "trusted_keys": [key]}}}))
     ok = Proc([sys.executable, "-m", "dr_robot.policy_node", "--ros-args", "-r", "__ns:=/robot7", "--params-file", str(f)],
               ros_env)
-    time.sleep(3)
-    assert ok.p.poll() is None, ok.err
+    # up when it says so (a Ctrl-C before its handler is set would end it otherwise)
+    assert ok.wait_for(lambda: any("ready: robot robot7" in line for line in ok.err), 60), ok.err
     assert ok.interrupt()[0] == 0
 
 
