@@ -331,14 +331,15 @@ def test_nodes_refuse_bad_parameters_in_one_line(ros_env, tmp_path, trained_bund
     for name, p in procs.items():
         rc, out, err = p.finish(60)
         lines = [line for line in err.splitlines() if line.strip()]
-        assert rc == 1 and "Traceback" not in err and len(lines) == 1 and cases[name][2] in lines[0], (name, err)
+        assert rc == 1 and "Traceback" not in err and len(lines) == 1 and cases[name][2] in lines[0], (name, rc, err)
     # an integer where a float is expected is a float: max_step 5 starts
     f = tmp_path / "int.yaml"
     f.write_text(json.dumps({"/**": {"ros__parameters": {"max_step": 5, "trusted_keys": [key]}}}))
     ok = Proc([sys.executable, "-m", "dr_robot.policy_node", "--ros-args", "-r", "__ns:=/robot7", "--params-file", str(f)],
               ros_env)
     # up when it says so (a Ctrl-C before its handler is set would end it otherwise)
-    assert ok.wait_for(lambda: any("ready: robot robot7" in line for line in ok.err), 60), ok.err
+    assert ok.wait_for(lambda: any("ready: robot robot7" in line and "/robot7/dr_policy/bundle" in line
+                                   for line in ok.err), 60), ok.err
     assert ok.interrupt()[0] == 0
 
 

@@ -53,7 +53,8 @@ def main(args=None) -> None:
             self.create_subscription(Float32MultiArray, topics.SENSORS, self.on_sensors, 10)
             self.nav = ActionClient(self, NavigateToPose, topics.NAVIGATE)
             self.get_logger().info(f"ready: robot {self.robot}, rover {p['rover_index']}, max_step "
-                                   f"{self.limits.max_step} m; waiting for a bundle on {topics.BUNDLE}")
+                                   f"{self.limits.max_step} m; waiting for a bundle on "
+                                   f"{self.resolve_topic_name(topics.BUNDLE)}")
 
         def on_bundle(self, raw: bytes):
             if len(raw) > MAX_ARCHIVE + 4096:  # the CDR header and layout take a few bytes more
