@@ -62,16 +62,10 @@ def test_a_bad_launcher_value_or_store_stops_the_sweep_in_one_line_before_anythi
     assert truncated.read_bytes() == before  # refused, not repaired or overwritten
 
 
-# Ctrl-C's handler, set in the child: a SIGINT ignored where the test runs (a test runner's
-# worker started in the background, or a library that left it ignored) is inherited across
-# exec, and Python then never installs its own: the sweep would ignore the Ctrl-C
-_DR_TRAIN = ("import runpy, signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
-             "runpy.run_module('difference_rewards', run_name='__main__', alter_sys=True)")
-
-
 def _start(args, cwd, **env):
-    """dr-train in a session of its own (so a Ctrl-C can go to its whole group)."""
-    return subprocess.Popen([sys.executable, "-c", _DR_TRAIN, *args], cwd=cwd, text=True,
+    """dr-train in a session of its own (so a Ctrl-C can go to its whole group); its
+    Ctrl-C handler is Python's own even under a background test run (conftest.py)."""
+    return subprocess.Popen([sys.executable, "-m", "difference_rewards", *args], cwd=cwd, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
                             env={**os.environ, "CI": "true", "MLFLOW_DISABLE_TELEMETRY": "true", **env})
 

@@ -240,12 +240,13 @@ int dr_ccea_generation(const int32_t *dims, const int64_t *at, const float *hype
     const int32_t R = dims[0], N = dims[1], k = dims[2], P = dims[3], m = dims[4], NA = dims[5], T = dims[6];
     const int K2 = 2 * k;
     if (!perm_given && team_order(R, N, K2, rest, at[0], perm)) return 1;
-    /* trial by trial: a trial's networks and approximators (1.5 MB at 10 rovers with
-     * D_hat) stay in the caches from the mutation to the survivors; phase by phase over
-     * 10 trials, a trial's C time was 1.23x that of one trial alone */
+    /* trial by trial: a trial's networks and approximators (about 2 MB at 10 rovers with
+     * D_hat, with their lane copies) stay in the caches from the mutation to the
+     * survivors; phase by phase over 10 trials, a trial's C time was 1.22x that of one
+     * trial alone */
     const size_t nk = (size_t)N * k, nk2 = (size_t)N * K2;
+    const int64_t rs = at[0];
     for (int r = 0; r < R; r++) {
-        const int64_t rs = at[0];
         const float *rr = rest + r * rs;
         float *pop2_r = pop2 + r * nk2 * P, *params2_r = NA > 0 ? params2 + r * nk2 * NA : NULL;
         float *starts_r = starts + (size_t)r * K2 * N * 2;

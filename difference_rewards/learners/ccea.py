@@ -249,7 +249,8 @@ class CCEALearner:
         Metrics (per trial): ``G`` (the champion team's G on a fresh episode),
         ``G_best_team`` (the best of this generation's 2k teams), ``fitness_mean``,
         and for D_hat ``approx_mse`` (squared error of G_hat before each update,
-        pooled over the trials: the same value for each) and ``D_hat_error`` (mean |D_hat_i,t - D_i,t| over the generation's steps).
+        pooled over the trials: the same value for each) and ``D_hat_error`` (mean
+        |D_hat_i,t - D_i,t| over the generation's steps).
         """
         done = 0
         while self.generation < generations:
