@@ -231,6 +231,32 @@ def test_same_seed_same_metrics_on_the_fused_engine():
     assert build.cache_dir().exists()
 
 
+# 2k = 6 teams a trial: blocks of 8 lanes hold the teams of two trials
+PACKED = {
+    "D_hat, measured": ["reward=approx_difference", "log_every=1"],
+    "D, action noise": ["reward=difference", "approximator=none", "learner.action_noise=0.5"],
+    "critic max, individual": ["reward=fitness_critic"],
+    "D_hat population": ["reward=approx_difference", "approximator.scope=population"],
+}
+
+
+@pytest.mark.parametrize("name", list(PACKED))
+def test_trials_that_share_lanes_run_as_each_trial_alone(name):
+    over = ["experiment=rover10_paper", "tracking.enabled=false", "progress=off", "learner.population_size=3",
+            "domain.steps=5", "learner.generations=4", *PACKED[name]]
+    batched = Experiment(to_config(compose(over + ["trials=3", "seed=5"]))).run()
+    assert batched.engine == "fused"
+    for j in range(3):
+        alone = Experiment(to_config(compose(over + ["trials=1", f"seed={5 + j}"]))).run()
+        for key in alone.curve:
+            if key != "approx_mse":  # pooled over a job's trials
+                np.testing.assert_array_equal(np.stack(batched.curve[key])[:, j], np.stack(alone.curve[key])[:, 0],
+                                              err_msg=f"{key} of trial {j}")
+        for key in alone.state:
+            if np.ndim(alone.state[key]):  # each trial's networks, approximators and POIs
+                np.testing.assert_array_equal(batched.state[key][j], alone.state[key][0], err_msg=f"{key} of trial {j}")
+
+
 BAR = ["experiment=bar_paper", "trials=3", "seed=11", "learner.steps=700", "log_every=100",
        "tracking.enabled=false", "progress=off"]
 BAR_SETTINGS = {

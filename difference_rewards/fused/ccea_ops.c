@@ -195,11 +195,12 @@ int dr_ccea_finish(int32_t R, int32_t N, int32_t k, int32_t P, int32_t NA, float
 }
 
 /* rover_episode.c's dr_rover_episode_trials (trials r0 .. r1 - 1), passed in by address
- * (its own build's flags) */
+ * (its own build's flags), and its per-trial hook */
+typedef int (*trial_hook)(void *ctx, int32_t r, int32_t done);
 typedef int (*episode_fn)(const void *p, int32_t r0, int32_t r1, const float *members, int32_t M,
                           const int64_t *perm, float *approx, const float *starts, const float *pois,
                           const float *poi_val, float *fitness, float *g_sum, double *sq_err, float *d_err,
-                          const float *noise);
+                          const float *noise, trial_hook hook, void *ctx);
 
 /* Each population's teams: perm [R][N][2k] = the argsort of its team keys rest[r][i*2k
  * ...] (ascending, as torch.argsort). Returns 1, with perm unspecified, if a row has two
@@ -220,12 +221,43 @@ static int team_order(int32_t R, int32_t N, int32_t K2, const float *rest, int64
     return 0;
 }
 
+/* dr_ccea_generation's arrays, for its hook */
+typedef struct {
+    const int32_t *dims;
+    const int64_t *at;
+    const float *hyper, *pop, *u, *z, *params, *rest;
+    const int64_t *perm;
+    float *pop2, *params2, *starts, *team_fitness, *fitness, *pop_new, *params_new, *champion;
+    int64_t *keep;
+} Generation;
+
+/* the episodes' hook: trial r's mutation and starts (dr_ccea_prepare) just before its
+ * teams run, its survivors and champion (dr_ccea_finish) just after */
+static int generation_hook(void *ctx, int32_t r, int32_t done) {
+    const Generation *c = ctx;
+    const int32_t N = c->dims[1], k = c->dims[2], P = c->dims[3], m = c->dims[4], NA = c->dims[5], K2 = 2 * k;
+    const size_t nk = (size_t)N * k, nk2 = (size_t)N * K2;
+    const int64_t rs = c->at[0];
+    const float *rr = c->rest + r * rs;
+    float *pop2_r = c->pop2 + r * nk2 * P, *params2_r = NA > 0 ? c->params2 + r * nk2 * NA : NULL;
+    if (!done)
+        return dr_ccea_prepare(1, N, k, P, m, NA, c->pop + r * nk * P, c->u ? c->u + r * nk * P : NULL,
+                               c->z ? c->z + r * nk * m : NULL, c->hyper[0], NA > 0 ? c->params + r * nk * NA : NULL,
+                               pop2_r, params2_r, rr, rs, c->at[1], K2, c->hyper[2], c->hyper[3],
+                               c->starts + (size_t)r * K2 * N * 2);
+    return dr_ccea_finish(1, N, k, P, NA, c->hyper[1], c->team_fitness + r * nk2, c->perm + r * nk2, rr, rs, c->at[2],
+                          c->at[3], pop2_r, params2_r, c->fitness + r * nk2, c->keep + r * nk, c->pop_new + r * nk * P,
+                          NA > 0 ? c->params_new + r * nk * NA : NULL, c->champion + (size_t)r * N * P);
+}
+
 /* A whole generation in one call, for a run's speed at one trial: the teams (unless
- * `perm_given`; returns 1 with nothing else done where torch must sort them), then
- * trial by trial dr_ccea_prepare, the episodes of teams perm [R][N][2k] and
- * dr_ccea_finish, then each trial's best team G and mean member fitness (stats [2][R];
- * the mean summed in double) and the approximators' squared-error count (sq_count,
- * R * 2k * N * T more).
+ * `perm_given`; returns 1 with nothing else done where torch must sort them), then the
+ * episodes of teams perm [R][N][2k], each trial's dr_ccea_prepare just before its teams
+ * run and its dr_ccea_finish just after (so a trial's networks and approximators, about
+ * 0.3 MB at 10 rovers with D_hat, stay in the core's own cache from the mutation to the
+ * survivors, while the episodes fill their blocks of lanes with the next trial's teams),
+ * then each trial's best team G and mean member fitness (stats [2][R]; the mean summed
+ * in double) and the approximators' squared-error count (sq_count, R * 2k * N * T more).
  * dims: R, N, k, P, m, NA, T; at: rest's row stride and where its starts, greedy
  * draws and pick keys begin; hyper: mutation std, epsilon, world / 2, start box.
  * `approx` is what the episodes train: params2 in individual scope, else the
@@ -237,31 +269,14 @@ int dr_ccea_generation(const int32_t *dims, const int64_t *at, const float *hype
                        const float *pois, const float *poi_val, float *team_fitness, float *g_sum, double *sq_err,
                        double *sq_count, float *d_err, const float *noise, float *fitness, int64_t *keep,
                        float *pop_new, float *params_new, float *champion, float *stats) {
-    const int32_t R = dims[0], N = dims[1], k = dims[2], P = dims[3], m = dims[4], NA = dims[5], T = dims[6];
+    const int32_t R = dims[0], N = dims[1], k = dims[2], T = dims[6];
     const int K2 = 2 * k;
     if (!perm_given && team_order(R, N, K2, rest, at[0], perm)) return 1;
-    /* trial by trial: a trial's networks and approximators (about 2 MB at 10 rovers with
-     * D_hat, with their lane copies) stay in the caches from the mutation to the
-     * survivors; phase by phase over 10 trials, a trial's C time was 1.22x that of one
-     * trial alone */
-    const size_t nk = (size_t)N * k, nk2 = (size_t)N * K2;
-    const int64_t rs = at[0];
-    for (int r = 0; r < R; r++) {
-        const float *rr = rest + r * rs;
-        float *pop2_r = pop2 + r * nk2 * P, *params2_r = NA > 0 ? params2 + r * nk2 * NA : NULL;
-        float *starts_r = starts + (size_t)r * K2 * N * 2;
-        if (dr_ccea_prepare(1, N, k, P, m, NA, pop + r * nk * P, u ? u + r * nk * P : NULL, z ? z + r * nk * m : NULL,
-                            hyper[0], NA > 0 ? params + r * nk * NA : NULL, pop2_r, params2_r, rr, rs, at[1], K2,
-                            hyper[2], hyper[3], starts_r))
-            return -1;
-        if (episode(ep, r, r + 1, pop2, K2, perm, approx, starts, pois, poi_val, team_fitness, g_sum, sq_err, d_err,
-                    noise))
-            return -1;
-        if (dr_ccea_finish(1, N, k, P, NA, hyper[1], team_fitness + r * nk2, perm + r * nk2, rr, rs, at[2], at[3],
-                           pop2_r, params2_r, fitness + r * nk2, keep + r * nk, pop_new + r * nk * P,
-                           NA > 0 ? params_new + r * nk * NA : NULL, champion + (size_t)r * N * P))
-            return -1;
-    }
+    Generation c = {dims, at, hyper, pop, u, z, params, rest, perm, pop2, params2, starts, team_fitness, fitness,
+                    pop_new, params_new, champion, keep};
+    if (episode(ep, 0, R, pop2, K2, perm, approx, starts, pois, poi_val, team_fitness, g_sum, sq_err, d_err, noise,
+                generation_hook, &c))
+        return -1;
     if (sq_count) *sq_count += (double)R * K2 * N * T;
     for (int r = 0; r < R; r++) {
         const float *gr = g_sum + (size_t)r * K2, *fr = fitness + (size_t)r * N * K2;

@@ -68,7 +68,7 @@ static inline void add_quadrant(vf c, vi up, vi right, vf *q) {
 }
 
 /* value / max(d2, delta_min^2) of an object (dx, dy) away, 0 past a sensor radius */
-static inline vf closeness(vf dx, vf dy, float val, float dmin2, int limit, float r2) {
+static inline vf closeness(vf dx, vf dy, vf val, float dmin2, int limit, float r2) {
     const vf zero = {0};
     vf d2 = dx * dx + dy * dy;
     vf c = val / SEL(d2 > dmin2, d2, zero + dmin2);
@@ -96,15 +96,15 @@ static void sense(const Params *p, const float *x, const float *y, const float *
             vf q[OBS];
             for (int k = 0; k < OBS; k++) q[k] = k < 4 ? zero : LD(si + (size_t)k * B); /* rovers before i */
             for (int j = 0; j < P; j++) {
-                vf dx = px[j] - xi, dy = py[j] - yi;
+                vf dx = LD(px + (size_t)j * B + b0) - xi, dy = LD(py + (size_t)j * B + b0) - yi;
                 vi up, right;
                 quadrant((dx < 0) - (dx > 0), (dy < 0) - (dy > 0), &up, &right); /* true is -1 */
-                add_quadrant(closeness(dx, dy, pv[j], dmin2, limit, r2), up, right, q);
+                add_quadrant(closeness(dx, dy, LD(pv + (size_t)j * B + b0), dmin2, limit, r2), up, right, q);
             }
             for (int j = i + 1; j < N; j++) {
                 float *sj = s + (size_t)j * OBS * B + b0;
                 vf dx = LD(x + (size_t)j * B + b0) - xi, dy = LD(y + (size_t)j * B + b0) - yi;
-                vf c = closeness(dx, dy, 1.0f, dmin2, limit, r2);
+                vf c = closeness(dx, dy, zero + 1.0f, dmin2, limit, r2);
                 vi sx = (dx < 0) - (dx > 0), sy = (dy < 0) - (dy > 0), up, right;
                 quadrant(sx, sy, &up, &right);
                 add_quadrant(c, up, right, q + 4);
@@ -131,10 +131,12 @@ static void evaluate(const Params *p, const float *x, const float *y, const floa
     for (int b0 = 0; b0 < B; b0 += V) {
         vf gb = zero;
         for (int j = 0; j < P; j++) {
+            const vf pxj = LD(px + (size_t)j * B + b0), pyj = LD(py + (size_t)j * B + b0),
+                     pvj = LD(pv + (size_t)j * B + b0);
             vf first = inf, second = inf;
             vi near = {0};
             for (int i = 0; i < N; i++) {
-                vf dx = px[j] - LD(x + (size_t)i * B + b0), dy = py[j] - LD(y + (size_t)i * B + b0);
+                vf dx = pxj - LD(x + (size_t)i * B + b0), dy = pyj - LD(y + (size_t)i * B + b0);
                 vf d2 = dx * dx + dy * dy;
                 vf v = SEL(d2 > dmin2, d2, zero + dmin2);
                 if (limit) v = SEL(d2 > r2, inf, v);
@@ -143,10 +145,10 @@ static void evaluate(const Params *p, const float *x, const float *y, const floa
                 near = (closer & i) | (~closer & near);
                 first = SEL(closer, v, first);
             }
-            vf near_term = pv[j] / first;
+            vf near_term = pvj / first;
             gb += near_term;
             if (d) {
-                vf gap = near_term - pv[j] / second;
+                vf gap = near_term - pvj / second;
                 for (int l = 0; l < V; l++) d[(size_t)near[l] * B + b0 + l] += gap[l];
             }
         }
@@ -309,13 +311,13 @@ static vf forward_lanes(const Params *p, const float *w, const vf *x, int n_in, 
     return y;
 }
 
-/* approx_step for one network per lane (individual scope), V lanes at a time */
+/* approx_step for one network per lane (individual scope), V lanes at a time; each
+ * lane's error G_hat - G_t to err [B] (the caller sums their squares trial by trial) */
 static void approx_step_lanes(const Params *p, float *w, const float *s, const float *a, const float *g,
-                              float *r, double *sq_err, vf *hid, vf *pre) {
-    const int B = p->B, Bv = p->Bv, H = p->HA;
+                              float *r, float *err_out, vf *hid, vf *pre) {
+    const int B = p->B, H = p->HA;
     const size_t NA = (size_t)XIN * H + 2 * (size_t)H + 1;
     const float lr = p->lr;
-    double sq = 0.0;
     for (int b0 = 0; b0 < B; b0 += V) {
         float *W1 = w + (size_t)b0 * NA, *b1 = W1 + (size_t)XIN * H * V, *W2 = b1 + (size_t)H * V,
               *b2 = W2 + (size_t)H * V; /* this block's networks */
@@ -330,7 +332,7 @@ static void approx_step_lanes(const Params *p, float *w, const float *s, const f
         vtanh_n(hid, H);
         for (int j = 0; j < H; j++) y += hid[j] * LD(W2 + (size_t)j * V);
         vf err = y - LD(g + b0);
-        for (int l = 0; l < V && b0 + l < Bv; l++) sq += (double)err[l] * err[l];
+        ST(err_out + b0) = err;
         const int n_cf = p->cf_actual ? OBS : 0;
         vf first = p->local ? y : LD(g + b0), cf_before = y;
         if (p->before) cf_before = forward_lanes(p, w, x, n_cf, b0, pre);
@@ -364,7 +366,6 @@ static void approx_step_lanes(const Params *p, float *w, const float *s, const f
         if (p->local) first = forward_lanes(p, w, x, XIN, b0, pre);
         ST(r + b0) = first - y0;
     }
-    *sq_err += sq;
 }
 
 /* G_hat on the first n_in inputs (the rest 0), any scope: y [B]; h: H*B scratch */
@@ -499,143 +500,262 @@ static void approx_step(const Params *p, float *w, const float *s, const float *
     for (int b = 0; b < B; b++) r[b] = first[b] - cf[b];
 }
 
-/* Run T steps of every team of trials r0 .. r1 - 1 (of R); B is the lane count (Bv teams, padded).
+/* Lanes per set in the lane-independent settings (a multiple of V): a set runs its T
+ * steps on its own, so its networks (2 x 57 KB at 10 rovers with D_hat) stay in the
+ * core's caches over the episode, and the sets can take the teams of several trials. */
+#define SET V
+
+/* one episode call's arrays (see dr_rover_episode_trials); lane g of the call plays
+ * team g % Bv of trial r0 + g / Bv */
+typedef struct {
+    const float *members, *starts, *pois, *poi_val, *noise;
+    const int64_t *perm;
+    float *approx, *fitness, *g_sum;
+    int32_t M, r0;
+    int64_t Lv;   /* the call's lanes: (r1 - r0) * Bv */
+    double *sq;   /* [r1 - r0][T][N]: each trial's, step's and rover's sum of squared approximator errors */
+    float *absd;  /* [T][N][Lv]: |D_hat - D| of each lane (measure only) */
+} Episode;
+
+/* one set's scratch, for up to W lanes */
+typedef struct {
+    float *s, *a, *g, *d, *r, *first, *second, *scratch, *X, *Y, *PX, *PY, *PV, *f, *gs, *PL, *AL, *err, *xs;
+    vf *units;
+    double **lane_sq;
+    float *buf;
+} Lanes;
+
+static int lanes_alloc(const Params *p, int W, int lanes_approx, Lanes *L) {
+    const int N = p->N, P = p->P, T = p->T, H = p->H > p->HA ? p->H : p->HA;
+    const size_t NP = (size_t)OBS * p->H + p->H + (size_t)p->H * ACT + ACT;
+    const size_t NA = (size_t)XIN * p->HA + 2 * (size_t)p->HA + 1;
+    const size_t NW = (size_t)N * W, sizes[] = {
+        NW * OBS, NW * ACT, W, NW, W, W, W, (size_t)(2 * H + 5) * W, NW, NW, (size_t)P * W, (size_t)P * W,
+        (size_t)P * W, NW, W, NW * NP, lanes_approx ? NW * NA : 0, W,
+        p->reward == 3 ? (size_t)T * N * XIN * W : 0}; /* in Lanes' order */
+    float **at[] = {&L->s, &L->a, &L->g, &L->d, &L->r, &L->first, &L->second, &L->scratch, &L->X, &L->Y, &L->PX,
+                    &L->PY, &L->PV, &L->f, &L->gs, &L->PL, &L->AL, &L->err, &L->xs};
+    size_t n_float = 0;
+    for (size_t q = 0; q < sizeof sizes / sizeof sizes[0]; q++) n_float += sizes[q];
+    L->buf = calloc(n_float, sizeof(float)); /* padded lanes stay zero: finite, and never read out */
+    L->units = malloc(sizeof(vf) * 2 * (size_t)H); /* hidden units of one block (heap: H is the user's) */
+    L->lane_sq = malloc(sizeof(double *) * (size_t)W);
+    if (!L->buf || !L->units || !L->lane_sq) { free(L->buf); free(L->units); free(L->lane_sq); return -1; }
+    float *next = L->buf;
+    for (size_t q = 0; q < sizeof sizes / sizeof sizes[0]; q++) { *at[q] = next; next += sizes[q]; }
+    return 0;
+}
+
+/* lanes g0 .. g1 - 1 of the call, on their own: gather their teams, run the T steps,
+ * write out their fitness, G sums and trained approximators. A set of one trial's lanes
+ * (population scope, where a step's update averages over the trial's teams) or lanes
+ * that need not share one (every other setting) */
+static void run_set(const Params *p, const Episode *e, int64_t g0, int64_t g1, const Lanes *L) {
+    const int n = (int)(g1 - g0), W = (n + V - 1) / V * V, N = p->N, P = p->P, T = p->T, Bv = p->Bv;
+    const int H = p->H > p->HA ? p->H : p->HA;
+    Params q = *p;
+    q.B = W;
+    q.Bv = n;
+    const size_t NP = (size_t)OBS * p->H + p->H + (size_t)p->H * ACT + ACT;
+    const size_t NA = (size_t)XIN * p->HA + 2 * (size_t)p->HA + 1;
+    const size_t NW = (size_t)N * W;
+    const int lanes_approx = (p->reward == 2 || p->reward == 3) && !p->population;
+    const int want_d = p->reward == 1 || (p->reward == 2 && p->measure);
+    const int rr0 = e->r0 + (int)(g0 / Bv); /* the set's first trial: its only one in population scope */
+    float *s = L->s, *a = L->a, *g = L->g, *d = L->d, *r = L->r, *X = L->X, *Y = L->Y, *PX = L->PX, *PY = L->PY,
+          *PV = L->PV, *f = L->f, *gs = L->gs, *PL = L->PL, *AL = L->AL, *xs = L->xs;
+    if (n < W) { /* a short set after a full one: its padded lanes back to zero */
+        memset(X, 0, sizeof(float) * NW);
+        memset(Y, 0, sizeof(float) * NW);
+        memset(PX, 0, sizeof(float) * 3 * (size_t)P * W); /* PX, PY, PV */
+        memset(PL, 0, sizeof(float) * NW * NP);
+        if (lanes_approx) memset(AL, 0, sizeof(float) * NW * NA);
+    }
+    for (int l = 0; l < n; l++) { /* lane l: team b of trial rr, networks lane-last */
+        const int64_t gl = g0 + l;
+        const int rr = e->r0 + (int)(gl / Bv), b = (int)(gl % Bv);
+        const int64_t *pr = e->perm + (size_t)rr * N * Bv;
+        for (int i = 0; i < N; i++) {
+            const size_t member = ((size_t)rr * N + i) * e->M + pr[(size_t)i * Bv + b];
+            const float *src = e->members + member * NP;
+            float *dst = PL + (size_t)i * NP * W + (size_t)(l - l % V) * NP + l % V;
+            for (size_t k = 0; k < NP; k++) dst[k * V] = src[k];
+            if (lanes_approx) {
+                const float *sa = e->approx + member * NA;
+                float *da = AL + (size_t)i * NA * W + (size_t)(l - l % V) * NA + l % V;
+                for (size_t k = 0; k < NA; k++) da[k * V] = sa[k];
+            }
+            const float *st = e->starts + (((size_t)rr * Bv + b) * N + i) * 2;
+            X[(size_t)i * W + l] = st[0];
+            Y[(size_t)i * W + l] = st[1];
+        }
+        for (int j = 0; j < P; j++) {
+            PX[(size_t)j * W + l] = e->pois[((size_t)rr * P + j) * 2];
+            PY[(size_t)j * W + l] = e->pois[((size_t)rr * P + j) * 2 + 1];
+            PV[(size_t)j * W + l] = e->poi_val[(size_t)rr * P + j];
+        }
+    }
+    memset(f, 0, sizeof(float) * NW);
+    memset(gs, 0, sizeof(float) * W);
+    /* the squared errors of lane l's approximators, step t, rover i: to its trial's sums
+     * (lane_sq[l]: its trial's sums) */
+    for (int l = 0; l < n; l++) L->lane_sq[l] = e->sq ? e->sq + (size_t)((g0 + l) / Bv) * T * N : NULL;
+#define ADD_SQ(t, i)                                                                                   \
+    for (int l = 0; l < n; l++) L->lane_sq[l][(size_t)(t) * N + (i)] += (double)L->err[l] * L->err[l]
+    sense(&q, X, Y, PX, PY, PV, s);
+    for (int t = 0; t < T; t++) {
+        for (int i = 0; i < N; i++) /* moving in act unless the noise is added in between */
+            act(&q, PL + (size_t)i * NP * W, s + (size_t)i * OBS * W, a + (size_t)i * ACT * W, L->units,
+                e->noise ? NULL : X + (size_t)i * W, e->noise ? NULL : Y + (size_t)i * W);
+        if (e->noise) {
+            for (int l = 0; l < n; l++) {
+                const int64_t gl = g0 + l;
+                const int rr = e->r0 + (int)(gl / Bv), b = (int)(gl % Bv);
+                const float *nz = e->noise + (((size_t)rr * T + t) * Bv + b) * N * 2;
+                for (int i = 0; i < N; i++) {
+                    a[(size_t)i * ACT * W + l] += nz[(size_t)i * 2];
+                    a[(size_t)i * ACT * W + W + l] += nz[(size_t)i * 2 + 1];
+                }
+            }
+            for (int i = 0; i < N; i++)
+                move(&q, X + (size_t)i * W, Y + (size_t)i * W, a + (size_t)i * ACT * W, a + (size_t)i * ACT * W + W);
+        }
+        evaluate(&q, X, Y, PX, PY, PV, g, want_d ? d : NULL);
+        for (int l = 0; l < n; l++) gs[l] += g[l];
+        for (int i = 0; i < N && p->reward == 3; i++) { /* the critic's score, before it is fitted */
+            float *fi = f + (size_t)i * W, *xt = xs + ((size_t)t * N + i) * XIN * W;
+            memcpy(xt, s + (size_t)i * OBS * W, sizeof(float) * OBS * W);
+            memcpy(xt + (size_t)OBS * W, a + (size_t)i * ACT * W, sizeof(float) * ACT * W);
+            if (p->population)
+                forward_generic(&q, e->approx + ((size_t)rr0 * N + i) * NA, xt, xt + (size_t)OBS * W, XIN, r,
+                                L->scratch);
+            else
+                for (int b0 = 0; b0 < W; b0 += V) {
+                    vf xv[XIN];
+                    for (int k = 0; k < XIN; k++) xv[k] = LD(xt + (size_t)k * W + b0);
+                    ST(r + b0) = forward_lanes(&q, AL + (size_t)i * NA * W, xv, XIN, b0, L->units);
+                }
+            for (int b = 0; b < W; b++)
+                fi[b] = t == 0 ? r[b] : p->critic == 2 ? fi[b] + r[b] : (r[b] > fi[b] || isnan(r[b])) ? r[b] : fi[b];
+        }
+        for (int i = 0; i < N && p->reward >= 0 && p->reward != 3; i++) {
+            float *fi = f + (size_t)i * W;
+            const float *ri = g;
+            if (p->reward == 1) ri = d + (size_t)i * W;
+            if (p->reward == 2) {
+                const float *si = s + (size_t)i * OBS * W, *ai = a + (size_t)i * ACT * W;
+                if (p->population) {
+                    approx_step(&q, e->approx + ((size_t)rr0 * N + i) * NA, si, ai, g, r, L->scratch,
+                                e->sq + ((size_t)(rr0 - e->r0) * T + t) * N + i);
+                } else {
+                    approx_step_lanes(&q, AL + (size_t)i * NA * W, si, ai, g, r, L->err, L->units, L->units + H);
+                    ADD_SQ(t, i);
+                }
+                ri = r;
+                if (p->measure)
+                    for (int l = 0; l < n; l++)
+                        e->absd[((size_t)t * N + i) * e->Lv + g0 + l] = fabsf(r[l] - d[(size_t)i * W + l]);
+            }
+#pragma omp simd
+            for (int b = 0; b < W; b++) fi[b] += ri[b];
+        }
+        if (t + 1 < T) sense(&q, X, Y, PX, PY, PV, s);
+    }
+    if (p->reward == 3) { /* the critic: mean score, then one SGD step per step towards the mean G_t */
+        float *first = L->first;
+        if (p->critic == 2)
+            for (size_t k = 0; k < NW; k++) f[k] /= (float)T;
+        for (int b = 0; b < W; b++) first[b] = b < n ? gs[b] / (float)T : 0.0f;
+        for (int t = 0; t < T; t++)
+            for (int i = 0; i < N; i++) {
+                const float *xt = xs + ((size_t)t * N + i) * XIN * W, *at = xt + (size_t)OBS * W;
+                if (p->population) {
+                    approx_step(&q, e->approx + ((size_t)rr0 * N + i) * NA, xt, at, first, r, L->scratch,
+                                e->sq + ((size_t)(rr0 - e->r0) * T + t) * N + i);
+                } else {
+                    approx_step_lanes(&q, AL + (size_t)i * NA * W, xt, at, first, r, L->err, L->units,
+                                      L->units + H);
+                    ADD_SQ(t, i);
+                }
+            }
+    }
+#undef ADD_SQ
+    for (int l = 0; l < n; l++) { /* the lanes' results back to their trials and members */
+        const int64_t gl = g0 + l;
+        const int rr = e->r0 + (int)(gl / Bv), b = (int)(gl % Bv);
+        e->g_sum[(size_t)rr * Bv + b] = gs[l];
+        for (int i = 0; i < N; i++) {
+            if (e->fitness) e->fitness[((size_t)rr * N + i) * Bv + b] = f[(size_t)i * W + l];
+            if (!lanes_approx) continue;
+            float *da = e->approx + (((size_t)rr * N + i) * e->M + e->perm[((size_t)rr * N + i) * Bv + b]) * NA;
+            const float *sa = AL + (size_t)i * NA * W + (size_t)(l - l % V) * NA + l % V;
+            for (size_t k = 0; k < NA; k++) da[k] = sa[k * V];
+        }
+    }
+}
+
+/* Called with (ctx, r, 0) before trial r's first team runs and (ctx, r, 1) after its
+ * last, so a caller can make each trial's networks just in time and take its results
+ * while they are still in the caches; nonzero stops the call (-1). */
+typedef int (*trial_hook)(void *ctx, int32_t r, int32_t done);
+
+/* Run T steps of every team of trials r0 .. r1 - 1 (of R); B is a trial's lane count
+ * (Bv teams, padded).
  *   members [R][N][M][NP]  the populations' policies; team b of trial r takes member
  *                          perm[r][i][b] of population i (perm [R][N][Bv], int64)
  *   approx  [R][N][M][NA]  individual scope, the same members, trained in place; or
  *                          [R][N][NA] population scope
  *   starts  [R][Bv][N][2]
- *   fitness [R][N][Bv] (NULL for evaluation), g_sum [R][Bv], d_err [T][R]
+ *   fitness [R][N][Bv] (NULL for evaluation), g_sum [R][Bv], d_err [T][R] (measure),
+ *   sq_err  += the approximators' squared errors, trial by trial, step by step, rover by
+ *              rover, each sum over the trial's teams in order (as one trial's lanes would)
  *   noise   [R][T][Bv][N][2] added to each step's actions before the move clip
  *           (learner.action_noise, already scaled; NULL without)
- * Returns 0, or -1 if scratch memory could not be allocated. */
+ * The teams of all the trials are the call's lanes, run SET at a time, so one trial's
+ * last partial block of lanes is filled by the next trial's teams; in population scope
+ * a trial's teams run together. Returns 0, or -1 if scratch memory could not be
+ * allocated. */
 int dr_rover_episode_trials(const Params *p, int32_t r0, int32_t r1, const float *members, int32_t M,
                             const int64_t *perm, float *approx, const float *starts, const float *pois,
                             const float *poi_val, float *fitness, float *g_sum, double *sq_err, float *d_err,
-                            const float *noise) {
-    const int R = p->R, B = p->B, Bv = p->Bv, N = p->N, P = p->P, T = p->T;
-    const int H = p->H > p->HA ? p->H : p->HA;
-    const size_t NP = (size_t)OBS * p->H + p->H + (size_t)p->H * ACT + ACT;
-    const size_t NA = (size_t)XIN * p->HA + 2 * (size_t)p->HA + 1;
-    const size_t NB = (size_t)N * B;
-    const int lanes_approx = (p->reward == 2 || p->reward == 3) && !p->population;
-    /* the fitness critic's inputs of every step, fitted after the episode: [T][N][XIN][B] */
-    float *xs = p->reward == 3 ? malloc(sizeof(float) * (size_t)T * N * XIN * B) : NULL;
-    /* s, a, g, d, r, first, second, hidden/scratch, X, Y, PX, PY, f, policy and approximator lanes */
-    size_t n_float = NB * OBS + NB * ACT + B + NB + B + 2 * (size_t)B + (size_t)(2 * H + 5) * B
-                     + 2 * NB + 2 * (size_t)P + NB + NB * NP + (lanes_approx ? NB * NA : 0);
-    float *buf = calloc(n_float, sizeof(float)); /* padded lanes stay zero: finite, and never read out */
-    vf *units = malloc(sizeof(vf) * 2 * (size_t)H); /* hidden units of one block (heap: H is the user's) */
-    if (!buf || !units || (p->reward == 3 && !xs)) { free(buf); free(units); free(xs); return -1; }
-    float *s = buf, *a = s + NB * OBS, *g = a + NB * ACT, *d = g + B, *r = d + NB, *first = r + B,
-          *second = first + B, *scratch = second + B, *X = scratch + (size_t)(2 * H + 5) * B, *Y = X + NB,
-          *PX = Y + NB, *PY = PX + P, *f = PY + P, *PL = f + NB, *AL = PL + NB * NP;
-    const int want_d = p->reward == 1 || (p->reward == 2 && p->measure);
-    for (int rr = r0; rr < r1; rr++) {
-        const int64_t *pr = perm + (size_t)rr * N * Bv;
-        /* the teams' networks, lane-last */
-        for (int i = 0; i < N; i++)
-            for (int b = 0; b < Bv; b++) {
-                const float *src = members + (((size_t)rr * N + i) * M + pr[(size_t)i * Bv + b]) * NP;
-                float *dst = PL + (size_t)i * NP * B + (size_t)(b - b % V) * NP + b % V;
-                for (size_t q = 0; q < NP; q++) dst[q * V] = src[q];
-                if (lanes_approx) {
-                    const float *sa = approx + (((size_t)rr * N + i) * M + pr[(size_t)i * Bv + b]) * NA;
-                    float *da = AL + (size_t)i * NA * B + (size_t)(b - b % V) * NA + b % V;
-                    for (size_t q = 0; q < NA; q++) da[q * V] = sa[q];
-                }
-            }
-        for (int i = 0; i < N; i++)
-            for (int b = 0; b < Bv; b++) {
-                const float *st = starts + (((size_t)rr * Bv + b) * N + i) * 2;
-                X[(size_t)i * B + b] = st[0];
-                Y[(size_t)i * B + b] = st[1];
-            }
-        const float *px = pois + (size_t)rr * P * 2, *pv = poi_val + (size_t)rr * P;
-        for (int j = 0; j < P; j++) { PX[j] = px[2 * j]; PY[j] = px[2 * j + 1]; }
-        float *gs = g_sum + (size_t)rr * Bv;
-        memset(f, 0, sizeof(float) * NB);
-        memset(gs, 0, sizeof(float) * Bv);
-        sense(p, X, Y, PX, PY, pv, s);
-        for (int t = 0; t < T; t++) {
-            for (int i = 0; i < N; i++) /* moving in act unless the noise is added in between */
-                act(p, PL + (size_t)i * NP * B, s + (size_t)i * OBS * B, a + (size_t)i * ACT * B, units,
-                    noise ? NULL : X + (size_t)i * B, noise ? NULL : Y + (size_t)i * B);
-            if (noise) {
-                const float *nz = noise + ((size_t)rr * T + t) * Bv * N * 2;
-                for (int i = 0; i < N; i++)
-                    for (int b = 0; b < Bv; b++) {
-                        a[(size_t)i * ACT * B + b] += nz[((size_t)b * N + i) * 2];
-                        a[(size_t)i * ACT * B + B + b] += nz[((size_t)b * N + i) * 2 + 1];
-                    }
-            }
-            for (int i = 0; i < N && noise; i++)
-                move(p, X + (size_t)i * B, Y + (size_t)i * B, a + (size_t)i * ACT * B, a + (size_t)i * ACT * B + B);
-            evaluate(p, X, Y, PX, PY, pv, g, want_d ? d : NULL);
-            for (int b = 0; b < Bv; b++) gs[b] += g[b];
-            double err_abs = 0.0;
-            for (int i = 0; i < N && p->reward == 3; i++) { /* the critic's score, before it is fitted */
-                float *fi = f + (size_t)i * B, *xt = xs + ((size_t)t * N + i) * XIN * B;
-                memcpy(xt, s + (size_t)i * OBS * B, sizeof(float) * OBS * B);
-                memcpy(xt + (size_t)OBS * B, a + (size_t)i * ACT * B, sizeof(float) * ACT * B);
-                if (p->population)
-                    forward_generic(p, approx + ((size_t)rr * N + i) * NA, xt, xt + (size_t)OBS * B, XIN, r, scratch);
-                else
-                    for (int b0 = 0; b0 < B; b0 += V) {
-                        vf xv[XIN];
-                        for (int k = 0; k < XIN; k++) xv[k] = LD(xt + (size_t)k * B + b0);
-                        ST(r + b0) = forward_lanes(p, AL + (size_t)i * NA * B, xv, XIN, b0, units);
-                    }
-                for (int b = 0; b < B; b++)
-                    fi[b] = t == 0 ? r[b] : p->critic == 2 ? fi[b] + r[b] : (r[b] > fi[b] || isnan(r[b])) ? r[b] : fi[b];
-            }
-            for (int i = 0; i < N && p->reward >= 0 && p->reward != 3; i++) {
-                float *fi = f + (size_t)i * B;
-                const float *ri = g;
-                if (p->reward == 1) ri = d + (size_t)i * B;
-                if (p->reward == 2) {
-                    const float *si = s + (size_t)i * OBS * B, *ai = a + (size_t)i * ACT * B;
-                    if (p->population)
-                        approx_step(p, approx + ((size_t)rr * N + i) * NA, si, ai, g, r, scratch, sq_err);
-                    else
-                        approx_step_lanes(p, AL + (size_t)i * NA * B, si, ai, g, r, sq_err, units, units + H);
-                    ri = r;
-                    if (p->measure)
-                        for (int b = 0; b < Bv; b++) err_abs += fabsf(r[b] - d[(size_t)i * B + b]);
-                }
-#pragma omp simd
-                for (int b = 0; b < B; b++) fi[b] += ri[b];
-            }
-            if (p->reward == 2 && p->measure) d_err[(size_t)t * R + rr] = (float)(err_abs / ((double)N * Bv));
-            if (t + 1 < T) sense(p, X, Y, PX, PY, pv, s);
-        }
-        if (p->reward == 3) { /* the critic: mean score, then one SGD step per step towards the mean G_t */
-            if (p->critic == 2)
-                for (size_t q = 0; q < NB; q++) f[q] /= (float)T;
-            for (int b = 0; b < B; b++) first[b] = b < Bv ? gs[b] / (float)T : 0.0f;
-            for (int t = 0; t < T; t++)
-                for (int i = 0; i < N; i++) {
-                    const float *xt = xs + ((size_t)t * N + i) * XIN * B, *at = xt + (size_t)OBS * B;
-                    if (p->population)
-                        approx_step(p, approx + ((size_t)rr * N + i) * NA, xt, at, first, r, scratch, sq_err);
-                    else
-                        approx_step_lanes(p, AL + (size_t)i * NA * B, xt, at, first, r, sq_err, units, units + H);
-                }
-        }
-        if (fitness)
-            for (int i = 0; i < N; i++) memcpy(fitness + ((size_t)rr * N + i) * Bv, f + (size_t)i * B, sizeof(float) * Bv);
-        if (lanes_approx) /* the trained networks back to their members */
-            for (int i = 0; i < N; i++)
-                for (int b = 0; b < Bv; b++) {
-                    float *da = approx + (((size_t)rr * N + i) * M + pr[(size_t)i * Bv + b]) * NA;
-                    const float *sa = AL + (size_t)i * NA * B + (size_t)(b - b % V) * NA + b % V;
-                    for (size_t q = 0; q < NA; q++) da[q] = sa[q * V];
-                }
+                            const float *noise, trial_hook hook, void *ctx) {
+    const int R = p->R, Bv = p->Bv, N = p->N, T = p->T, nr = r1 - r0;
+    const int learns = p->reward == 2 || p->reward == 3, pop_scope = learns && p->population;
+    const int measure = p->reward == 2 && p->measure;
+    Episode e = {members, starts, pois, poi_val, noise, perm, approx, fitness, g_sum, M, r0, (int64_t)nr * Bv, NULL,
+                 NULL};
+    Lanes L;
+    if (nr <= 0) return 0;
+    e.sq = learns ? calloc((size_t)nr * T * N, sizeof(double)) : NULL;
+    e.absd = measure ? malloc(sizeof(float) * (size_t)T * N * e.Lv) : NULL;
+    if ((learns && !e.sq) || (measure && !e.absd) || lanes_alloc(p, pop_scope ? p->B : SET, learns && !p->population, &L)) {
+        free(e.sq);
+        free(e.absd);
+        return -1;
     }
-    free(buf);
-    free(units);
-    free(xs);
-    return 0;
+    int ready = 0, done = 0, rc = 0; /* trials handed to the hook before / after their episodes */
+    for (int64_t g0 = 0; g0 < e.Lv && rc == 0;) {
+        const int64_t g1 = pop_scope ? g0 + Bv : (g0 + SET < e.Lv ? g0 + SET : e.Lv);
+        for (; hook && rc == 0 && ready < nr && (int64_t)ready * Bv < g1; ready++) rc = hook(ctx, r0 + ready, 0);
+        if (rc) break;
+        run_set(p, &e, g0, g1, &L);
+        for (; hook && rc == 0 && done < nr && (int64_t)(done + 1) * Bv <= g1; done++) rc = hook(ctx, r0 + done, 1);
+        g0 = g1;
+    }
+    for (size_t k = 0; rc == 0 && sq_err && learns && k < (size_t)nr * T * N; k++) *sq_err += e.sq[k];
+    for (int rr = 0; rc == 0 && measure && rr < nr; rr++)
+        for (int t = 0; t < T; t++) {
+            double err_abs = 0.0;
+            for (int i = 0; i < N; i++)
+                for (int b = 0; b < Bv; b++) err_abs += e.absd[((size_t)t * N + i) * e.Lv + (size_t)rr * Bv + b];
+            d_err[(size_t)t * R + r0 + rr] = (float)(err_abs / ((double)N * Bv));
+        }
+    free(e.sq);
+    free(e.absd);
+    free(L.buf);
+    free(L.units);
+    free(L.lane_sq);
+    return rc ? -1 : 0;
 }
 
 /* every trial's episodes: dr_rover_episode_trials over 0 .. R - 1 */
@@ -643,5 +763,5 @@ int dr_rover_episode(const Params *p, const float *members, int32_t M, const int
                      const float *starts, const float *pois, const float *poi_val, float *fitness, float *g_sum,
                      double *sq_err, float *d_err, const float *noise) {
     return dr_rover_episode_trials(p, 0, p->R, members, M, perm, approx, starts, pois, poi_val, fitness, g_sum,
-                                   sq_err, d_err, noise);
+                                   sq_err, d_err, noise, NULL, NULL);
 }
