@@ -141,10 +141,17 @@ def hours(n_rovers: int, rates: dict[str, float]) -> float:
     return sum(agent_steps(paper) / rates[r] for r in rewards()) / 3600
 
 
+def per_batch(generations: int, trials: int) -> int:
+    """Generations of a run of ``trials`` batched: the same trial-generations as ``generations`` of one trial."""
+    return max(2, round(generations / trials))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--generations", type=int, default=30)
+    ap.add_argument("--generations", type=int, default=300,
+                    help="generations of a one-trial run at 10 rovers (a sixth at 100); a run of t trials batched "
+                         "runs 1/t of them, so every cell times the same work")
     ap.add_argument("--batches", default="1,10")
     ap.add_argument("--rovers", default="10,100")
     ap.add_argument("--previous", help="a checkout of earlier code of this project, timed the same way")
@@ -158,8 +165,8 @@ def main() -> None:
     rovers = [int(r) for r in args.rovers.split(",")]
     gpu = args.device.startswith("cuda")
     engines = ["auto"] if gpu else ["fused"] + ([] if args.no_eager else ["eager"])
-    print(f"# rover benchmark, device {args.device}, 1 thread, {args.generations} generations per measurement, "
-          f"median of {args.repeats} round(s)\n")
+    print(f"# rover benchmark, device {args.device}, 1 thread, {args.generations} trial-generations per measurement "
+          f"at 10 rovers ({max(2, args.generations // 6)} at 100), median of {args.repeats} round(s)\n")
     print(f"At the start, {machine_clock()}\n", flush=True)
     cols = engines + (["previous"] if args.previous else [])
     print("| rovers | reward | trials batched | " + " | ".join(f"{c} (agent-steps/s)" for c in cols)
@@ -173,9 +180,10 @@ def main() -> None:
             # turn, and each cell is the median of its repeats: the machine's speed drifts
             # between measurements by more than the gaps measured, not within a round
             def one_round(n=n, reward=reward, gens=gens):
-                cells = {t: {e: rate(n, reward, t, gens, args.device, e) for e in engines} for t in batches}
+                cells = {t: {e: rate(n, reward, t, per_batch(gens, t), args.device, e) for e in engines}
+                         for t in batches}
                 for t in batches if args.previous else ():
-                    cells[t]["previous"] = previous_rate(args.previous, n, reward, t, gens)
+                    cells[t]["previous"] = previous_rate(args.previous, n, reward, t, per_batch(gens, t))
                 return cells
 
             rounds = [one_round() for _ in range(args.repeats)]
@@ -211,7 +219,8 @@ def main() -> None:
         gens = args.generations if n <= 10 else max(2, args.generations // 6)
         for reward in rewards():
             t = best[(n, reward)][1]
-            both[(n, reward)] = concurrent_total(rate, (n, reward, t, 2, args.device), (n, reward, t, gens, args.device))
+            both[(n, reward)] = concurrent_total(rate, (n, reward, t, 2, args.device),
+                                                 (n, reward, t, per_batch(gens, t), args.device))
             print(f"| {n} | {reward} | {t} | {both[(n, reward)]:,.0f} |", flush=True)
     print(f"\nAt the end, {machine_clock()}\n")
     for n in rovers:

@@ -3,14 +3,15 @@
  * learners/ccea.py), written as loops over the teams of a trial so the compiler
  * vectorises across teams. tests/test_fused.py checks it against the eager path.
  *
- * Layouts are "lane-last": the B teams of a trial are the innermost axis. The teams'
- * networks are tiled by blocks of V lanes, so a block's weights are one contiguous run:
+ * Layouts are "lane-last": the B teams of a set of lanes (16 teams, of one trial or
+ * two; a whole trial in population scope) are the innermost axis. The teams' networks
+ * are tiled by blocks of V lanes, so a block's weights are one contiguous run:
  *   policy  [N][B/V][NP][V] flat 8 -> H tanh -> 2 tanh networks (nets.py layout)
  *   approx  [N][B/V][NA][V] individual scope, or [R][N][NA] population scope;
  *                           10 -> HA tanh -> 1 networks
- *   pos     [R][N][2][B]    starts in, final positions out
- *   pois    [R][P][2], values [R][P]
- *   fitness [R][N][B], g_sum [R][B], d_err [T][R] (measure only)
+ *   pos     [N][B]          x and y, from the starts
+ *   pois    [P][B]          x, y and value, each lane its trial's
+ *   fitness [N][B], g_sum [B]; out to [R][N][Bv], [R][Bv], and d_err [T][R] (measure only)
  */
 #include <math.h>
 #include <stdint.h>
@@ -75,8 +76,8 @@ static inline vf closeness(vf dx, vf dy, vf val, float dmin2, int limit, float r
     return limit ? SEL(d2 <= r2, c, zero) : c;
 }
 
-/* sensors of every rover at (x, y) [N][B] -> s [N][OBS][B] (POI quadrants, then rover
- * ones), V lanes at a time so a rover's sums stay in registers. Each pair of rovers
+/* sensors of every rover at (x, y) [N][B], POIs at (px, py) of values pv [P][B]
+ * -> s [N][OBS][B] (POI quadrants, then rover ones), V lanes at a time so a rover's sums stay in registers. Each pair of rovers
  * is measured once: j sees i at minus the offset at which i sees j (the same d2, the
  * opposite signs), and its sums take the terms in the same ascending order as i's. */
 static void sense(const Params *p, const float *x, const float *y, const float *px, const float *py,
@@ -118,8 +119,8 @@ static void sense(const Params *p, const float *x, const float *y, const float *
         }
 }
 
-/* G_t [B] and, if d != NULL, D_i,t [N][B] at (x, y); V lanes at a time, each POI's
- * nearest and second-nearest rover kept in registers */
+/* G_t [B] and, if d != NULL, D_i,t [N][B] at (x, y) (POIs as in sense); V lanes at a
+ * time, each POI's nearest and second-nearest rover kept in registers */
 static void evaluate(const Params *p, const float *x, const float *y, const float *px, const float *py,
                      const float *pv, float *g, float *d) {
     const int B = p->B, N = p->N, P = p->P;
@@ -501,9 +502,11 @@ static void approx_step(const Params *p, float *w, const float *s, const float *
 }
 
 /* Lanes per set in the lane-independent settings (a multiple of V): a set runs its T
- * steps on its own, so its networks (2 x 57 KB at 10 rovers with D_hat) stay in the
- * core's caches over the episode, and the sets can take the teams of several trials. */
-#define SET V
+ * steps on its own, so its networks (policies and approximators, 230 KB at 10 rovers
+ * with D_hat) stay in the core's cache over the episode, and a set can take the teams
+ * of two trials. 16 lanes ran 0-4% faster than 8 (alternating rounds, 10 and 100
+ * rovers with D_hat). */
+#define SET (2 * V)
 
 /* one episode call's arrays (see dr_rover_episode_trials); lane g of the call plays
  * team g % Bv of trial r0 + g / Bv */
