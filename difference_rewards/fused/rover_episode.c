@@ -549,6 +549,23 @@ static int lanes_alloc(const Params *p, int W, int lanes_approx, Lanes *L) {
     return 0;
 }
 
+/* the squared errors err [n] of lanes 0 .. n - 1 to entry `at` of each lane's trial's sums
+ * (lane_sq[l]): each sum takes its terms in lane order, held in a register while the
+ * trial stays the same (a store and reload per term made one chain through memory) */
+static inline void add_sq(double *const *lane_sq, const float *err, int n, size_t at) {
+    double *to = NULL, acc = 0.0;
+    for (int l = 0; l < n; l++) {
+        double *sum = lane_sq[l] + at;
+        if (sum != to) {
+            if (to) *to = acc;
+            to = sum;
+            acc = *sum;
+        }
+        acc += (double)err[l] * err[l];
+    }
+    if (to) *to = acc;
+}
+
 /* lanes g0 .. g1 - 1 of the call, on their own: gather their teams, run the T steps,
  * write out their fitness, G sums and trained approximators. A set of one trial's lanes
  * (population scope, where a step's update averages over the trial's teams) or lanes
@@ -600,11 +617,8 @@ static void run_set(const Params *p, const Episode *e, int64_t g0, int64_t g1, c
     }
     memset(f, 0, sizeof(float) * NW);
     memset(gs, 0, sizeof(float) * W);
-    /* the squared errors of lane l's approximators, step t, rover i: to its trial's sums
-     * (lane_sq[l]: its trial's sums) */
     for (int l = 0; l < n; l++) L->lane_sq[l] = e->sq ? e->sq + (size_t)((g0 + l) / Bv) * T * N : NULL;
-#define ADD_SQ(t, i)                                                                                   \
-    for (int l = 0; l < n; l++) L->lane_sq[l][(size_t)(t) * N + (i)] += (double)L->err[l] * L->err[l]
+#define ADD_SQ(t, i) add_sq(L->lane_sq, L->err, n, (size_t)(t) * N + (i))
     sense(&q, X, Y, PX, PY, PV, s);
     for (int t = 0; t < T; t++) {
         for (int i = 0; i < N; i++) /* moving in act unless the noise is added in between */
