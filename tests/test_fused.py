@@ -11,9 +11,11 @@ generation's mean fitness. Over many generations the two trajectories drift apar
 rounding level (selection is chaotic), which is why the pinned metrics of
 test_pinned_metrics.py name the eager engine.
 """
+import gc
 import os
 import subprocess
 import sys
+import weakref
 
 import numpy as np
 import pytest
@@ -255,6 +257,27 @@ def test_trials_that_share_lanes_run_as_each_trial_alone(name):
         for key in alone.state:
             if np.ndim(alone.state[key]):  # each trial's networks, approximators and POIs
                 np.testing.assert_array_equal(batched.state[key][j], alone.state[key][0], err_msg=f"{key} of trial {j}")
+
+
+@pytest.mark.parametrize("over", [["experiment=rover10_paper", "reward=approx_difference", "trials=2"],
+                                  ["experiment=bar_paper", "trials=2"]], ids=["rover", "bar"])
+def test_a_finished_learner_and_its_kernel_are_freed_without_the_cycle_collector(over):
+    # a sweep worker runs job after job: a learner kept alive by a reference cycle until a
+    # full collection grew a worker by 13 MB a job, until loky restarted it as leaking
+    cfg = to_config(compose(over + ["tracking.enabled=false", "progress=off"]))
+    gc.collect()
+    gc.disable()
+    try:
+        built = Experiment(cfg).build()
+        learner = built[-1]
+        assert learner.engine == "fused"
+        if hasattr(learner, "generation_step"):
+            learner.generation_step(True)
+        freed = weakref.ref(learner), weakref.ref(learner.fused)
+        del built, learner
+        assert [ref() for ref in freed] == [None, None]
+    finally:
+        gc.enable()
 
 
 BAR = ["experiment=bar_paper", "trials=3", "seed=11", "learner.steps=700", "log_every=100",

@@ -9,6 +9,7 @@ tests/test_fused.py checks both against each other.
 from __future__ import annotations
 
 import ctypes
+import weakref
 
 import numpy as np
 
@@ -58,7 +59,7 @@ class FusedBar:
         # each agent's runner-up action, kept by the kernel across calls for the greedy
         # array it was computed with (a new greedy array, after V was replaced, resets it)
         self._second, self._second_for = None, None
-        self.learner = learner
+        self.learner = weakref.proxy(learner)  # owned by it: no cycle (see fused/rover.py)
         self.fill = uniform_filler()
         c, dom = learner.cfg, learner.domain
         approx = getattr(learner.reward, "approximator", None)

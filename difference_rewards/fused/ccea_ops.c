@@ -253,9 +253,10 @@ static int generation_hook(void *ctx, int32_t r, int32_t done) {
 /* A whole generation in one call, for a run's speed at one trial: the teams (unless
  * `perm_given`; returns 1 with nothing else done where torch must sort them), then the
  * episodes of teams perm [R][N][2k], each trial's dr_ccea_prepare just before its teams
- * run and its dr_ccea_finish just after (so a trial's networks and approximators, about
- * 0.3 MB at 10 rovers with D_hat, stay in the core's own cache from the mutation to the
- * survivors, while the episodes fill their blocks of lanes with the next trial's teams),
+ * run and its dr_ccea_finish just after (so a trial's parents and successors, networks
+ * and approximators, about 0.75 MB at 10 rovers with D_hat, stay in the caches from the
+ * mutation to the survivors, while the episodes fill their blocks of lanes with the
+ * next trial's teams),
  * then each trial's best team G and mean member fitness (stats [2][R]; the mean summed
  * in double) and the approximators' squared-error count (sq_count, R * 2k * N * T more).
  * dims: R, N, k, P, m, NA, T; at: rest's row stride and where its starts, greedy

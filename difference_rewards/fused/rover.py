@@ -9,6 +9,7 @@ approximators' weights and the picks against it.
 from __future__ import annotations
 
 import ctypes
+import weakref
 
 import torch
 
@@ -102,7 +103,10 @@ class FusedRover:
         self._param_cache: dict[tuple, _Params] = {}
         self._buffers: dict[str, torch.Tensor] = {}
         self._episode_fn = ctypes.cast(self.lib.dr_rover_episode_trials, ctypes.c_void_p).value
-        self.learner = learner
+        # the learner owns this object: a strong reference back would make a cycle that keeps a
+        # finished job's learner and tensors (13 MB at 10 trials of 10 rovers) until a full
+        # collection, and a sweep worker's memory grows job by job
+        self.learner = weakref.proxy(learner)
         dom, c = learner.domain, learner.domain.cfg
         approx = learner.approximator
         code = {"GlobalReward": 0, "DifferenceReward": 1, "ApproxDifferenceReward": 2,
