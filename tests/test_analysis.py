@@ -76,14 +76,18 @@ def test_factoredness_sweep_runs_D_once_and_D_hat_per_capacity():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sweep", ["figure3", "figure4"])  # figure2: tests/test_wheel.py, from the wheel
-def test_smoke_sweep_and_its_notebook(sweep, tmp_path, store):
+def test_smoke_sweep_and_its_notebook(sweep, tmp_path, store, capfd):
     from difference_rewards.commands.figures import run_notebook
 
     proc = dr_train([*dr_train_args(sweep, "smoke")[0], f"tracking.uri={store}",
                      f"hydra.sweep.dir={tmp_path / 'sweep'}"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
+    capfd.readouterr()
     nb = run_notebook(sweep, "smoke", store, str(tmp_path / "out"))
     check_figure_outputs(nb, f"{sweep}-smoke")
+    # the kernel, a child process, writes to this process's stderr: over TCP, ipykernel
+    # >= 7.3 warned on every start that its ports were unencrypted
+    assert "WARNING" not in capfd.readouterr().err
 
 
 @pytest.mark.slow

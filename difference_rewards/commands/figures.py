@@ -9,7 +9,9 @@ kernel through nbclient, and is saved executed beside its outputs.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 from ..config import SCALES
@@ -24,6 +26,7 @@ def run_notebook(sweep: str, scale: str, tracking_uri: str, out_dir: str, timeou
     import jupytext
     import nbformat
     from nbclient import NotebookClient
+    from traitlets.config import Config
 
     from .sweep import load_spec
 
@@ -32,7 +35,14 @@ def run_notebook(sweep: str, scale: str, tracking_uri: str, out_dir: str, timeou
     params = f"sweep = {sweep!r}\nscale = {scale!r}\ntracking_uri = {tracking_uri!r}\nout_dir = {out_dir!r}\n"
     at = next(i for i, c in enumerate(nb.cells) if "parameters" in c.metadata.get("tags", []))
     nb.cells.insert(at + 1, nbformat.v4.new_code_cell(params, metadata={"tags": ["injected-parameters"]}))
-    NotebookClient(nb, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": "."}}).execute()
+    with tempfile.TemporaryDirectory(prefix="dr-kernel-") as sockets:
+        # the kernel on Unix sockets of a private folder: over TCP, ipykernel >= 7.3 warns on
+        # every start that its loopback ports are unencrypted (the path is absolute: the
+        # kernel and the client resolve a relative one from different folders)
+        config = Config()
+        config.KernelManager.transport, config.KernelManager.ip = "ipc", os.path.join(sockets, "k")
+        NotebookClient(nb, timeout=timeout, kernel_name="python3", config=config,
+                       resources={"metadata": {"path": "."}}).execute()
     out = Path(out_dir) / f"{sweep}-{scale}"
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{sweep}-{scale}.ipynb"
