@@ -236,6 +236,10 @@ def test_same_seed_same_metrics_on_the_fused_engine():
 # 2k = 6 teams a trial: blocks of 8 lanes hold the teams of two trials
 PACKED = {
     "D_hat, measured": ["reward=approx_difference", "log_every=1"],
+    # a torch mean over [T, R] rounded a trial's D_hat_error differently by R here
+    "D_hat, measured, 3 rovers, small world": ["reward=approx_difference", "log_every=1", "domain.n_rovers=3",
+                                               "domain.n_pois=4", "domain.world_size=1.01", "domain.start_box=1.0",
+                                               "learner.population_size=4", "domain.steps=25"],
     "D, action noise": ["reward=difference", "approximator=none", "learner.action_noise=0.5"],
     "critic max, individual": ["reward=fitness_critic"],
     "D_hat population": ["reward=approx_difference", "approximator.scope=population"],

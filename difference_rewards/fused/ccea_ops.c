@@ -257,9 +257,10 @@ static int generation_hook(void *ctx, int32_t r, int32_t done) {
  * and approximators, about 0.75 MB at 10 rovers with D_hat, stay in the caches from the
  * mutation to the survivors, while the episodes fill their blocks of lanes with the
  * next trial's teams),
- * then each trial's best team G and mean member fitness (stats [2][R]; the mean summed
- * in double) and the approximators' squared-error count (sq_count, R * 2k * N * T more).
- * dims: R, N, k, P, m, NA, T; at: rest's row stride and where its starts, greedy
+ * then each trial's best team G, mean member fitness and, if `measured`, mean over the
+ * steps of d_err [T][R] (stats [3][R]; the means summed in double) and the
+ * approximators' squared-error count (sq_count, R * 2k * N * T more).
+ * dims: R, N, k, P, m, NA, T, measured; at: rest's row stride and where its starts, greedy
  * draws and pick keys begin; hyper: mutation std, epsilon, world / 2, start box.
  * `approx` is what the episodes train: params2 in individual scope, else the
  * per-population networks (or NULL). Returns 0, or -1 if scratch memory could not be
@@ -270,7 +271,7 @@ int dr_ccea_generation(const int32_t *dims, const int64_t *at, const float *hype
                        const float *pois, const float *poi_val, float *team_fitness, float *g_sum, double *sq_err,
                        double *sq_count, float *d_err, const float *noise, float *fitness, int64_t *keep,
                        float *pop_new, float *params_new, float *champion, float *stats) {
-    const int32_t R = dims[0], N = dims[1], k = dims[2], T = dims[6];
+    const int32_t R = dims[0], N = dims[1], k = dims[2], T = dims[6], measured = dims[7];
     const int K2 = 2 * k;
     if (!perm_given && team_order(R, N, K2, rest, at[0], perm)) return 1;
     Generation c = {dims, at, hyper, pop, u, z, params, rest, perm, pop2, params2, starts, team_fitness, fitness,
@@ -288,6 +289,9 @@ int dr_ccea_generation(const int32_t *dims, const int64_t *at, const float *hype
         for (int q = 0; q < N * K2; q++) sum += fr[q];
         stats[r] = best;
         stats[R + r] = (float)(sum / ((double)N * K2));
+        double d_sum = 0.0; /* each trial's own sum: a torch mean over [T, R] rounds by R */
+        for (int t = 0; t < T && measured; t++) d_sum += d_err[(size_t)t * R + r];
+        stats[2 * R + r] = measured ? (float)(d_sum / T) : 0.0f;
     }
     return 0;
 }

@@ -185,13 +185,13 @@ class FusedRover:
         d_err = self._scratch("d_err", p.T, R)
         perm, team_fitness, G_team = torch.empty(R, N, K2, dtype=torch.int64), torch.empty(R, N, K2), torch.empty(R, K2)
         fitness, keep = torch.empty(R, N, K2), torch.empty(R, N, k, dtype=torch.int64)
-        pop_new, champion, stats = torch.empty(R, N, k, P), torch.empty(R, N, P), torch.empty(2, R)
+        pop_new, champion, stats = torch.empty(R, N, k, P), torch.empty(R, N, P), torch.empty(3, R)
         params_new = torch.empty(R, N, k, NA) if individual else None
         # every array the call reads is bound here: a temporary's memory would be freed
         # before the call reads it
         pop, poi_pos, poi_val = L.pop.contiguous(), L.pois[0].contiguous(), L.pois[1].contiguous()
         noise = noise.contiguous() if noise is not None else None
-        args = [(ctypes.c_int32 * 7)(R, N, k, P, m, NA, p.T),
+        args = [(ctypes.c_int32 * 8)(R, N, k, P, m, NA, p.T, p.measure),
                 (ctypes.c_int64 * 4)(n_rest, N * K2, n_head, n_head + N * k),
                 (ctypes.c_float * 4)(L.cfg.mutation_std, L.cfg.epsilon, c.world_size / 2, c.start_box),
                 pop.data_ptr(), _addr(u), _addr(z), _addr(params), rest.data_ptr(), 0, perm.data_ptr(),
@@ -216,7 +216,7 @@ class FusedRover:
         L.generation += 1
         metrics = {"G_best_team": stats[0], "fitness_mean": stats[1]}
         if p.measure:
-            metrics["D_hat_error"] = d_err.mean(0)
+            metrics["D_hat_error"] = stats[2]
         return metrics
 
     def _sizes(self):

@@ -517,14 +517,14 @@ typedef struct {
     int32_t M, r0;
     int64_t Lv;   /* the call's lanes: (r1 - r0) * Bv */
     double *sq;   /* [r1 - r0][T][N]: each trial's, step's and rover's sum of squared approximator errors */
-    float *absd;  /* [T][N][Lv]: |D_hat - D| of each lane (measure only) */
+    double *dabs; /* [r1 - r0][T][N]: each trial's, step's and rover's sum of |D_hat - D| (measure only) */
 } Episode;
 
 /* one set's scratch, for up to W lanes */
 typedef struct {
     float *s, *a, *g, *d, *r, *first, *second, *scratch, *X, *Y, *PX, *PY, *PV, *f, *gs, *PL, *AL, *err, *xs;
     vf *units;
-    double **lane_sq;
+    size_t *lane_at; /* each lane's trial's first entry of sq and dabs */
     float *buf;
 } Lanes;
 
@@ -542,26 +542,27 @@ static int lanes_alloc(const Params *p, int W, int lanes_approx, Lanes *L) {
     for (size_t q = 0; q < sizeof sizes / sizeof sizes[0]; q++) n_float += sizes[q];
     L->buf = calloc(n_float, sizeof(float)); /* padded lanes stay zero: finite, and never read out */
     L->units = malloc(sizeof(vf) * 2 * (size_t)H); /* hidden units of one block (heap: H is the user's) */
-    L->lane_sq = malloc(sizeof(double *) * (size_t)W);
-    if (!L->buf || !L->units || !L->lane_sq) { free(L->buf); free(L->units); free(L->lane_sq); return -1; }
+    L->lane_at = malloc(sizeof(size_t) * (size_t)W);
+    if (!L->buf || !L->units || !L->lane_at) { free(L->buf); free(L->units); free(L->lane_at); return -1; }
     float *next = L->buf;
     for (size_t q = 0; q < sizeof sizes / sizeof sizes[0]; q++) { *at[q] = next; next += sizes[q]; }
     return 0;
 }
 
-/* the squared errors err [n] of lanes 0 .. n - 1 to entry `at` of each lane's trial's sums
- * (lane_sq[l]): each sum takes its terms in lane order, held in a register while the
- * trial stays the same (a store and reload per term made one chain through memory) */
-static inline void add_sq(double *const *lane_sq, const float *err, int n, size_t at) {
+/* v [n] of lanes 0 .. n - 1 (squared, or as they are) to entry `at` of each lane's
+ * trial's sums (sums + lane_at[l]): each sum takes its terms in lane order, held in a
+ * register while the trial stays the same (a store and reload per term made one chain
+ * through memory) */
+static inline void add_lanes(double *sums, const size_t *lane_at, const float *v, int n, size_t at, int square) {
     double *to = NULL, acc = 0.0;
     for (int l = 0; l < n; l++) {
-        double *sum = lane_sq[l] + at;
+        double *sum = sums + lane_at[l] + at;
         if (sum != to) {
             if (to) *to = acc;
             to = sum;
             acc = *sum;
         }
-        acc += (double)err[l] * err[l];
+        acc += square ? (double)v[l] * v[l] : (double)v[l];
     }
     if (to) *to = acc;
 }
@@ -617,8 +618,8 @@ static void run_set(const Params *p, const Episode *e, int64_t g0, int64_t g1, c
     }
     memset(f, 0, sizeof(float) * NW);
     memset(gs, 0, sizeof(float) * W);
-    for (int l = 0; l < n; l++) L->lane_sq[l] = e->sq ? e->sq + (size_t)((g0 + l) / Bv) * T * N : NULL;
-#define ADD_SQ(t, i) add_sq(L->lane_sq, L->err, n, (size_t)(t) * N + (i))
+    for (int l = 0; l < n; l++) L->lane_at[l] = (size_t)((g0 + l) / Bv) * T * N;
+#define ADD_SQ(t, i) add_lanes(e->sq, L->lane_at, L->err, n, (size_t)(t) * N + (i), 1)
     sense(&q, X, Y, PX, PY, PV, s);
     for (int t = 0; t < T; t++) {
         for (int i = 0; i < N; i++) /* moving in act unless the noise is added in between */
@@ -669,9 +670,10 @@ static void run_set(const Params *p, const Episode *e, int64_t g0, int64_t g1, c
                     ADD_SQ(t, i);
                 }
                 ri = r;
-                if (p->measure)
-                    for (int l = 0; l < n; l++)
-                        e->absd[((size_t)t * N + i) * e->Lv + g0 + l] = fabsf(r[l] - d[(size_t)i * W + l]);
+                if (p->measure) {
+                    for (int l = 0; l < n; l++) L->err[l] = fabsf(r[l] - d[(size_t)i * W + l]);
+                    add_lanes(e->dabs, L->lane_at, L->err, n, (size_t)t * N + i, 0);
+                }
             }
 #pragma omp simd
             for (int b = 0; b < W; b++) fi[b] += ri[b];
@@ -723,9 +725,11 @@ typedef int (*trial_hook)(void *ctx, int32_t r, int32_t done);
  *   approx  [R][N][M][NA]  individual scope, the same members, trained in place; or
  *                          [R][N][NA] population scope
  *   starts  [R][Bv][N][2]
- *   fitness [R][N][Bv] (NULL for evaluation), g_sum [R][Bv], d_err [T][R] (measure),
+ *   fitness [R][N][Bv] (NULL for evaluation), g_sum [R][Bv]
  *   sq_err  += the approximators' squared errors, trial by trial, step by step, rover by
  *              rover, each sum over the trial's teams in order (as one trial's lanes would)
+ *   d_err   [T][R] (measure) each step's mean |D_hat - D| over a trial's rovers and
+ *           teams: a sum over its teams in order per rover, then over the rovers
  *   noise   [R][T][Bv][N][2] added to each step's actions before the move clip
  *           (learner.action_noise, already scaled; NULL without)
  * The teams of all the trials are the call's lanes, run SET at a time, so one trial's
@@ -744,10 +748,10 @@ int dr_rover_episode_trials(const Params *p, int32_t r0, int32_t r1, const float
     Lanes L;
     if (nr <= 0) return 0;
     e.sq = learns ? calloc((size_t)nr * T * N, sizeof(double)) : NULL;
-    e.absd = measure ? malloc(sizeof(float) * (size_t)T * N * e.Lv) : NULL;
-    if ((learns && !e.sq) || (measure && !e.absd) || lanes_alloc(p, pop_scope ? p->B : SET, learns && !p->population, &L)) {
+    e.dabs = measure ? calloc((size_t)nr * T * N, sizeof(double)) : NULL;
+    if ((learns && !e.sq) || (measure && !e.dabs) || lanes_alloc(p, pop_scope ? p->B : SET, learns && !p->population, &L)) {
         free(e.sq);
-        free(e.absd);
+        free(e.dabs);
         return -1;
     }
     int ready = 0, done = 0, rc = 0; /* trials handed to the hook before / after their episodes */
@@ -760,18 +764,17 @@ int dr_rover_episode_trials(const Params *p, int32_t r0, int32_t r1, const float
         g0 = g1;
     }
     for (size_t k = 0; rc == 0 && sq_err && learns && k < (size_t)nr * T * N; k++) *sq_err += e.sq[k];
-    for (int rr = 0; rc == 0 && measure && rr < nr; rr++)
+    for (int rr = 0; rc == 0 && measure && rr < nr; rr++) /* each step's mean over the rovers and teams */
         for (int t = 0; t < T; t++) {
             double err_abs = 0.0;
-            for (int i = 0; i < N; i++)
-                for (int b = 0; b < Bv; b++) err_abs += e.absd[((size_t)t * N + i) * e.Lv + (size_t)rr * Bv + b];
+            for (int i = 0; i < N; i++) err_abs += e.dabs[((size_t)rr * T + t) * N + i];
             d_err[(size_t)t * R + r0 + rr] = (float)(err_abs / ((double)N * Bv));
         }
     free(e.sq);
-    free(e.absd);
+    free(e.dabs);
     free(L.buf);
     free(L.units);
-    free(L.lane_sq);
+    free(L.lane_at);
     return rc ? -1 : 0;
 }
 
