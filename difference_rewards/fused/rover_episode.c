@@ -525,6 +525,7 @@ typedef struct {
     float *s, *a, *g, *d, *r, *first, *second, *scratch, *X, *Y, *PX, *PY, *PV, *f, *gs, *PL, *AL, *err, *xs;
     vf *units;
     size_t *lane_at; /* each lane's trial's first entry of sq and dabs */
+    int *lane_r, *lane_b; /* each lane's trial and team */
     float *buf;
 } Lanes;
 
@@ -540,10 +541,21 @@ static int lanes_alloc(const Params *p, int W, int lanes_approx, Lanes *L) {
                     &L->PY, &L->PV, &L->f, &L->gs, &L->PL, &L->AL, &L->err, &L->xs};
     size_t n_float = 0;
     for (size_t q = 0; q < sizeof sizes / sizeof sizes[0]; q++) n_float += sizes[q];
-    L->buf = calloc(n_float, sizeof(float)); /* padded lanes stay zero: finite, and never read out */
+    /* 64-byte aligned: every block of 8 lanes then sits in one cache line (calloc's large
+     * blocks start 16 bytes past a page, so every other one split across two) */
+    L->buf = aligned_alloc(64, (n_float * sizeof(float) + 63) / 64 * 64);
+    if (L->buf) memset(L->buf, 0, n_float * sizeof(float)); /* padded lanes stay zero: finite, never read out */
     L->units = malloc(sizeof(vf) * 2 * (size_t)H); /* hidden units of one block (heap: H is the user's) */
     L->lane_at = malloc(sizeof(size_t) * (size_t)W);
-    if (!L->buf || !L->units || !L->lane_at) { free(L->buf); free(L->units); free(L->lane_at); return -1; }
+    L->lane_r = malloc(sizeof(int) * 2 * (size_t)W);
+    L->lane_b = L->lane_r ? L->lane_r + W : NULL;
+    if (!L->buf || !L->units || !L->lane_at || !L->lane_r) {
+        free(L->buf);
+        free(L->units);
+        free(L->lane_at);
+        free(L->lane_r);
+        return -1;
+    }
     float *next = L->buf;
     for (size_t q = 0; q < sizeof sizes / sizeof sizes[0]; q++) { *at[q] = next; next += sizes[q]; }
     return 0;
@@ -592,12 +604,15 @@ static void run_set(const Params *p, const Episode *e, int64_t g0, int64_t g1, c
         memset(PL, 0, sizeof(float) * NW * NP);
         if (lanes_approx) memset(AL, 0, sizeof(float) * NW * NA);
     }
-    for (int l = 0; l < n; l++) { /* lane l: team b of trial rr, networks lane-last */
-        const int64_t gl = g0 + l;
-        const int rr = e->r0 + (int)(gl / Bv), b = (int)(gl % Bv);
-        const int64_t *pr = e->perm + (size_t)rr * N * Bv;
-        for (int i = 0; i < N; i++) {
-            const size_t member = ((size_t)rr * N + i) * e->M + pr[(size_t)i * Bv + b];
+    int *lr = L->lane_r, *lb = L->lane_b; /* lane l plays team lb[l] of trial lr[l] */
+    for (int l = 0; l < n; l++) {
+        lr[l] = e->r0 + (int)((g0 + l) / Bv);
+        lb[l] = (int)((g0 + l) % Bv);
+        L->lane_at[l] = (size_t)(lr[l] - e->r0) * T * N;
+    }
+    for (int i = 0; i < N; i++) /* population by population (its members lie together), networks lane-last */
+        for (int l = 0; l < n; l++) {
+            const size_t ri = (size_t)lr[l] * N + i, member = ri * e->M + e->perm[ri * Bv + lb[l]];
             const float *src = e->members + member * NP;
             float *dst = PL + (size_t)i * NP * W + (size_t)(l - l % V) * NP + l % V;
             for (size_t k = 0; k < NP; k++) dst[k * V] = src[k];
@@ -606,19 +621,18 @@ static void run_set(const Params *p, const Episode *e, int64_t g0, int64_t g1, c
                 float *da = AL + (size_t)i * NA * W + (size_t)(l - l % V) * NA + l % V;
                 for (size_t k = 0; k < NA; k++) da[k * V] = sa[k];
             }
-            const float *st = e->starts + (((size_t)rr * Bv + b) * N + i) * 2;
+            const float *st = e->starts + (((size_t)lr[l] * Bv + lb[l]) * N + i) * 2;
             X[(size_t)i * W + l] = st[0];
             Y[(size_t)i * W + l] = st[1];
         }
-        for (int j = 0; j < P; j++) {
-            PX[(size_t)j * W + l] = e->pois[((size_t)rr * P + j) * 2];
-            PY[(size_t)j * W + l] = e->pois[((size_t)rr * P + j) * 2 + 1];
-            PV[(size_t)j * W + l] = e->poi_val[(size_t)rr * P + j];
+    for (int j = 0; j < P; j++)
+        for (int l = 0; l < n; l++) {
+            PX[(size_t)j * W + l] = e->pois[((size_t)lr[l] * P + j) * 2];
+            PY[(size_t)j * W + l] = e->pois[((size_t)lr[l] * P + j) * 2 + 1];
+            PV[(size_t)j * W + l] = e->poi_val[(size_t)lr[l] * P + j];
         }
-    }
     memset(f, 0, sizeof(float) * NW);
     memset(gs, 0, sizeof(float) * W);
-    for (int l = 0; l < n; l++) L->lane_at[l] = (size_t)((g0 + l) / Bv) * T * N;
 #define ADD_SQ(t, i) add_lanes(e->sq, L->lane_at, L->err, n, (size_t)(t) * N + (i), 1)
     sense(&q, X, Y, PX, PY, PV, s);
     for (int t = 0; t < T; t++) {
@@ -627,9 +641,7 @@ static void run_set(const Params *p, const Episode *e, int64_t g0, int64_t g1, c
                 e->noise ? NULL : X + (size_t)i * W, e->noise ? NULL : Y + (size_t)i * W);
         if (e->noise) {
             for (int l = 0; l < n; l++) {
-                const int64_t gl = g0 + l;
-                const int rr = e->r0 + (int)(gl / Bv), b = (int)(gl % Bv);
-                const float *nz = e->noise + (((size_t)rr * T + t) * Bv + b) * N * 2;
+                const float *nz = e->noise + (((size_t)lr[l] * T + t) * Bv + lb[l]) * N * 2;
                 for (int i = 0; i < N; i++) {
                     a[(size_t)i * ACT * W + l] += nz[(size_t)i * 2];
                     a[(size_t)i * ACT * W + W + l] += nz[(size_t)i * 2 + 1];
@@ -699,18 +711,16 @@ static void run_set(const Params *p, const Episode *e, int64_t g0, int64_t g1, c
             }
     }
 #undef ADD_SQ
-    for (int l = 0; l < n; l++) { /* the lanes' results back to their trials and members */
-        const int64_t gl = g0 + l;
-        const int rr = e->r0 + (int)(gl / Bv), b = (int)(gl % Bv);
-        e->g_sum[(size_t)rr * Bv + b] = gs[l];
-        for (int i = 0; i < N; i++) {
-            if (e->fitness) e->fitness[((size_t)rr * N + i) * Bv + b] = f[(size_t)i * W + l];
+    for (int l = 0; l < n; l++) e->g_sum[(size_t)lr[l] * Bv + lb[l]] = gs[l]; /* back to the trials */
+    for (int i = 0; i < N; i++)
+        for (int l = 0; l < n; l++) {
+            const size_t ri = (size_t)lr[l] * N + i;
+            if (e->fitness) e->fitness[ri * Bv + lb[l]] = f[(size_t)i * W + l];
             if (!lanes_approx) continue;
-            float *da = e->approx + (((size_t)rr * N + i) * e->M + e->perm[((size_t)rr * N + i) * Bv + b]) * NA;
+            float *da = e->approx + (ri * e->M + e->perm[ri * Bv + lb[l]]) * NA;
             const float *sa = AL + (size_t)i * NA * W + (size_t)(l - l % V) * NA + l % V;
             for (size_t k = 0; k < NA; k++) da[k] = sa[k * V];
         }
-    }
 }
 
 /* Called with (ctx, r, 0) before trial r's first team runs and (ctx, r, 1) after its
@@ -775,6 +785,7 @@ int dr_rover_episode_trials(const Params *p, int32_t r0, int32_t r1, const float
     free(L.buf);
     free(L.units);
     free(L.lane_at);
+    free(L.lane_r);
     return rc ? -1 : 0;
 }
 
