@@ -10,7 +10,7 @@ the eager torch engine of this checkout, optionally the code of an earlier check
 github.com/AADILab/AADI-Rover-Domain, timed with G at the same sizes); then two
 processes at once (this machine's 2 cores) to project Figures 3 and 4.
 
-    python benchmarks/bench_rover.py                        # ~5 minutes
+    python benchmarks/bench_rover.py                        # ~9 minutes (--repeats 3: ~25)
     python benchmarks/bench_rover.py --no-eager --repeats 3 --rovers 10   # fused only, median of 3 rounds
     git worktree add /tmp/prev <commit> && python benchmarks/bench_rover.py --previous /tmp/prev
     git clone https://github.com/AADILab/AADI-Rover-Domain /tmp/peer && python benchmarks/bench_rover.py --peer /tmp/peer

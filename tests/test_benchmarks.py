@@ -33,3 +33,11 @@ def test_rover_benchmark_settings_validate_for_each_reward(n_rovers):
     for reward in bench_rover.rewards():
         cfg = validate(bench_rover.build(n_rovers, reward, 2, 3, "cpu", "auto"))
         assert cfg.reward.name == reward and cfg.domain.n_rovers == n_rovers
+
+
+def test_every_rover_benchmark_cell_times_the_same_trial_generations():
+    for gens, batches in ((300, (1, 10, 3)), (50, (1, 10))):
+        work = {bench_rover.agent_steps(bench_rover.build(10, "global", t, bench_rover.per_batch(gens, t), "cpu"))
+                for t in batches}
+        assert len(work) == 1, work
+    assert bench_rover.per_batch(50, 150) == 2  # a floor of 2 generations per run
