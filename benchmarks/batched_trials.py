@@ -11,7 +11,6 @@ gap measured. Prints both per-trial times (medians over rounds) and the batched 
 """
 from __future__ import annotations
 
-import argparse
 import gc
 import os
 import statistics
@@ -22,18 +21,11 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 
 def main() -> None:
-    import torch
-
     from bench_rover import build
+    from benchlib import rover_setting_args
     from difference_rewards import Experiment
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rovers", type=int, default=10, choices=(10, 100))
-    ap.add_argument("--reward", default="approx_difference")
-    ap.add_argument("--trials", type=int, default=10)
-    ap.add_argument("--rounds", type=int, default=40)
-    a = ap.parse_args()
-    torch.set_num_threads(1)
+    a = rover_setting_args(__doc__, 10, rounds=(int, 40))
     one, batched = (Experiment(build(a.rovers, a.reward, t, 5, "cpu")).build()[-1] for t in (1, a.trials))
     if not one.engine == batched.engine == "fused":
         raise SystemExit(f"the fused engine did not run ({one.engine})")

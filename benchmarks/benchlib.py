@@ -72,3 +72,21 @@ def machine_clock() -> str:
         seconds = float(subprocess.run([exe], check=True, capture_output=True, text=True).stdout.split()[0])
     ns = seconds / 1e8 * 1e9
     return f"machine clock: {ns:.2f} ns per dependent multiply-add (a 4-cycle FMA at {4 / ns:.2f} GHz)"
+
+
+def rover_setting_args(doc: str, trials: int, **extra: tuple[type, object]):
+    """Parsed ``--rovers``, ``--reward`` and ``--trials`` (default ``trials``), plus the
+    ``extra`` options ``name=(type, default)``, for a rover benchmark described by
+    ``doc``'s first line; torch then runs on one thread."""
+    import argparse
+
+    import torch
+
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--rovers", type=int, default=10, choices=(10, 100))
+    ap.add_argument("--reward", default="approx_difference")
+    ap.add_argument("--trials", type=int, default=trials)
+    for name, (kind, default) in extra.items():
+        ap.add_argument(f"--{name}", type=kind, default=default)
+    torch.set_num_threads(1)
+    return ap.parse_args()

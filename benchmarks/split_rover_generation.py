@@ -9,7 +9,6 @@ moves by 10-30% between runs, so compare minima of alternating rounds.
 """
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
@@ -38,19 +37,12 @@ class _TimedOps:
 
 
 def main() -> None:
-    import torch
-
     from bench_rover import build
+    from benchlib import rover_setting_args
     from difference_rewards import Experiment
     from difference_rewards.fused.rover import FusedRover
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rovers", type=int, default=10, choices=(10, 100))
-    ap.add_argument("--reward", default="approx_difference")
-    ap.add_argument("--trials", type=int, default=1)
-    ap.add_argument("--generations", type=int, default=30)
-    a = ap.parse_args()
-    torch.set_num_threads(1)
+    a = rover_setting_args(__doc__, 1, generations=(int, 30))
     acc = {"step": 0.0, "c": 0.0, "n": 0}
     step = FusedRover.generation_step
 
