@@ -194,13 +194,12 @@ int dr_ccea_finish(int32_t R, int32_t N, int32_t k, int32_t P, int32_t NA, float
     return 0;
 }
 
-/* rover_episode.c's dr_rover_episode_trials (trials r0 .. r1 - 1), passed in by address
- * (its own build's flags), and its per-trial hook */
+/* rover_episode.c's dr_rover_episode_hooked, passed in by address (its own build's
+ * flags), and its per-trial hook */
 typedef int (*trial_hook)(void *ctx, int32_t r, int32_t done);
-typedef int (*episode_fn)(const void *p, int32_t r0, int32_t r1, const float *members, int32_t M,
-                          const int64_t *perm, float *approx, const float *starts, const float *pois,
-                          const float *poi_val, float *fitness, float *g_sum, double *sq_err, float *d_err,
-                          const float *noise, trial_hook hook, void *ctx);
+typedef int (*episode_fn)(const void *p, const float *members, int32_t M, const int64_t *perm, float *approx,
+                          const float *starts, const float *pois, const float *poi_val, float *fitness, float *g_sum,
+                          double *sq_err, float *d_err, const float *noise, trial_hook hook, void *ctx);
 
 /* Each population's teams: perm [R][N][2k] = the argsort of its team keys rest[r][i*2k
  * ...] (ascending, as torch.argsort). Returns 1, with perm unspecified, if a row has two
@@ -276,7 +275,7 @@ int dr_ccea_generation(const int32_t *dims, const int64_t *at, const float *hype
     if (!perm_given && team_order(R, N, K2, rest, at[0], perm)) return 1;
     Generation c = {dims, at, hyper, pop, u, z, params, rest, perm, pop2, params2, starts, team_fitness, fitness,
                     pop_new, params_new, champion, keep};
-    if (episode(ep, 0, R, pop2, K2, perm, approx, starts, pois, poi_val, team_fitness, g_sum, sq_err, d_err, noise,
+    if (episode(ep, pop2, K2, perm, approx, starts, pois, poi_val, team_fitness, g_sum, sq_err, d_err, noise,
                 generation_hook, &c))
         return -1;
     if (sq_count) *sq_count += (double)R * K2 * N * T;

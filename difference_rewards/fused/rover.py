@@ -102,7 +102,7 @@ class FusedRover:
         self.ops = _ops()
         self._param_cache: dict[tuple, _Params] = {}
         self._buffers: dict[str, torch.Tensor] = {}
-        self._episode_fn = ctypes.cast(self.lib.dr_rover_episode_trials, ctypes.c_void_p).value
+        self._episode_fn = ctypes.cast(self.lib.dr_rover_episode_hooked, ctypes.c_void_p).value
         # the learner owns this object: a strong reference back would make a cycle that keeps a
         # finished job's learner and tensors (13 MB at 10 trials of 10 rovers) until a full
         # collection, and a sweep worker's memory grows job by job

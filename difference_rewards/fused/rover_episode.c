@@ -77,8 +77,8 @@ static inline vf closeness(vf dx, vf dy, vf val, float dmin2, int limit, float r
 }
 
 /* sensors of every rover at (x, y) [N][B], POIs at (px, py) of values pv [P][B]
- * -> s [N][OBS][B] (POI quadrants, then rover ones), V lanes at a time so a rover's sums stay in registers. Each pair of rovers
- * is measured once: j sees i at minus the offset at which i sees j (the same d2, the
+ * -> s [N][OBS][B] (POI quadrants, then rover ones), V lanes at a time so a rover's
+ * sums stay in registers. Each pair of rovers is measured once: j sees i at minus the offset at which i sees j (the same d2, the
  * opposite signs), and its sums take the terms in the same ascending order as i's. */
 static void sense(const Params *p, const float *x, const float *y, const float *px, const float *py,
                   const float *pv, float *s) {
@@ -508,16 +508,16 @@ static void approx_step(const Params *p, float *w, const float *s, const float *
  * rovers with D_hat). */
 #define SET (2 * V)
 
-/* one episode call's arrays (see dr_rover_episode_trials); lane g of the call plays
- * team g % Bv of trial r0 + g / Bv */
+/* one episode call's arrays (see dr_rover_episode_hooked); lane g of the call plays
+ * team g % Bv of trial g / Bv */
 typedef struct {
     const float *members, *starts, *pois, *poi_val, *noise;
     const int64_t *perm;
     float *approx, *fitness, *g_sum;
-    int32_t M, r0;
-    int64_t Lv;   /* the call's lanes: (r1 - r0) * Bv */
-    double *sq;   /* [r1 - r0][T][N]: each trial's, step's and rover's sum of squared approximator errors */
-    double *dabs; /* [r1 - r0][T][N]: each trial's, step's and rover's sum of |D_hat - D| (measure only) */
+    int32_t M;
+    int64_t Lv;   /* the call's lanes: R * Bv */
+    double *sq;   /* [R][T][N]: each trial's, step's and rover's sum of squared approximator errors */
+    double *dabs; /* [R][T][N]: each trial's, step's and rover's sum of |D_hat - D| (measure only) */
 } Episode;
 
 /* one set's scratch, for up to W lanes */
@@ -594,7 +594,7 @@ static void run_set(const Params *p, const Episode *e, int64_t g0, int64_t g1, c
     const size_t NW = (size_t)N * W;
     const int lanes_approx = (p->reward == 2 || p->reward == 3) && !p->population;
     const int want_d = p->reward == 1 || (p->reward == 2 && p->measure);
-    const int rr0 = e->r0 + (int)(g0 / Bv); /* the set's first trial: its only one in population scope */
+    const int rr0 = (int)(g0 / Bv); /* the set's first trial: its only one in population scope */
     float *s = L->s, *a = L->a, *g = L->g, *d = L->d, *r = L->r, *X = L->X, *Y = L->Y, *PX = L->PX, *PY = L->PY,
           *PV = L->PV, *f = L->f, *gs = L->gs, *PL = L->PL, *AL = L->AL, *xs = L->xs;
     if (n < W) { /* a short set after a full one: its padded lanes back to zero */
@@ -606,9 +606,9 @@ static void run_set(const Params *p, const Episode *e, int64_t g0, int64_t g1, c
     }
     int *lr = L->lane_r, *lb = L->lane_b; /* lane l plays team lb[l] of trial lr[l] */
     for (int l = 0; l < n; l++) {
-        lr[l] = e->r0 + (int)((g0 + l) / Bv);
+        lr[l] = (int)((g0 + l) / Bv);
         lb[l] = (int)((g0 + l) % Bv);
-        L->lane_at[l] = (size_t)(lr[l] - e->r0) * T * N;
+        L->lane_at[l] = (size_t)lr[l] * T * N;
     }
     for (int i = 0; i < N; i++) /* population by population (its members lie together), networks lane-last */
         for (int l = 0; l < n; l++) {
@@ -676,7 +676,7 @@ static void run_set(const Params *p, const Episode *e, int64_t g0, int64_t g1, c
                 const float *si = s + (size_t)i * OBS * W, *ai = a + (size_t)i * ACT * W;
                 if (p->population) {
                     approx_step(&q, e->approx + ((size_t)rr0 * N + i) * NA, si, ai, g, r, L->scratch,
-                                e->sq + ((size_t)(rr0 - e->r0) * T + t) * N + i);
+                                e->sq + ((size_t)rr0 * T + t) * N + i);
                 } else {
                     approx_step_lanes(&q, AL + (size_t)i * NA * W, si, ai, g, r, L->err, L->units, L->units + H);
                     ADD_SQ(t, i);
@@ -702,7 +702,7 @@ static void run_set(const Params *p, const Episode *e, int64_t g0, int64_t g1, c
                 const float *xt = xs + ((size_t)t * N + i) * XIN * W, *at = xt + (size_t)OBS * W;
                 if (p->population) {
                     approx_step(&q, e->approx + ((size_t)rr0 * N + i) * NA, xt, at, first, r, L->scratch,
-                                e->sq + ((size_t)(rr0 - e->r0) * T + t) * N + i);
+                                e->sq + ((size_t)rr0 * T + t) * N + i);
                 } else {
                     approx_step_lanes(&q, AL + (size_t)i * NA * W, xt, at, first, r, L->err, L->units,
                                       L->units + H);
@@ -728,7 +728,7 @@ static void run_set(const Params *p, const Episode *e, int64_t g0, int64_t g1, c
  * while they are still in the caches; nonzero stops the call (-1). */
 typedef int (*trial_hook)(void *ctx, int32_t r, int32_t done);
 
-/* Run T steps of every team of trials r0 .. r1 - 1 (of R); B is a trial's lane count
+/* Run T steps of every team of the R trials; B is a trial's lane count
  * (Bv teams, padded).
  *   members [R][N][M][NP]  the populations' policies; team b of trial r takes member
  *                          perm[r][i][b] of population i (perm [R][N][Bv], int64)
@@ -746,19 +746,18 @@ typedef int (*trial_hook)(void *ctx, int32_t r, int32_t done);
  * last partial block of lanes is filled by the next trial's teams; in population scope
  * a trial's teams run together. Returns 0, or -1 if scratch memory could not be
  * allocated. */
-int dr_rover_episode_trials(const Params *p, int32_t r0, int32_t r1, const float *members, int32_t M,
-                            const int64_t *perm, float *approx, const float *starts, const float *pois,
-                            const float *poi_val, float *fitness, float *g_sum, double *sq_err, float *d_err,
-                            const float *noise, trial_hook hook, void *ctx) {
-    const int R = p->R, Bv = p->Bv, N = p->N, T = p->T, nr = r1 - r0;
+int dr_rover_episode_hooked(const Params *p, const float *members, int32_t M, const int64_t *perm, float *approx,
+                            const float *starts, const float *pois, const float *poi_val, float *fitness,
+                            float *g_sum, double *sq_err, float *d_err, const float *noise, trial_hook hook,
+                            void *ctx) {
+    const int R = p->R, Bv = p->Bv, N = p->N, T = p->T;
     const int learns = p->reward == 2 || p->reward == 3, pop_scope = learns && p->population;
     const int measure = p->reward == 2 && p->measure;
-    Episode e = {members, starts, pois, poi_val, noise, perm, approx, fitness, g_sum, M, r0, (int64_t)nr * Bv, NULL,
-                 NULL};
+    Episode e = {members, starts, pois, poi_val, noise, perm, approx, fitness, g_sum, M, (int64_t)R * Bv, NULL, NULL};
     Lanes L;
-    if (nr <= 0) return 0;
-    e.sq = learns ? calloc((size_t)nr * T * N, sizeof(double)) : NULL;
-    e.dabs = measure ? calloc((size_t)nr * T * N, sizeof(double)) : NULL;
+    if (R <= 0) return 0;
+    e.sq = learns ? calloc((size_t)R * T * N, sizeof(double)) : NULL;
+    e.dabs = measure ? calloc((size_t)R * T * N, sizeof(double)) : NULL;
     if ((learns && !e.sq) || (measure && !e.dabs) || lanes_alloc(p, pop_scope ? p->B : SET, learns && !p->population, &L)) {
         free(e.sq);
         free(e.dabs);
@@ -767,18 +766,18 @@ int dr_rover_episode_trials(const Params *p, int32_t r0, int32_t r1, const float
     int ready = 0, done = 0, rc = 0; /* trials handed to the hook before / after their episodes */
     for (int64_t g0 = 0; g0 < e.Lv && rc == 0;) {
         const int64_t g1 = pop_scope ? g0 + Bv : (g0 + SET < e.Lv ? g0 + SET : e.Lv);
-        for (; hook && rc == 0 && ready < nr && (int64_t)ready * Bv < g1; ready++) rc = hook(ctx, r0 + ready, 0);
+        for (; hook && rc == 0 && ready < R && (int64_t)ready * Bv < g1; ready++) rc = hook(ctx, ready, 0);
         if (rc) break;
         run_set(p, &e, g0, g1, &L);
-        for (; hook && rc == 0 && done < nr && (int64_t)(done + 1) * Bv <= g1; done++) rc = hook(ctx, r0 + done, 1);
+        for (; hook && rc == 0 && done < R && (int64_t)(done + 1) * Bv <= g1; done++) rc = hook(ctx, done, 1);
         g0 = g1;
     }
-    for (size_t k = 0; rc == 0 && sq_err && learns && k < (size_t)nr * T * N; k++) *sq_err += e.sq[k];
-    for (int rr = 0; rc == 0 && measure && rr < nr; rr++) /* each step's mean over the rovers and teams */
+    for (size_t k = 0; rc == 0 && sq_err && learns && k < (size_t)R * T * N; k++) *sq_err += e.sq[k];
+    for (int rr = 0; rc == 0 && measure && rr < R; rr++) /* each step's mean over the rovers and teams */
         for (int t = 0; t < T; t++) {
             double err_abs = 0.0;
             for (int i = 0; i < N; i++) err_abs += e.dabs[((size_t)rr * T + t) * N + i];
-            d_err[(size_t)t * R + r0 + rr] = (float)(err_abs / ((double)N * Bv));
+            d_err[(size_t)t * R + rr] = (float)(err_abs / ((double)N * Bv));
         }
     free(e.sq);
     free(e.dabs);
@@ -789,10 +788,10 @@ int dr_rover_episode_trials(const Params *p, int32_t r0, int32_t r1, const float
     return rc ? -1 : 0;
 }
 
-/* every trial's episodes: dr_rover_episode_trials over 0 .. R - 1 */
+/* every trial's episodes, with no hook */
 int dr_rover_episode(const Params *p, const float *members, int32_t M, const int64_t *perm, float *approx,
                      const float *starts, const float *pois, const float *poi_val, float *fitness, float *g_sum,
                      double *sq_err, float *d_err, const float *noise) {
-    return dr_rover_episode_trials(p, 0, p->R, members, M, perm, approx, starts, pois, poi_val, fitness, g_sum,
-                                   sq_err, d_err, noise, NULL, NULL);
+    return dr_rover_episode_hooked(p, members, M, perm, approx, starts, pois, poi_val, fitness, g_sum, sq_err, d_err,
+                                   noise, NULL, NULL);
 }
