@@ -11,7 +11,7 @@ import math
 
 from . import topics
 from .hub import QuadrantHub
-from .ros import pose_from_odometry, read_parameters, spin
+from .ros import pose_from_odometry, read_parameters, refuse, spin
 
 
 def main(args=None) -> None:
@@ -35,7 +35,7 @@ def main(args=None) -> None:
                 if p["sensor_radius"] < 0:
                     raise ValueError(f"parameter sensor_radius: must be >= 0 (0: unlimited), got {p['sensor_radius']}")
             except ValueError as e:
-                raise SystemExit(f"dr_quadrant_hub: {e}") from None
+                raise refuse(self, f"dr_quadrant_hub: {e}") from None
             radius = p["sensor_radius"]
             self.hub = QuadrantHub(robots, p["metres_per_unit"], p["delta_min"], radius or None)
             self.pubs = {r: self.create_publisher(Float32MultiArray, topics.scoped(r, topics.SENSORS), 10)

@@ -14,7 +14,7 @@ from . import topics
 from .bundle import MAX_ARCHIVE, Limits, PolicySlot, Status, sha256
 from .signing import SignatureError
 from .policy import GoalPlanner, OnnxPolicy, quaternion_from_yaw
-from .ros import latched_qos, pose_from_odometry, read_parameters, spin
+from .ros import latched_qos, pose_from_odometry, read_parameters, refuse, spin
 
 
 def main(args=None) -> None:
@@ -42,7 +42,7 @@ def main(args=None) -> None:
                 self.slot = PolicySlot(self.robot, p["rover_index"], OnnxPolicy, store=Path(p["bundle_dir"]) if
                                        p["bundle_dir"] else None, trusted_keys=trusted, limits=self.limits)
             except (ValueError, SignatureError) as e:
-                raise SystemExit(f"dr_policy: {e}") from None
+                raise refuse(self, f"dr_policy: {e}") from None
             if not trusted:
                 self.get_logger().warning("no trusted_keys: every bundle will be refused")
             self.pose = None

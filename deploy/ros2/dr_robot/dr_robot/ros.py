@@ -55,6 +55,15 @@ def pose_from_odometry(msg) -> tuple[float, float, float]:
     return t.x, t.y, yaw_from_quaternion(q.x, q.y, q.z, q.w)
 
 
+def refuse(node, message: str):
+    """End a node refused while it is being built: its rcl handles are destroyed now,
+    before ``spin`` shuts the context down (a half-built node left to the garbage
+    collector could outlive the context, and a node exited -11 with nothing printed),
+    then SystemExit with ``message`` as the one line printed."""
+    node.destroy_node()
+    return SystemExit(message)
+
+
 def spin(make_node, args=None) -> None:
     """rclpy.init, spin the node ``make_node()`` builds until shutdown, clean up.
 
