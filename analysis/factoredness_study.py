@@ -29,7 +29,7 @@ import seaborn as sns
 from difference_rewards import analysis
 from difference_rewards.analysis import study
 from difference_rewards.commands.sweep import experiment_name
-from difference_rewards.tracking.configs import DEFAULT_URI
+from difference_rewards.config.tracking import DEFAULT_URI
 
 tracking_uri = tracking_uri or DEFAULT_URI
 name = experiment_name(sweep, scale)

@@ -23,7 +23,7 @@ import matplotlib.pyplot as plt
 import seaborn as sns
 
 from difference_rewards import analysis
-from difference_rewards.tracking.configs import DEFAULT_URI
+from difference_rewards.config.tracking import DEFAULT_URI
 from difference_rewards.commands.sweep import experiment_name, load_spec
 
 tracking_uri = tracking_uri or DEFAULT_URI

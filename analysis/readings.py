@@ -12,7 +12,7 @@ import sys
 import numpy as np
 
 from difference_rewards import analysis
-from difference_rewards.tracking.configs import DEFAULT_URI
+from difference_rewards.config.tracking import DEFAULT_URI
 
 experiment, params = sys.argv[1], sys.argv[2:]
 df = analysis.converged_by(DEFAULT_URI, experiment, params)

@@ -23,4 +23,4 @@ hydra:
     chdir: false
   callbacks:
     mlflow:
-      _target_: difference_rewards.tracking.callbacks.MlflowSweepCallback
+      _target_: difference_rewards.runtime.sweep.MlflowSweepCallback

@@ -13,7 +13,7 @@ import yaml
 from conftest import CONF_DIR, compose
 from difference_rewards import Config
 from difference_rewards.config import options, to_config
-from difference_rewards.config.registry import AXES
+from difference_rewards.options.registry import AXES
 
 
 def option_files():

@@ -9,7 +9,7 @@ from omegaconf.errors import OmegaConfBaseException
 from conftest import CONF_DIR, compose, dr_train
 from difference_rewards import Experiment
 from difference_rewards.config import ConfigError, option, schemas, to_config, validate
-from difference_rewards.config.registry import AXES
+from difference_rewards.options.registry import AXES
 
 GROUPS = list(AXES)
 SCHEMAS = schemas()
@@ -130,7 +130,7 @@ def test_typos_wrong_types_and_unknown_options_fail_at_composition(override, nee
 def test_reward_the_domain_cannot_supply_is_refused(monkeypatch):
     import dataclasses
 
-    from difference_rewards.config import registry
+    from difference_rewards.options import registry
 
     bar = registry.option("domain", "bar")
     monkeypatch.setitem(registry._OPTIONS["domain"], "bar", dataclasses.replace(bar, has_counterfactual=False))
@@ -238,7 +238,7 @@ def test_user_errors_survive_the_trip_from_a_worker_process():
     """joblib workers send a job's exception back pickled: each error rebuilds whole."""
     import pickle
 
-    from difference_rewards.runtime.checkpoints import CheckpointError
+    from difference_rewards.experiment.checkpoints import CheckpointError
     from difference_rewards.tracking.preflight import TrackingStoreError
 
     for err in (ConfigError("learner.epsilon", "must be in [0, 1], got 2"), CheckpointError("/x.npz", "truncated"),

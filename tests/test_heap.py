@@ -2,7 +2,7 @@
 import gc
 import weakref
 
-from difference_rewards.runtime.heap import frozen_heap
+from difference_rewards.base.heap import frozen_heap
 
 
 class _Node:

@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from difference_rewards.runtime.interrupts import atomic, interrupt
+from difference_rewards.base.interrupts import atomic, interrupt
 
 
 def test_an_interrupt_outside_a_store_call_is_raised_at_once():
@@ -43,7 +43,7 @@ SCRIPT = r"""
 import os, signal, sys
 from sqlalchemy import event
 from mlflow.entities import Metric
-from difference_rewards.runtime.interrupts import hold_ctrl_c
+from difference_rewards.base.interrupts import hold_ctrl_c
 from difference_rewards.tracking.mlflow_store import client
 hold_ctrl_c()
 uri = "sqlite:///" + sys.argv[1]

@@ -6,7 +6,7 @@ from mlflow.tracking import MlflowClient
 from conftest import dr_train
 from difference_rewards import Config, Experiment
 from difference_rewards.approximators.configs import MLPApproximatorConfig
-from difference_rewards.runtime.checkpoints import CheckpointError
+from difference_rewards.experiment.checkpoints import CheckpointError
 from difference_rewards.domains.configs import BarConfig, RoverConfig
 from difference_rewards.learners.configs import CCEAConfig, ValueTableConfig
 

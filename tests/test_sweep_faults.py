@@ -350,21 +350,36 @@ def test_a_full_disk_fails_each_job_in_one_line_and_closes_every_run(tmp_path, f
     assert len(runs) == 3 and all(r.info.status == "FAILED" for r in runs)  # none left RUNNING
 
 
-def test_an_unexpected_error_is_reported_once_without_running_the_command_again(capsys):
-    """Hydra's report of an error outside the jobs: the failing call is not repeated
-    (repeating it ran a whole sweep a second time)."""
-    import hydra._internal.utils as hydra_utils
+def test_an_unexpected_error_is_reported_once_without_running_the_command_again(capsys, monkeypatch, tmp_path):
+    """An error outside the jobs ends in one line, exit 1: the failing call is not
+    repeated (Hydra's own report once ran a whole sweep a second time)."""
+    from difference_rewards.commands import train
 
-    from difference_rewards.commands.errors import report_hydra_errors
-
-    report_hydra_errors()
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    monkeypatch.chdir(tmp_path)  # Hydra's run folder
+    monkeypatch.setattr(sys, "argv", ["dr-train", "scale=smoke"])
     calls = []
 
-    def task():
+    def task(cfg):
         calls.append(1)
         raise RuntimeError("boom")
 
-    with pytest.raises(SystemExit) as done:
-        hydra_utils.run_and_report(task)
-    assert done.value.code == 1 and calls == [1]
-    assert "RuntimeError: boom" in capsys.readouterr().err
+    assert train.run_hydra(task) == 1 and calls == [1]
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == ["error: RuntimeError: boom (HYDRA_FULL_ERROR=1 shows the traceback)"], err
+    assert "HYDRA_FULL_ERROR" not in os.environ  # set for Hydra's call only
+
+
+def test_hydra_full_error_still_shows_the_traceback(monkeypatch, tmp_path):
+    from difference_rewards.commands import train
+
+    monkeypatch.setenv("HYDRA_FULL_ERROR", "1")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", ["dr-train", "scale=smoke"])
+
+    def task(cfg):
+        raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError, match="boom"):
+        train.run_hydra(task)
+    assert os.environ["HYDRA_FULL_ERROR"] == "1"

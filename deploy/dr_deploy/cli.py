@@ -13,15 +13,22 @@ import signal
 import sys
 from pathlib import Path
 
-from dr_robot.bundle import Limits
+from difference_rewards.commands.errors import command
+from difference_rewards.config.tracking import add_uri_option
+from difference_rewards.tracking.preflight import require_store
+from dr_robot.bundle import BundleError, Limits
+from dr_robot.topics import check_robot
+
+from .export import export
+from .push import push
+from .registry import DeployError, history, promote
+from .signing import PRIVATE, keygen
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
 
 def _parser() -> argparse.ArgumentParser:
-    from difference_rewards.tracking.configs import add_uri_option
-
     ap = argparse.ArgumentParser(prog="dr-deploy", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     add_uri_option(ap)
@@ -72,23 +79,17 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from difference_rewards.commands.errors import command
-
     args = _parser().parse_args(argv)
-    return command(f"dr-deploy {args.command}")(_run)(args)
+    return command(f"dr-deploy {args.command}", bad_input=(DeployError, BundleError))(_run)(args)
 
 
 def _run(args) -> int:
     if args.command in READS_RUNS:  # a misspelt store is refused, not created empty
-        from difference_rewards.tracking.preflight import require_store
-
         require_store(args.uri)
     return COMMANDS[args.command](args)
 
 
 def _promote(args) -> int:
-    from .registry import promote
-
     v = promote(args.uri, args.name, args.alias, args.run, args.experiment, args.metric, args.mode, args.filter,
                 args.reason)
     print(f"{args.name} version {v.version} (run {v.run_id}) is now @{args.alias}")
@@ -96,8 +97,6 @@ def _promote(args) -> int:
 
 
 def _history(args) -> int:
-    from .registry import history
-
     for v, aliases in history(args.uri, args.name):
         t = v.tags
         print(f"v{v.version} run {v.run_id} aliases {aliases} promoted {t.get('promoted_at')} by "
@@ -106,9 +105,6 @@ def _history(args) -> int:
 
 
 def _export(args) -> int:
-    from .export import export
-    from .registry import DeployError
-
     if args.key is None:
         raise DeployError("export signs the bundle: give --key (a key from `dr-deploy keygen`) or set $DR_SIGNING_KEY")
     if not args.samples > 0:
@@ -128,19 +124,12 @@ def _export(args) -> int:
 
 
 def _keygen(args) -> int:
-    from .signing import PRIVATE, keygen
-
     pub = keygen(args.out)
     print(f"private key {args.out / PRIVATE} (keep it secret); public key, for each robot's trusted_keys:\n{pub}")
     return 0
 
 
 def _push(args) -> int:
-    from .push import push
-    from .registry import DeployError
-
-    from dr_robot.topics import check_robot
-
     if args.loopback:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if args.timeout <= 0 or args.timeout != args.timeout or args.timeout == float("inf"):

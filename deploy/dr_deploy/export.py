@@ -18,6 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from difference_rewards.config import trial_seeds
+from difference_rewards.experiment.checkpoints import CheckpointError
+from difference_rewards.tracking.mlflow_store import read_run
 from dr_robot import rover_core
 from dr_robot.bundle import FORMAT, MANIFEST, BundleError, Limits, check_action, sha256
 from dr_robot.signing import SIGNATURE
@@ -29,10 +32,6 @@ from .signing import load_key, signer
 def load_policy(uri: str, run_id: str) -> dict:
     """A run's policy spec, champion networks ``[trials, rovers, params]``, POIs, config
     and per-trial final G."""
-    from difference_rewards.config import trial_seeds
-    from difference_rewards.runtime.checkpoints import CheckpointError
-    from difference_rewards.tracking.mlflow_store import read_run
-
     try:
         run, cfg, state, texts = read_run(uri, run_id, extra=("policy_spec.json",))
     except CheckpointError as e:

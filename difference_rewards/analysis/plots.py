@@ -3,14 +3,13 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import seaborn as sns
 
 from .stats import REWARDS, label, mean_sem
 
 
 def plot_curves(curves: pd.DataFrame, ax, xlabel: str, ylabel: str = "G (system performance)"):
     """Mean curve per reward with a +-1 SEM band; the legend gives each curve's trials."""
-    import seaborn as sns
-
     stats = mean_sem(curves)
     palette = sns.color_palette("colorblind", 3)
     for color, r in zip(palette, REWARDS):

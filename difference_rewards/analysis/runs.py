@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import pandas as pd
 
+from ..tracking.mlflow_store import client as store_client
 from .stats import tail_mean
 
 
@@ -16,9 +17,7 @@ def trial_histories(tracking_uri: str, experiment: str, metric: str = "G"):
     A job with several batched trials logs ``metric/seed_<s>`` per trial; a job of
     one trial logs ``metric`` itself.
     """
-    from mlflow.tracking import MlflowClient
-
-    client = MlflowClient(tracking_uri)
+    client = store_client(tracking_uri)
     exp = client.get_experiment_by_name(experiment)
     if exp is None:
         return

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from ..config import option
+from ..options import option
 
 # the paper's ratios of converged performance (reward names)
 PAIRS = (("approx_difference", "difference"), ("difference", "global"), ("approx_difference", "global"))

@@ -1,7 +1,7 @@
 """Approximators: each agent's private model G_hat_i of the system evaluation. A new
 one is a module here, its schema in ``configs.py``, one ``register`` call below (the
 domains it fits) and ``conf/approximator/<name>.yaml``."""
-from ..config.registry import register
+from ..options.registry import register
 from .configs import MLPApproximatorConfig, NoApproximatorConfig, TableApproximatorConfig
 
 # `none` builds nothing: rewards that need no approximator (G, D) fit every domain

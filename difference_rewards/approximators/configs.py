@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..config import checks
+from ..options import checks
 from ..ema import EMA_FORMS
 
 BAR_COUNTERFACTUALS = ("default", "taken", "expected")

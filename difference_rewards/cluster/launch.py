@@ -16,22 +16,28 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+from hydra.core.singleton import Singleton
+from hydra.core.utils import JobReturn, JobStatus, filter_overrides
+from omegaconf import OmegaConf
+
+from ..base.errors import BadInput, first_line
+from ..runtime.sweep import JOBS_DIR, JobFailure
+
 log = logging.getLogger(__name__)
 POLL_S = 1.0
 RESULT_LAG_S = 15.0  # how long a finished job's result file may take to appear (NFS)
 LEFT_RUNNING: list[str] = []  # SLURM jobs this process stopped waiting for (Ctrl-C): they go on
 
 
-class LaunchError(Exception):
+class LaunchError(BadInput):
     """The cluster refused the sweep (sbatch failed): nothing was submitted."""
 
 
 def _executor(cluster: str, params: dict[str, Any]):
     """A submitit executor for ``cluster`` with the launcher config's parameters, named as
     submitit wants them (the queue-wide ones bare, the others prefixed by the cluster)."""
-    import submitit
+    import submitit  # submitit and its Hydra plugin: 80 ms, for cluster sweeps only (dr-train imports this module)
     from hydra_plugins.hydra_submitit_launcher.config import BaseQueueConf
-    from omegaconf import OmegaConf
 
     params = dict(params)
     init = {"folder": params.pop("submitit_folder")}
@@ -45,13 +51,10 @@ def _executor(cluster: str, params: dict[str, Any]):
 
 def launch(launcher, cluster: str, job_overrides: Sequence[Sequence[str]], initial_job_idx: int) -> list:
     """Run ``launcher`` (a Hydra submitit launcher, set up) over the jobs; one JobReturn each."""
-    from hydra.core.singleton import Singleton
-    from hydra.core.utils import filter_overrides
-
     if cluster == "slurm":
-        from submitit.slurm.slurm import SlurmJob
+        from submitit.slurm.slurm import SlurmJob  # submitit: as in _executor
 
-        from .queue import QueueWatcher
+        from .queue import QueueWatcher  # submitit, as above
 
         if not isinstance(SlurmJob.watcher, QueueWatcher):
             SlurmJob.watcher = QueueWatcher()  # shared by all of submitit's SLURM jobs
@@ -66,8 +69,6 @@ def launch(launcher, cluster: str, job_overrides: Sequence[Sequence[str]], initi
     try:
         jobs = executor.map_array(launcher, *zip(*calls))
     except Exception as e:  # sbatch refused: say what it said, in one line
-        from ..commands.errors import first_line
-
         said = [s for s in str(e).splitlines() if "error:" in s or "fatal:" in s]
         raise LaunchError(f"{cluster}: the sweep was not submitted: {(said[-1] if said else first_line(e)).strip()}") from None
     log.info(f"{cluster}: submitted {len(jobs)} job(s) as {jobs[0].job_id.split('_')[0]}; logs in {jobs[0].paths.folder.parent}")
@@ -100,19 +101,13 @@ def _state(job, cluster: str) -> str:
 
 
 def _may_have_result(job, cluster: str) -> bool:
-    from .queue import GONE
+    from .queue import GONE  # submitit, as in _executor
 
     return not job.paths.result_pickle.exists() and _state(job, cluster) in ("COMPLETED", "UNKNOWN", GONE)
 
 
 def _outcome(job, overrides: list[str], num: int, sweep_dir: Path, cluster: str):
     """The job's own JobReturn, or one saying how it was lost (also in the sweep's records)."""
-    from hydra.core.utils import JobReturn, JobStatus
-
-    from ..commands.errors import first_line
-    from ..runtime.job import JobFailure
-    from ..tracking.callbacks import JOBS_DIR
-
     if not job.paths.result_pickle.exists():  # it wrote no result: the cluster ended it
         state = _state(job, cluster)
         state = "FAILED" if state in ("UNKNOWN", "COMPLETED") else state

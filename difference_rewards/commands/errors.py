@@ -2,52 +2,44 @@
 for a failure; ``DR_DEBUG=1`` shows the traceback instead."""
 from __future__ import annotations
 
+import difflib
 import functools
 import os
+import re
 import sys
+from dataclasses import fields, is_dataclass
+
+from hydra.errors import ConfigCompositionException, OverrideParseException
+
+from ..base.errors import BadInput, first_line
+
+# what the user gave and Hydra could not compose or parse is bad input too
+HYDRA_BAD_INPUT = (ConfigCompositionException, OverrideParseException)
+# the messages whose own words already say what kind of error they are
+SELF_NAMED = ("invalid config", "tracking store", "checkpoint", "run ")
 
 
-def bad_input_errors() -> tuple[type, ...]:
-    """The errors that mean the user gave something unusable (exit 2)."""
-    from hydra.errors import ConfigCompositionException, OverrideParseException
-
-    from ..cluster.launch import LaunchError
-    from ..config import ConfigError
-    from ..runtime.checkpoints import CheckpointError
-    from ..tracking.preflight import TrackingStoreError
-
-    found = [ConfigError, CheckpointError, LaunchError, TrackingStoreError, ConfigCompositionException, OverrideParseException]
-    try:
-        from dr_deploy.registry import DeployError
-        from dr_robot.bundle import BundleError
-
-        found += [DeployError, BundleError]
-    except ImportError:
-        pass
-    return tuple(found)
+def is_bad_input(e: BaseException, extra: tuple[type, ...] = ()) -> bool:
+    """Whether ``e`` means the user gave something unusable (exit 2): one of ours
+    (:class:`BadInput`), Hydra's composition errors, ``extra`` (a command's own, e.g.
+    dr-deploy's bundle errors), or an MLflow error caused by what was asked (a bad
+    filter, an unknown id)."""
+    if isinstance(e, (BadInput, *HYDRA_BAD_INPUT, *extra)):
+        return True
+    return getattr(e, "error_code", "") in ("INVALID_PARAMETER_VALUE", "RESOURCE_DOES_NOT_EXIST", "BAD_REQUEST")
 
 
-def _mlflow_bad_input(e: BaseException) -> bool:
-    """An MLflow error caused by what was asked (a bad filter, an unknown id)."""
-    code = getattr(e, "error_code", "")
-    return code in ("INVALID_PARAMETER_VALUE", "RESOURCE_DOES_NOT_EXIST", "BAD_REQUEST")
-
-
-def first_line(e: BaseException) -> str:
-    """The line of an error's message that says what happened (SQLAlchemy puts a
-    remark about autoflush before the database's own error)."""
-    lines = [s for s in str(e).strip().splitlines() if s.strip() and not s.startswith("(raised as a result of")]
-    return lines[0] if lines else ""
-
-
-def one_line(e: BaseException) -> str:
+def one_line(e: BaseException, extra: tuple[type, ...] = ()) -> str:
+    """The error as a user reads it: its first line, after its type unless it is bad
+    input or says what it is."""
     first = first_line(e) or type(e).__name__
-    return first if first.startswith(("invalid config", "tracking store", "checkpoint", "run ")) or \
-        isinstance(e, bad_input_errors()) else f"{type(e).__name__}: {first}"
+    named = first.startswith(SELF_NAMED) or isinstance(e, (BadInput, *HYDRA_BAD_INPUT, *extra))
+    return first if named else f"{type(e).__name__}: {first}"
 
 
-def command(prog: str):
-    """Decorate a command's ``main(argv) -> int | None`` with the one-line error ending."""
+def command(prog: str, bad_input: tuple[type, ...] = ()):
+    """Decorate a command's ``main(argv) -> int | None`` with the one-line error ending;
+    ``bad_input``: the command's own error classes that mean bad input (exit 2)."""
 
     def wrap(main):
         @functools.wraps(main)
@@ -62,9 +54,9 @@ def command(prog: str):
             except Exception as e:
                 if os.environ.get("DR_DEBUG") == "1":
                     raise
-                bad = isinstance(e, bad_input_errors()) or _mlflow_bad_input(e)
+                bad = is_bad_input(e, bad_input)
                 hint = "" if bad else " (DR_DEBUG=1 shows the traceback)"
-                print(f"error: {one_line(e)}{hint}", file=sys.stderr)
+                print(f"error: {one_line(e, bad_input)}{hint}", file=sys.stderr)
                 return 2 if bad else 1
 
         return run
@@ -75,10 +67,6 @@ def command(prog: str):
 def hydra_one_line(e: BaseException) -> str:
     """One line for Hydra's composition errors: the override and, for a misspelt
     key, the nearest setting; for an unknown option, the options there are."""
-    import difflib
-    import re
-    from dataclasses import fields, is_dataclass
-
     text = str(e)
     cause = e.__cause__
     key = getattr(cause, "full_key", None)
@@ -95,29 +83,3 @@ def hydra_one_line(e: BaseException) -> str:
         return f"invalid override: no config {found.group(1)!r}" + (f"; available: {', '.join(options)}" if options else "")
     because = f": {first_line(cause)}" if cause is not None and first_line(cause) else ""
     return f"invalid override: {first_line(e)}{because}"
-
-
-def report_hydra_errors() -> None:
-    """Make Hydra end its errors (bad overrides, unknown options) in one line, exit 2;
-    ``HYDRA_FULL_ERROR=1`` keeps Hydra's own report."""
-    import hydra._internal.utils as hydra_utils
-    from hydra.errors import HydraException
-
-    if os.environ.get("HYDRA_FULL_ERROR") == "1" or getattr(hydra_utils.run_and_report, "_dr", False):
-        return
-    original = hydra_utils.run_and_report
-
-    def run_and_report(func):
-        try:
-            return func()
-        except (HydraException, *bad_input_errors()) as e:
-            print(f"error: {hydra_one_line(e) if isinstance(e, HydraException) else one_line(e)}", file=sys.stderr)
-            sys.exit(2)
-        except Exception as e:  # anything else: Hydra's own report, of this exception
-            def reraise():  # not func again: that would run the whole job or sweep a second time
-                raise e
-
-            return original(reraise)
-
-    run_and_report._dr = True
-    hydra_utils.run_and_report = run_and_report

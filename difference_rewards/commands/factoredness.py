@@ -14,9 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import ConfigError, trial_seeds
+from ..config import ConfigError, compose, to_config, trial_seeds, validate
+from ..config.tracking import add_uri_option
+from ..experiment import Experiment
+from ..experiment.checkpoints import CheckpointError
+from ..experiment.experiment import numpy_state
 from ..measures.configs import MEASURE_POIS, MEASURE_STATES, READINGS, MeasureConfig
-from ..tracking.configs import add_uri_option
+from ..tracking.mlflow_store import client, log_metrics, read_run
+from ..tracking.preflight import require_store
 from .errors import command
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
@@ -59,17 +64,13 @@ def _apply(cfg, args):
 
 def run_state(uri: str, run_id: str):
     """The typed config, checkpoint arrays and last logged step of a run."""
-    from ..config import validate
-    from ..tracking.mlflow_store import client, read_run
-
     run, cfg, state, _ = read_run(uri, run_id)
     history = client(uri).get_metric_history(run_id, "G")
     return validate(cfg), state, max((m.step for m in history), default=0), run
 
 
 def measure_run(uri: str, run_id: str, args, log: bool = True):
-    from ..tracking.mlflow_store import client, log_metrics
-    from ..measures.run import measure
+    from ..experiment.measure import measure  # torch: 2.3 s, not needed for --help or a refused run
 
     cfg, state, step, _ = run_state(uri, run_id)
     _apply(cfg, args)
@@ -93,9 +94,6 @@ def _summary(m, metrics) -> dict:
 @command("dr-factoredness")
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    from ..runtime.checkpoints import CheckpointError
-    from ..tracking.preflight import require_store
-
     if args.json is not None and not args.json.parent.is_dir():
         raise ConfigError("--json", f"folder {str(args.json.parent)!r} does not exist")
     if not args.samples > 0:
@@ -125,15 +123,13 @@ def main(argv=None) -> int:
                 print(f"error: {len(failed)} of {len(ids)} runs could not be measured", file=sys.stderr)
                 code = 1
         else:
-            from ..config import compose, to_config, validate
-            from ..experiment import Experiment, _numpy
-            from ..measures.run import measure
+            from ..experiment.measure import measure  # torch, as in measure_run
 
             cfg = _apply(validate(to_config(compose(args.overrides))), args)
             _, approximator, _, learner = Experiment(cfg).build()
             state = dict(learner.state_dict())
             if approximator is not None:
-                state.update({k: _numpy(v) for k, v in approximator.state_dict().items()})
+                state.update({k: numpy_state(v) for k, v in approximator.state_dict().items()})
             m = measure(cfg, state)
             metrics = m.metrics(cfg.reward.name)
             print(f"fresh {cfg.domain.name}, {cfg.reward.name}:\n{m.table()}")
@@ -148,8 +144,6 @@ def main(argv=None) -> int:
 
 def _experiment_runs(uri: str, name: str, skip_measured, filter_string: str = "") -> list[str]:
     """FINISHED job runs of ``name``; without those that have metric ``skip_measured``."""
-    from ..tracking.mlflow_store import client
-
     c = client(uri)
     exp = c.get_experiment_by_name(name)
     if exp is None:

@@ -14,21 +14,23 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ..config import SCALES
+from ..config import SCALES, ConfigError
 from ..config.resources import notebooks_dir
-from ..tracking.configs import add_uri_option
+from ..config.tracking import add_uri_option
+from ..tracking.mlflow_store import client
+from ..tracking.preflight import require_store
 from .errors import command
+from .sweep import experiment_name, load_spec
 
 NOTEBOOK = "learning_curves"  # the default notebook; a sweep spec may name another
 
 
 def run_notebook(sweep: str, scale: str, tracking_uri: str, out_dir: str, timeout: int = 600) -> Path:
+    # jupytext, nbformat, nbclient: 0.5 s, not needed for --help or a refused sweep
     import jupytext
     import nbformat
     from nbclient import NotebookClient
     from traitlets.config import Config
-
-    from .sweep import load_spec
 
     notebook = load_spec(sweep).get("notebook") or NOTEBOOK
     nb = jupytext.read(notebooks_dir() / f"{notebook}.py")
@@ -52,11 +54,6 @@ def run_notebook(sweep: str, scale: str, tracking_uri: str, out_dir: str, timeou
 
 def check_recorded(sweep: str, scale: str, uri: str) -> None:
     """Refuse, before a kernel starts, a store or experiment with nothing to plot."""
-    from ..config import ConfigError
-    from ..tracking.mlflow_store import client
-    from ..tracking.preflight import require_store
-    from .sweep import experiment_name, load_spec
-
     load_spec(sweep)  # an unknown sweep name ends here
     require_store(uri)
     name = experiment_name(sweep, scale)

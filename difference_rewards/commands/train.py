@@ -7,33 +7,45 @@ a bad config or an unusable store exits 2, a failed run 1.
 from __future__ import annotations
 
 import os
+import shutil
+import signal
 import sys
 from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.errors import HydraException
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
+from ..base.errors import BadInput, first_line
+from ..base.interrupts import hold_ctrl_c, interrupt
+from ..cluster.launch import LEFT_RUNNING
 from ..config import ConfigError, register_configs
-from ..config.resources import conf_dir
-from .errors import first_line, report_hydra_errors
+from ..config.resources import conf_dir, shadowed
+from ..runtime.job import JobFailure, LeaseError, run_job
+from ..runtime.orphans import PARENT_GONE, watch_parent
+from ..runtime.sweep import ACTIVE_SWEEPS, summarize_sweep
+from .errors import hydra_one_line, is_bad_input, one_line
+
+PARENT_ENV = "DR_TRAIN_PID"  # the dr-train process, as its workers see it
+# Whether the user asked for tracebacks (HYDRA_FULL_ERROR=1), as the jobs see it: dr-train
+# sets HYDRA_FULL_ERROR=1 itself, so that Hydra raises its errors to main() to be told in
+# one line, instead of printing a report of its own
+TRACEBACKS_ENV = "DR_TRAIN_TRACEBACKS"
+
+
+def _tracebacks() -> bool:
+    return os.environ.get(TRACEBACKS_ENV, os.environ.get("HYDRA_FULL_ERROR", "")) == "1"
 
 
 def _task(cfg: DictConfig):
-    from ..runtime.checkpoints import CheckpointError
-    from ..runtime.job import JobFailure, LeaseError, run_job
-    from ..runtime.orphans import PARENT_GONE, watch_parent
-    from ..tracking.preflight import TrackingStoreError
-
     hc = HydraConfig.get()
     worker = hc.mode == RunMode.MULTIRUN and os.getppid() == int(os.environ.get(PARENT_ENV, "-1"))
     if worker:
         watch_parent()  # a joblib worker of this dr-train: it ends with its parent
     on_slurm = os.environ.get("SUBMITIT_EXECUTOR") == "slurm"
     if on_slurm:  # scancel, scontrol requeue and preemption send SIGTERM (submitit ignores it)
-        import signal
-
         signal.signal(signal.SIGTERM, _terminate)
     try:
         return run_job(cfg, hc)
@@ -48,10 +60,10 @@ def _task(cfg: DictConfig):
         if worker:  # Ctrl-C reached the whole process group: the parent reports it, once
             return JobFailure("interrupted")
         raise
-    except (ConfigError, TrackingStoreError, CheckpointError, LeaseError) as e:
+    except (BadInput, LeaseError) as e:
         message, code = str(e), 2
     except Exception as e:  # the run is closed FAILED with the traceback (run_job)
-        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+        if _tracebacks():
             raise
         message, code = f"the job failed: {type(e).__name__}: {first_line(e)}", 1
     if hc.mode != RunMode.MULTIRUN:
@@ -68,8 +80,6 @@ def _task(cfg: DictConfig):
 def _remove_run_dir(hc) -> None:
     """A refused run leaves nothing: Hydra made its output folder (``.hydra/`` and the
     job's log) before the task could refuse; remove it, and its parents once empty."""
-    import shutil
-
     out = Path(str(hc.runtime.output_dir))
     if not out.is_dir() or not {p.name for p in out.iterdir()} <= {".hydra", f"{hc.job.name}.log"}:
         return  # something else is in there: leave it
@@ -80,28 +90,16 @@ def _remove_run_dir(hc) -> None:
         parent.rmdir()
 
 
-PARENT_ENV = "DR_TRAIN_PID"  # the dr-train process, as its workers see it
-
-
 def _terminate(signum, frame):
-    from ..runtime.interrupts import interrupt
-
     interrupt(KeyboardInterrupt())  # SIGTERM ends dr-train as Ctrl-C does: runs closed KILLED, one line
 
 
 def main() -> None:
-    import signal
-
-    from ..runtime.interrupts import hold_ctrl_c
-    from ..tracking.callbacks import ACTIVE_SWEEPS, summarize_sweep
-
     signal.signal(signal.SIGTERM, _terminate)
     hold_ctrl_c()  # Ctrl-C, like SIGTERM, waits for a store call in progress
     os.environ[PARENT_ENV] = str(os.getpid())
     # the resource tracker's note on semaphores of workers stopped by an interrupt is noise
     os.environ.setdefault("PYTHONWARNINGS", "ignore:resource_tracker:UserWarning")
-    report_hydra_errors()
-
     try:
         register_configs()
     except ConfigError as e:  # a plugin that does not import
@@ -110,14 +108,10 @@ def main() -> None:
     _warn_shadowed(sys.argv[1:])
     code, interrupted = 0, False
     try:
-        hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="config")(_task)()
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
+        code = run_hydra(_task)
     except KeyboardInterrupt:
         code, interrupted = 130, True
     failed = [f for sweep in ACTIVE_SWEEPS for f in summarize_sweep(sweep, interrupted, refused=code == 2)]
-    from ..cluster.launch import LEFT_RUNNING
-
     if interrupted and not LEFT_RUNNING:  # (a SLURM sweep's jobs go on: the launcher said so)
         print("dr-train: interrupted; the runs it had open are closed KILLED (checkpoints kept). "
               "Run the same command again to continue.", file=sys.stderr)
@@ -126,10 +120,38 @@ def main() -> None:
     sys.exit(code)
 
 
+def run_hydra(task) -> int:
+    """Run ``task`` under ``hydra.main`` with the shipped configs; return the exit code.
+    An error Hydra raises (a bad override, an unknown option, a failed composition)
+    ends in one line, exit 2 for bad input and 1 otherwise; with tracebacks asked for
+    (``HYDRA_FULL_ERROR=1``) it is raised as it is. It runs ``task`` once: Hydra's own
+    report, which this replaces, never calls it again."""
+    asked = os.environ.get("HYDRA_FULL_ERROR")
+    os.environ[TRACEBACKS_ENV] = "1" if asked == "1" else "0"  # the jobs (workers too) read it
+    os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra's documented switch: its errors reach us, not its report
+    try:
+        hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="config")(task)()
+    except SystemExit as e:
+        return e.code if isinstance(e.code, int) else 1
+    except Exception as e:
+        if asked == "1":
+            raise
+        if isinstance(e, HydraException) or is_bad_input(e):
+            print(f"error: {hydra_one_line(e) if isinstance(e, HydraException) else one_line(e)}", file=sys.stderr)
+            return 2
+        print(f"error: {one_line(e)} (HYDRA_FULL_ERROR=1 shows the traceback)", file=sys.stderr)
+        return 1
+    finally:
+        os.environ.pop(TRACEBACKS_ENV, None)
+        if asked is None:
+            os.environ.pop("HYDRA_FULL_ERROR", None)
+        else:
+            os.environ["HYDRA_FULL_ERROR"] = asked
+    return 0
+
+
 def _warn_shadowed(argv: list[str]) -> None:
     """Say which files of a user's --config-dir are ignored for having a shipped name."""
-    from ..config.resources import shadowed
-
     dirs = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a in ("--config-dir", "-cd")]
     dirs += [a.split("=", 1)[1] for a in argv if a.startswith("--config-dir=")]
     for d in dirs:

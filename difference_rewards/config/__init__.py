@@ -1,15 +1,17 @@
-"""Configuration: the typed schemas, the one registry of options, composing and checks.
+"""Configuration: the root config of a job, composing it with Hydra, and its checks.
 
-``schema`` holds the top-level :class:`Config`; ``registry`` the registration of every
-option (name, schema, class, capabilities); ``compose`` Hydra's ConfigStore and
-composition; ``validate`` the checks before any compute; ``resources`` where the
-shipped ``conf/``, ``sweeps/`` and notebooks are.
+``schema`` holds the top-level :class:`Config`, assembled from every axis's schemas
+(the options themselves are registered in ``options``); ``tracking`` the schema of
+where runs are recorded; ``compose`` Hydra's ConfigStore and composition; ``validate``
+the checks before any compute; ``digest`` a job's identity and :func:`check`, which
+validates once; ``resources`` where the shipped ``conf/``, ``sweeps/`` and notebooks are.
 """
+from ..options import ConfigError, option, options, register, schemas
 from .compose import compose, from_yaml, register_configs, to_config
-from .errors import ConfigError
-from .registry import option, options, register, schemas
+from .digest import Checked, check, config_digest
 from .schema import SCALES, Config, trial_seeds
 from .validate import available_devices, validate
 
-__all__ = ["Config", "ConfigError", "SCALES", "available_devices", "compose", "from_yaml", "option", "options",
-           "register", "register_configs", "schemas", "to_config", "trial_seeds", "validate"]
+__all__ = ["Checked", "Config", "ConfigError", "SCALES", "available_devices", "check", "compose", "config_digest",
+           "from_yaml", "option", "options", "register", "register_configs", "schemas", "to_config", "trial_seeds",
+           "validate"]

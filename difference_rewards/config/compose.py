@@ -3,8 +3,12 @@ from __future__ import annotations
 
 from omegaconf import DictConfig, OmegaConf
 
-from .errors import ConfigError
-from .registry import AXES, schemas
+from hydra import compose as hydra_compose
+from hydra import initialize_config_dir
+from hydra.core.config_store import ConfigStore
+from hydra.core.global_hydra import GlobalHydra
+
+from ..options import AXES, ConfigError, schemas
 from .resources import conf_dir
 from .schema import Config
 
@@ -12,8 +16,6 @@ from .schema import Config
 def register_configs() -> None:
     """Store every registered option's schema in Hydra's ConfigStore
     (``schema_<name>`` in its axis group) and the top-level ``schema_config``."""
-    from hydra.core.config_store import ConfigStore
-
     cs = ConfigStore.instance()
     # Group fields start MISSING so any option's schema (a subclass) can fill them;
     # the Python defaults of Config serve Config() used without Hydra.
@@ -52,10 +54,6 @@ def from_yaml(text: str) -> Config:
 def compose(overrides=(), config_dir=None) -> DictConfig:
     """Compose ``conf/config.yaml`` with ``overrides``, as dr-train would, running
     nothing; ``config_dir``: a user's folder searched before the shipped one."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
     register_configs()
     GlobalHydra.instance().clear()
     overrides = list(overrides)

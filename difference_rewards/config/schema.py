@@ -1,6 +1,7 @@
 """The top-level config schema: one job's full setting.
 
-Each group field holds the schema of one registered option (see ``registry``);
+Each group field holds the schema of one registered option (see
+``options.registry``); importing the axis packages here registers their options;
 the Python defaults here serve ``Config()`` built without Hydra, and are the same
 options ``conf/config.yaml`` picks by default.
 """
@@ -14,7 +15,7 @@ from ..domains.configs import BarConfig, DomainConfig
 from ..learners.configs import LearnerConfig, ValueTableConfig
 from ..measures.configs import MeasureConfig
 from ..rewards.configs import ApproxDifferenceRewardConfig, RewardConfig
-from ..tracking.configs import TrackingConfig
+from .tracking import TrackingConfig
 
 SCALES = ("smoke", "quick", "paper")
 

@@ -3,11 +3,10 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 from dataclasses import fields, is_dataclass
 
-from . import checks
-from .errors import ConfigError
-from .registry import AXES, option, options
+from ..options import AXES, ConfigError, checks, option, options
 from .schema import SCALES, Config
 
 
@@ -101,7 +100,7 @@ def available_devices(backend: str) -> list[str]:
     """Devices a backend can run on here: numpy is CPU-only; torch adds each CUDA device."""
     if backend == "numpy":
         return ["cpu"]
-    import torch
+    import torch  # 2.3 s: only torch-backed learners reach here, and --help never does
 
     n = torch.cuda.device_count() if torch.cuda.is_available() else 0
     return ["cpu"] + (["cuda"] if n else []) + [f"cuda:{i}" for i in range(n)]
@@ -133,6 +132,4 @@ def check_fields(obj, path: str = "", values: bool = True) -> None:
 
 def machine_memory() -> int:
     """Physical memory in bytes (the whole machine: a job alone may use most of it)."""
-    import os
-
     return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")

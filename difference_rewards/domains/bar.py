@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config.errors import ConfigError
+from ..options.errors import ConfigError
 from .outcome import StepOutcome
 
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
-from ..config import checks
-from ..config.errors import ConfigError
+from ..options import checks
+from ..options.errors import ConfigError
 
 
 @dataclass

@@ -21,6 +21,8 @@ from __future__ import annotations
 import torch
 from dr_robot import rover_core
 
+from .outcome import StepOutcome
+
 Tensor = torch.Tensor
 
 
@@ -299,8 +301,6 @@ class RoverDomain:
 
     def evaluate(self, pos: Tensor, pois, actions=None, states=None, poi_pairs=None):
         """G_t of every team at ``pos``, as a StepOutcome the rewards read."""
-        from .outcome import StepOutcome
-
         poi_pairs = self.poi_pairs(pos, pois) if poi_pairs is None else poi_pairs
         best, _, _ = poi_terms(poi_pairs[2], pois[1].unsqueeze(1), self.cfg.delta_min, self.cfg.radius, False)
         return StepOutcome(actions=actions, G=best.sum(-1), info=(pos, pois, poi_pairs), states=states)

@@ -13,6 +13,9 @@ import weakref
 
 import numpy as np
 
+from ..approximators.table import TableApproximator
+from ..domains.bar import BarDomain
+from ..rewards.evaluations import ApproxDifferenceReward, DifferenceReward, GlobalReward
 from .build import choose, load
 from .uniforms import uniform_filler
 
@@ -29,10 +32,6 @@ class _Params(ctypes.Structure):
 
 
 def unsupported(learner) -> str | None:
-    from ..approximators.table import TableApproximator
-    from ..domains.bar import BarDomain
-    from ..rewards.evaluations import ApproxDifferenceReward, DifferenceReward, GlobalReward
-
     if learner.cfg.exploration != "epsilon_greedy":
         return f"learner.exploration={learner.cfg.exploration}"
     if type(learner.domain) is not BarDomain:

@@ -13,6 +13,9 @@ import weakref
 
 import torch
 
+from ..approximators.mlp import MLPApproximator
+from ..rewards.critic import FitnessCriticReward
+from ..rewards.evaluations import ApproxDifferenceReward, DifferenceReward, GlobalReward
 from .build import choose, load
 
 _f32 = ctypes.POINTER(ctypes.c_float)
@@ -41,10 +44,6 @@ def static_reason(cfg) -> str | None:
 
 def unsupported(learner) -> str | None:
     """Why ``learner``'s setting cannot run fused (None if it can)."""
-    from ..approximators.mlp import MLPApproximator
-    from ..rewards.critic import FitnessCriticReward
-    from ..rewards.evaluations import ApproxDifferenceReward, DifferenceReward, GlobalReward
-
     dom = learner.domain
     if learner.device.type != "cpu":
         return f"device {learner.device} (the kernel is CPU-only)"

@@ -1,7 +1,7 @@
 """Learners: how agents turn rewards into behaviour. A new learner is a module here,
 its schema in ``configs.py``, one ``register`` call below (the domains it learns and
 its array backend) and ``conf/learner/<name>.yaml``."""
-from ..config.registry import register
+from ..options.registry import register
 from .configs import CCEAConfig, ValueTableConfig
 
 register("learner", "value_table", ValueTableConfig, "difference_rewards.learners.value_table:ValueTableLearner",

@@ -22,7 +22,10 @@ import numpy as np
 import torch
 from dr_robot import rover_core
 
+from ..fused.rover import fused_or_reason, static_reason
+from ..fused.torch_uniforms import rand_fn
 from ..nets import MLPShape, layers_forward, take_rows, to_layers
+from ..options import ConfigError
 
 
 def trial_generator(seed: int, device) -> torch.Generator:
@@ -46,9 +49,6 @@ class CCEALearner:
     def check_config(cfg) -> None:
         """``learner.engine=fused`` where the kernel cannot run is refused before compute
         (the compiler itself is found only when the learner is built)."""
-        from ..config import ConfigError
-        from ..fused.rover import static_reason
-
         why = static_reason(cfg) if cfg.learner.engine == "fused" else None
         if why:
             raise ConfigError("learner.engine", f"learner.engine=fused cannot run with {why}; use auto or eager")
@@ -66,15 +66,11 @@ class CCEALearner:
             approximator.init(self.gens, N, k)
         self.champion = self.pop[:, :, 0].clone()  # [R, N, n_params]
         self.generation = 0
-        from ..fused.rover import fused_or_reason
-
         # episodes and selection in C where supported; the eager torch code is the reference
         self.fused, self.engine = fused_or_reason(self, cfg.engine)
         # with the kernel, torch.rand's numbers drawn in C (the same numbers and states)
         self._rand = None
         if self.fused is not None and self.dtype == torch.float32:
-            from ..fused.torch_uniforms import rand_fn
-
             self._rand = rand_fn()
 
     @property

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 from dr_robot import rover_core
 
-from ..config import checks
-from ..config.errors import ConfigError
+from ..options import checks
+from ..options.errors import ConfigError
 from ..ema import EMA_FORMS
 
 EXPLORATION = ("epsilon_greedy", "softmax")

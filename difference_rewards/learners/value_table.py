@@ -24,6 +24,8 @@ from typing import Callable
 import numpy as np
 
 from ..ema import ema
+from ..fused.bar import fused_or_reason
+from ..options import ConfigError
 
 
 def order_keys(values: np.ndarray, actions) -> np.ndarray:
@@ -47,8 +49,6 @@ class ValueTableLearner:
     @staticmethod
     def check_config(cfg) -> None:
         """Refuse, before any record, what the action keys cannot hold."""
-        from ..config import ConfigError
-
         if cfg.domain.n_nights > 256:
             raise ConfigError("domain.n_nights", f"learner value_table supports at most 256 actions, got {cfg.domain.n_nights}")
         if cfg.learner.engine == "fused" and cfg.learner.exploration != "epsilon_greedy":
@@ -76,8 +76,6 @@ class ValueTableLearner:
         self.step = 0
         self._keys_stale = False
         self._greedy = None  # the fused kernel's greedy actions [T, N], kept current by it
-        from ..fused.bar import fused_or_reason
-
         # runs of steps in C where supported; this numpy code is the reference
         self.fused, self.engine = fused_or_reason(self, cfg.engine)
 

@@ -2,8 +2,9 @@
 
 ``core`` holds the two statistics; ``rover`` and ``bar`` draw random states and one
 agent's random move in each domain and evaluate every reward before and after;
-``run`` measures a trained checkpoint or a fresh setting and logs to MLflow;
-``cli`` is ``dr-factoredness``.
+``selection`` how well a reward picks a population's members. A job's config and
+checkpoint reach them through ``experiment.measure``; ``dr-factoredness`` is
+``commands.factoredness``.
 """
 from .configs import MeasureConfig
 from .core import Measurement

@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
-from ..config import checks
+from ..options import checks
 
 READINGS = ("delta", "literal")  # paper-notes row 17
 MEASURE_POIS = ("random", "trial")

@@ -22,13 +22,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..options import option
+
 
 def headline_functions(reward: str) -> tuple[str, str]:
     """The functions whose factoredness and learnability a run trained with ``reward``
     reports: the reward's own (its registered label: G, D, D_hat), except that a
     reward fitted from an approximator is judged by that approximation, G_hat (Sec. 5.4)."""
-    from ..config.registry import option
-
     opt = option("reward", reward)
     return ("G_hat" if opt.needs_approximator else opt.label), opt.label
 

@@ -3,7 +3,7 @@ or a module of its own), its schema in ``configs.py``, one ``register`` call bel
 (whether it needs an approximator or the domain's analytic counterfactual, the
 domains it works on where not every one, and its label in tables) and
 ``conf/reward/<name>.yaml``."""
-from ..config.registry import register
+from ..options.registry import register
 from .configs import (ApproxDifferenceRewardConfig, DifferenceRewardConfig, FitnessCriticRewardConfig,
                       GlobalRewardConfig)
 

@@ -14,7 +14,7 @@ import signal
 import threading
 import time
 
-from .interrupts import interrupt
+from ..base.interrupts import interrupt
 
 _WATCHING = False
 PARENT_GONE = threading.Event()

@@ -8,6 +8,7 @@ the mean G per setting (reward and the other swept options), the failed jobs nam
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from urllib.parse import urlparse
 
 import numpy as np
@@ -31,8 +32,6 @@ def ui_hint(uri: str, experiment_id: str | None = None, run_id: str | None = Non
         page = f"#/experiments/{experiment_id}" + (f"/runs/{run_id}" if run_id else "") + UI_VIEW
     if urlparse(uri).scheme in ("http", "https"):
         return f"open {uri.rstrip('/')}/{page}"
-    from pathlib import Path
-
     if uri.startswith("sqlite:///"):
         uri = "sqlite:///" + str(Path(uri[len("sqlite:///"):]).resolve())
     return f"mlflow ui --backend-store-uri {uri} --port {UI_PORT}, then open http://127.0.0.1:{UI_PORT}/{page}"

@@ -1,6 +1,7 @@
-"""Tracking: every trial recorded in MLflow (params, tags, metrics, artifacts)."""
-from ..config.registry import register
-from .configs import ServerTrackingConfig, TrackingConfig
+"""Tracking: every job recorded in MLflow (params, tags, metrics, artifacts).
 
-register("tracking", "sqlite", TrackingConfig)
-register("tracking", "server", ServerTrackingConfig)
+``mlflow_store``: the store and one run per job; ``preflight``: refusing a store that
+cannot be used, before any compute; ``resume``: which runs hold a job's result and
+which died; ``server``: ``dr-tracking-server``, a shared server on PostgreSQL. The
+tracking options' schema is ``config.tracking``.
+"""

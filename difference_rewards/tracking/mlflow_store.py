@@ -7,17 +7,25 @@ and the learning curve (``curve.csv``).
 from __future__ import annotations
 
 import csv
+import fcntl
+import importlib.metadata
 import json
+import logging
 import os
 import subprocess
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..runtime.interrupts import atomic
+from ..base.interrupts import atomic
+from ..config import Checked, from_yaml, trial_seeds
+from ..experiment.checkpoints import CheckpointError
+from .preflight import check_store, require_store
+from .resume import finished_run, process_tags
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
@@ -31,17 +39,13 @@ def client(uri: str):
     """An MlflowClient. The first one per sqlite file in a process opens the store under
     an exclusive file lock: MLflow creates and migrates the schema on first open, and
     two processes doing that at once on a fresh file break it for good."""
-    import logging
-
-    from mlflow.tracking import MlflowClient
+    from mlflow.tracking import MlflowClient  # mlflow: 2.5 s, not needed for --help or a refused config
 
     # MLflow's store logs each database error with its traceback before raising it: every
     # command reports it in one line (a job's FAILED run keeps the traceback)
     logging.getLogger("mlflow.store.db.utils").setLevel(logging.CRITICAL)
     if not uri.startswith("sqlite:///") or uri in _READY:
         return AtomicClient(MlflowClient(tracking_uri=uri))
-    import fcntl
-
     db = uri[len("sqlite:///"):]
     # the lock file sits beside the db, so every process on it finds the same one; the
     # block holds every interrupt, as a half-made schema breaks the file for good
@@ -100,18 +104,20 @@ def ensure_experiment(uri: str, name: str) -> str:
 def code_version() -> str:
     """The git commit of the checkout this package runs from, else ``v<version>`` of
     the installed package (a wheel has no git history)."""
-    from .. import __version__
-
+    try:
+        version = importlib.metadata.version("difference-rewards")
+    except importlib.metadata.PackageNotFoundError:  # run from a checkout that is not installed
+        version = "unknown"
     package = Path(__file__).resolve().parents[1]
     try:
         out = subprocess.run(["git", "-C", str(package), "rev-parse", "--show-toplevel", "HEAD"],
                              capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
-        return f"v{__version__}"
+        return f"v{version}"
     lines = out.stdout.split()
     if out.returncode == 0 and len(lines) == 2 and Path(lines[0]).resolve() == package.parent:
         return lines[1]
-    return f"v{__version__}"
+    return f"v{version}"
 
 
 def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, str]:
@@ -136,7 +142,7 @@ def write_checkpoint(folder: Path, state: dict[str, np.ndarray], spec: dict) -> 
 def metric_entities(step: int, metrics: dict[str, np.ndarray], seeds: list[int]) -> list:
     """MLflow Metrics for per-trial arrays: ``name`` (the mean over trials) and, with
     several trials, ``name/seed_<s>``."""
-    from mlflow.entities import Metric
+    from mlflow.entities import Metric  # mlflow: 2.5 s, as in client()
 
     ts = int(time.time() * 1000)
     out = []
@@ -161,11 +167,6 @@ def read_run(uri: str, run_id: str, extra: tuple[str, ...] = ()):
 
     Returns ``(run, cfg, state, texts)``; raises CheckpointError naming what is missing
     or unreadable (checkpoints load without pickles)."""
-    from ..runtime.checkpoints import CheckpointError
-    from ..config import from_yaml
-
-    from .preflight import require_store
-
     require_store(uri)
     c = client(uri)
     try:
@@ -189,6 +190,34 @@ def read_run(uri: str, run_id: str, extra: tuple[str, ...] = ()):
     return run, cfg, state, texts
 
 
+def job_tags(checked: Checked, choices: dict[str, str], overrides: str) -> dict[str, str]:
+    """The tags a job's run carries: options, seeds, scale, overrides, code version."""
+    cfg, commit = checked.cfg, code_version()
+    return {
+        **choices,
+        **process_tags(),
+        "config_digest": checked.digest,
+        "seed": str(cfg.seed),
+        "seeds": ",".join(str(s) for s in trial_seeds(cfg)),
+        "trials": str(cfg.trials),
+        "scale": cfg.scale,
+        "overrides": overrides,
+        "git_commit": commit,
+        "mlflow.source.git.commit": commit,
+        **{f"label.{k}": str(v) for k, v in cfg.labels.items()},
+    }
+
+
+@dataclass
+class Opened:
+    """How :meth:`RunTracker.open` found a job. ``finished``: the earlier FINISHED run
+    of its config (nothing was opened: the job is skipped); ``resumed``: its
+    interrupted run was reopened; else a new run was started."""
+
+    finished: Any = None
+    resumed: bool = False
+
+
 class RunTracker:
     """Records one job as one MLflow run (a child of the sweep's parent run, if any)."""
 
@@ -208,8 +237,41 @@ class RunTracker:
         self.run_id: str | None = None
         self.experiment_id: str | None = None
 
+    @classmethod
+    def for_job(cls, checked: Checked, checkpointed: bool) -> "RunTracker":
+        """The tracker of one job, before it has a run (no store access yet). With
+        checkpoints, metrics reach MLflow only with each checkpoint, so a resumed run
+        never logs a point twice."""
+        t = checked.cfg.tracking
+        return cls(t.uri, t.experiment, "", 10**9 if checkpointed else t.flush_every, checkpointed=checkpointed)
+
+    def open(self, checked: Checked, run_name: str, params: dict[str, Any], tags: dict[str, str],
+             parent_run_id: str | None = None, resume: dict | None = None, thorough: bool = True,
+             on_orphaned=None) -> Opened:
+        """Open the job's run: check the store (``thorough``: sqlite's quick_check too),
+        find a FINISHED run of its digest (returned, unless ``force``), else reopen the
+        interrupted run its checkpoint meta ``resume`` names, else start a new run with
+        ``params`` (a nested config, flattened here) and ``tags``; ``on_orphaned()`` is
+        called first when ``resume`` names a run that cannot be continued."""
+        check_store(self.uri, thorough=thorough)
+        store = client(self.uri)
+        experiment_id = ensure_experiment(self.uri, self.experiment)
+        done = finished_run(store, experiment_id, checked.digest)
+        if done is not None and not checked.cfg.force:
+            return Opened(finished=done)
+        self.run_name = checked.cfg.tracking.run_name or run_name
+        old_run = _resumable_run(store, resume, experiment_id)
+        if old_run is not None:
+            print(f"resuming run {old_run} from its checkpoint at step {resume['step']}")
+            self.reopen(old_run, resume["rows"], process_tags())
+            return Opened(resumed=True)
+        if resume is not None and on_orphaned is not None:
+            on_orphaned()
+        self.start(flatten(params), tags, parent_run_id)
+        return Opened()
+
     def start(self, params: dict[str, str], tags: dict[str, str], parent_run_id: str | None = None) -> str:
-        from mlflow.entities import Param, RunTag
+        from mlflow.entities import Param  # mlflow: 2.5 s, as in client()
 
         self._client = client(self.uri)
         exp_id = self.experiment_id = ensure_experiment(self.uri, self.experiment)
@@ -317,3 +379,19 @@ class RunTracker:
                     if attempt == 3:
                         raise
                     time.sleep(0.5)
+
+
+def _resumable_run(store, meta, experiment_id: str) -> str | None:
+    """The interrupted MLflow run a checkpoint belongs to, if it can be continued: it
+    exists in this store, is not FINISHED, and is in the configured experiment."""
+    if not meta or not meta.get("run_id"):
+        return None
+    try:
+        run = store.get_run(meta["run_id"])
+    except Exception:  # deleted, or another store
+        return None
+    if run.info.experiment_id != experiment_id:
+        print(f"checkpoint's run {run.info.run_id} is in another experiment ({run.info.experiment_id}, "
+              f"not {experiment_id}); not continuing it there")
+        return None
+    return run.info.run_id if run.info.status != "FINISHED" else None

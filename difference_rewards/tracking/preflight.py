@@ -1,16 +1,21 @@
 """Fail fast, before any compute, when the tracking store cannot be used."""
 from __future__ import annotations
 
+import importlib.util
 import os
+import sqlite3
 import urllib.error
 import urllib.request
 from pathlib import Path
+from contextlib import closing
 from urllib.parse import urlparse
+
+from ..base.errors import BadInput
 
 SQLITE_MAGIC = b"SQLite format 3\x00"
 
 
-class TrackingStoreError(RuntimeError):
+class TrackingStoreError(BadInput, RuntimeError):
     """The tracking store named by ``tracking.uri`` cannot be reached or used."""
 
     def __init__(self, uri: str, problem: str):
@@ -31,8 +36,6 @@ def check_store(uri: str, timeout: float = 5.0, thorough: bool = True) -> None:
     """Raise TrackingStoreError unless ``uri`` looks usable; no schema created.
     ``thorough``: also run sqlite's quick_check over an existing file (once per
     command: a sweep's jobs skip it, their parent did it)."""
-    import importlib.util
-
     scheme = urlparse(uri).scheme
     if scheme == "file":
         raise TrackingStoreError(uri, "MLflow's file store is in maintenance mode and not used here; give "
@@ -81,8 +84,6 @@ def _check_sqlite_file(uri: str, db: Path) -> None:
     a hot journal, which a read-only connection cannot roll back ("attempt to write a
     readonly database"): then the check opens it read-write, and sqlite restores the
     last committed state, as MLflow's own connection would."""
-    import sqlite3
-    from contextlib import closing
 
     def quick_check(mode: str) -> str:  # closed at once: a read-write handle must not linger
         with closing(sqlite3.connect(f"file:{db}?mode={mode}", uri=True, timeout=30)) as con:

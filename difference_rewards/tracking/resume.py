@@ -1,39 +1,13 @@
 """Resuming sweeps: which runs already hold a job's result, and which died.
 
-A job is identified by the digest of its resolved config (everything that decides
-its result: domain, reward, learner, approximator, seed, trials, scale, ...; not
-where it is recorded nor how progress shows). Re-running a sweep skips each job whose
-digest already has a FINISHED run; runs left RUNNING by a process that no longer
-exists (killed with SIGKILL, say) are marked KILLED.
+A job is identified by the digest of its resolved config (``config.digest``).
+Re-running a sweep skips each job whose digest already has a FINISHED run; runs left
+RUNNING by a process that no longer exists (killed with SIGKILL, say) are marked KILLED.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 import socket
-
-# Top-level keys that do not change a job's result.
-NOT_IN_DIGEST = ("tracking", "progress", "labels", "force", "state_dir")
-# Options added after runs were recorded, with the value that reproduces those runs:
-# at that value they stay out of the digest, so an earlier finished run still counts.
-ADDED_LATER = {"learner": {"action_noise": 0.0}, "measure": {"selection_at": "final"}}
-
-
-def config_digest(cfg) -> str:
-    """sha256 of the result-deciding part of a job's config (a typed Config)."""
-    from omegaconf import OmegaConf
-
-    container = OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True)
-    kept = {k: v for k, v in container.items() if k not in NOT_IN_DIGEST}
-    # how the learner computes (fused C or eager torch), not what: a finished run
-    # counts whichever engine ran it, and a checkpoint continues on either
-    if isinstance(kept.get("learner"), dict):
-        kept["learner"] = {k: v for k, v in kept["learner"].items() if k != "engine"}
-    for group, defaults in ADDED_LATER.items():
-        if isinstance(kept.get(group), dict):
-            kept[group] = {k: v for k, v in kept[group].items() if k not in defaults or v != defaults[k]}
-    return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
 def process_tags() -> dict[str, str]:

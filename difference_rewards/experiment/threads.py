@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import time
 
+import torch
+
 TRIAL_GENERATIONS = 2  # timed per thread count, after one untimed warm-up
 MIN_BUDGET = 100  # shorter runs take one thread without measuring
 
 
 def choose(build_learner, learner, in_worker: bool, budget: int) -> tuple[int, str]:
     """``(threads, why)``; ``build_learner()`` gives a fresh learner to time."""
-    import torch
-
     if in_worker:
         return 1, "one core per sweep worker"
     if getattr(learner, "fused", None) is not None:

@@ -1,7 +1,9 @@
-"""Errors a user sees: each names the problem and where it is."""
+"""The error a bad config value raises: it names the field and the problem."""
+from ..base.errors import BadInput
 
 
-class ConfigError(ValueError):
+
+class ConfigError(BadInput, ValueError):
     """A config value is invalid; the message names the field and the allowed range."""
 
     def __init__(self, field: str, problem: str):

@@ -6,16 +6,17 @@
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 from omegaconf import DictConfig
 
-from .config import Config, option, to_config, trial_seeds, validate
-from .runtime.checkpoints import check_shapes, load_state, save_state
-from .runtime.faults import inject, injected_fault
-from .runtime.heap import frozen_heap
-from .runtime.progress import progress_bar
+from ..base.heap import frozen_heap
+from ..base.progress import progress_bar
+from ..config import Checked, Config, check, option, trial_seeds
+from .checkpoints import check_shapes, load_state, save_state
+from .faults import inject, injected_fault
 
 
 @dataclass
@@ -42,16 +43,16 @@ class Result:
 class Experiment:
     """One job: ``cfg.trials`` batched trials of one domain/reward/learner setting."""
 
-    def __init__(self, cfg: Config | DictConfig, tracker=None, in_worker: bool = False, state_path=None):
-        """``state_path``: where this job keeps its full-state checkpoint (every
-        ``learner.checkpoint_every``); if one is there, the run continues from it."""
-        from .tracking.resume import config_digest
-
-        self.cfg = validate(to_config(cfg))
+    def __init__(self, cfg: Config | DictConfig | Checked, tracker=None, in_worker: bool = False, state_path=None):
+        """``cfg``: a config, validated here, or a :class:`~difference_rewards.config.Checked`
+        one (validated by the caller, not again). ``state_path``: where this job keeps its
+        full-state checkpoint (every ``learner.checkpoint_every``); if one is there, the
+        run continues from it."""
+        checked = check(cfg)
+        self.cfg, self.digest = checked.cfg, checked.digest
         self.tracker = tracker
         self.in_worker = in_worker
         self.state_path = state_path
-        self.digest = config_digest(self.cfg)
         self.seeds = trial_seeds(self.cfg)
 
     def build(self):
@@ -108,9 +109,9 @@ class Experiment:
                     self.tracker.flush()
 
         if option("learner", self.cfg.learner.name).backend == "torch":
-            import torch
+            import torch  # 2.3 s: a numpy learner's job (the bar) never loads it
 
-            from .runtime import threads
+            from . import threads  # torch, as above
 
             n, why = threads.choose(lambda: self.build()[3], learner, self.in_worker, learner.budget)
             torch.set_num_threads(n)
@@ -126,13 +127,13 @@ class Experiment:
             learner.run(budget, self.cfg.log_every, on_log, progress=bar, on_checkpoint=on_checkpoint)
         result.state = dict(learner.state_dict())
         if approximator is not None:
-            result.state.update({k: _numpy(v) for k, v in approximator.state_dict().items()})
+            result.state.update({k: numpy_state(v) for k, v in approximator.state_dict().items()})
         result.spec = self.spec
         if selection == "final":
             self._measure_selection(learner, approximator, result,
                                     log_step=result.steps[-1] if result.steps else None)
         if self.cfg.measure.samples > 0:  # factoredness / learnability of what was trained
-            from .measures.run import measure
+            from .measure import measure  # torch (2.3 s), for jobs that measure only
 
             m = measure(self.cfg, result.state, in_worker=self.in_worker)
             result.measured.update(m.metrics(self.cfg.reward.name))  # beside the selection measure
@@ -145,9 +146,7 @@ class Experiment:
         """Selection quality of G, D and (if this run's reward needs an approximator: D_hat,
         the fitness critic) its reading, under the reward's label, on the learner's
         populations as they are now (measures/selection.py), logged at ``log_step``."""
-        import dataclasses
-
-        from .measures.selection import selection_quality
+        from ..measures.selection import selection_quality  # torch (2.3 s), for CCEA jobs only
 
         def build(reward):  # this config with another reward (and no approximator), or as it is
             cfg = self.cfg
@@ -170,7 +169,7 @@ class Experiment:
     def _full_state(learner, approximator) -> dict[str, np.ndarray]:
         state = dict(learner.full_state())
         if approximator is not None:
-            state.update({k: _numpy(v) for k, v in approximator.state_dict().items()})
+            state.update({k: numpy_state(v) for k, v in approximator.state_dict().items()})
         return state
 
     def _resume(self, learner, approximator, result) -> None:
@@ -182,5 +181,5 @@ class Experiment:
         result.resumed_from = int(meta["step"])
 
 
-def _numpy(x):
+def numpy_state(x):
     return x.detach().cpu().numpy() if hasattr(x, "detach") else x

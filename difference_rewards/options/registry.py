@@ -1,6 +1,7 @@
 """The one registration of every option: its name, schema, class and capabilities.
 
-Each axis package registers its options in its ``__init__.py``::
+Each axis package registers its options in its ``__init__.py`` (they are all imported
+by ``config.schema``, which assembles the root config from them)::
 
     register("learner", "ccea", CCEAConfig, "difference_rewards.learners.ccea:CCEALearner",
              domains=("rover",), backend="torch")
@@ -18,6 +19,7 @@ from __future__ import annotations
 import importlib
 import os
 from dataclasses import dataclass
+from importlib.metadata import entry_points
 from typing import Any
 
 from .errors import ConfigError
@@ -25,7 +27,6 @@ from .errors import ConfigError
 AXES = ("domain", "reward", "learner", "approximator", "tracking")
 PLUGIN_GROUP = "difference_rewards.plugins"
 PLUGIN_ENV = "DR_PLUGINS"
-_BUILTIN = ("domains", "rewards", "learners", "approximators", "tracking")
 
 
 @dataclass(frozen=True)
@@ -88,16 +89,13 @@ def register(axis: str, name: str, schema: type, target: Any = None, **capabilit
 
 
 def ensure_loaded() -> None:
-    """Import the built-in axis packages (their registrations) and every plugin, once
-    (again only if ``$DR_PLUGINS`` changes)."""
+    """Import every plugin module, once (again only if ``$DR_PLUGINS`` changes). The
+    built-in options are registered by their packages, which ``difference_rewards``
+    imports first (through ``config.schema``)."""
     global _loaded_for
     wanted = os.environ.get(PLUGIN_ENV, "")
     if _loaded_for == wanted:
         return
-    for pkg in _BUILTIN:
-        importlib.import_module(f"difference_rewards.{pkg}")
-    from importlib.metadata import entry_points
-
     modules = [ep.value for ep in entry_points(group=PLUGIN_GROUP)]
     modules += [m.strip() for m in wanted.split(",") if m.strip()]
     for module in modules:

@@ -15,10 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..base.errors import BadInput
+
 FORMAT = "difference-rewards/state/v1"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(BadInput, ValueError):
     """A checkpoint that cannot be used: corrupt, truncated, foreign or mismatched."""
 
     def __init__(self, path, problem: str):

@@ -1,4 +1,6 @@
-"""Hydra callback: set up the MLflow store and the sweep's parent run before jobs start.
+"""A sweep's orchestration in the parent process: the Hydra callback that sets up
+the MLflow store and the parent run before jobs start, the jobs a sweep expands to,
+its progress bar, and its summary at the end.
 
 Two joblib workers that open a fresh sqlite store at once race to create its schema
 (see docs/stack-notes), so the parent process creates the database, the experiment
@@ -7,20 +9,43 @@ for the jobs (and for the analysis, which finds a sweep's runs there).
 """
 from __future__ import annotations
 
+import csv
+import itertools
 import json
 import sys
+import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hydra.core.hydra_config import HydraConfig
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.utils import JobStatus
 from hydra.experimental.callback import Callback
+from hydra.types import RunMode
 from omegaconf import DictConfig
+
+from ..base.errors import first_line
+from ..base.progress import progress_bar
+from ..options import ConfigError
+from ..tracking.mlflow_store import client, code_version, ensure_experiment
+from ..tracking.preflight import TrackingStoreError, check_store
+from ..tracking.resume import mark_dead_runs, process_tags
+from .summary import sweep_table
 
 SWEEP_FILE = "mlflow_sweep.json"
 JOBS_DIR = "jobs"  # one record per finished job: <num>.json with its status
 ACTIVE_SWEEPS: list[str] = []  # sweep dirs started in this process (for the summary)
 _PROGRESS: dict[str, "SweepProgress"] = {}  # sweep dir -> its progress bar, in the parent
 _JOB_START: list[float | None] = [None]  # when this worker's current job started
+
+
+@dataclass(frozen=True)
+class JobFailure:
+    """What a sweep job returns when it fails, with the one-line reason."""
+
+    error: str
 
 
 def read_sweep_info(sweep_dir: str) -> dict[str, Any] | None:
@@ -32,9 +57,6 @@ class MlflowSweepCallback(Callback):
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         """Refuse a bad launcher setting or store in one line, exit 2 (SystemExit passes
         Hydra's callback wrapper, which turns any Exception into a warning and goes on)."""
-        from ..config import ConfigError
-        from .preflight import TrackingStoreError
-
         try:
             _check_launcher(config.hydra.launcher)
             if config.tracking.enabled:
@@ -44,15 +66,9 @@ class MlflowSweepCallback(Callback):
             raise SystemExit(2) from None
 
     def _start_sweep(self, config: DictConfig) -> None:
-        from .mlflow_store import client, code_version, ensure_experiment
-        from .preflight import check_store
-        from .resume import process_tags
-
         uri, name = config.tracking.uri, config.tracking.experiment
         check_store(uri)  # before any job starts
         exp_id = ensure_experiment(uri, name)
-        from .resume import mark_dead_runs
-
         store = client(uri)
         killed = mark_dead_runs(store, store.search_runs([exp_id], filter_string="attributes.status = 'RUNNING'"))
         if killed:
@@ -74,7 +90,7 @@ class MlflowSweepCallback(Callback):
         jobs.mkdir(exist_ok=True)
         ACTIVE_SWEEPS.append(str(sweep_dir))
         info = {
-            "jobs": _expected_jobs(overrides),
+            "jobs": expand_sweep(overrides),
             "tracking_uri": uri,
             "experiment": name,
             "experiment_id": exp_id,
@@ -89,17 +105,11 @@ class MlflowSweepCallback(Callback):
 
     def on_job_end(self, config: DictConfig, job_return: Any, **kwargs: Any) -> None:
         """In the worker: record how the job ended, for the sweep's summary."""
-        from hydra.core.hydra_config import HydraConfig
-        from hydra.core.utils import JobStatus
-        from hydra.types import RunMode
-
         hc = HydraConfig.get()
         if hc.mode != RunMode.MULTIRUN:
             return
         jobs = Path(str(hc.sweep.dir)) / JOBS_DIR
         jobs.mkdir(parents=True, exist_ok=True)
-        from ..runtime.job import JobFailure
-
         value = job_return._return_value
         failed = job_return.status == JobStatus.FAILED or isinstance(value, JobFailure)
         record = {
@@ -117,8 +127,6 @@ class MlflowSweepCallback(Callback):
 def _close_dead_children(c, info: dict, wait: float = 10.0) -> None:
     """After an interrupt, the job runs whose workers were stopped (joblib ends them
     without a word) are closed KILLED as their processes go."""
-    from .resume import mark_dead_runs
-
     query = f"tags.mlflow.parentRunId = '{info['parent_run_id']}' and attributes.status = 'RUNNING'"
     deadline = time.monotonic() + wait
     while True:
@@ -130,8 +138,6 @@ def _close_dead_children(c, info: dict, wait: float = 10.0) -> None:
 
 
 def _write_table(sweep_dir: Path, table: list[dict], text: str) -> None:
-    import csv
-
     (sweep_dir / "summary.md").write_text(f"```\n{text}\n```\n")
     with open(sweep_dir / "summary.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=["num", "overrides", "status", "G", "seconds", "error"])
@@ -145,10 +151,6 @@ class SweepProgress:
     fed by the records the workers write; quiet in CI and without a terminal."""
 
     def __init__(self, jobs_dir: Path, total: int, mode: str = "auto"):
-        import threading
-
-        from ..runtime.progress import progress_bar
-
         self.jobs_dir, self.total = jobs_dir, total
         self.bar = progress_bar(total, "sweep", mode, unit="job")
         self.stop = threading.Event()
@@ -182,20 +184,27 @@ class SweepProgress:
 
 def _check_launcher(launcher) -> None:
     """joblib's ``n_jobs``: a whole number, not 0 (-1: one per core)."""
-    from ..config import ConfigError
-
     n = launcher.get("n_jobs") if launcher is not None else None
     if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n == 0):
         raise ConfigError("hydra.launcher.n_jobs", f"must be a whole number of workers >= 1 (or -1: one per core), got {n!r}")
 
 
-def _expected_jobs(overrides: list[str]) -> list[list[str]]:
-    """The jobs a sweep's overrides expand to, as Hydra's basic sweeper orders them."""
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    parsed = OverridesParser.create().parse_overrides(overrides)
-    return [job for batch in BasicSweeper.split_arguments(parsed, None) for job in batch]
+def expand_sweep(overrides: list[str]) -> list[list[str]]:
+    """The jobs a sweep's overrides expand to, in the order Hydra's basic sweeper runs
+    them: the product of each key's values, the first key slowest; a key given twice
+    keeps its first place and its last values (tests/test_layers.py holds this to
+    Hydra's own expansion)."""
+    by_key: dict[str, list[str]] = {}
+    for o in OverridesParser.create().parse_overrides(overrides):
+        key = o.get_key_element()
+        if not o.is_sweep_override():
+            by_key[key] = [f"{key}={o.get_value_element_as_str()}"]
+        elif o.is_discrete_sweep():
+            by_key[key] = [f"{key}={v}" for v in o.sweep_string_iterator()]
+        else:  # a range or interval to sample: for a sweeper plugin, not the basic one
+            raise ConfigError(key, f"a {o.value_type.name.lower()} sweep needs a sweeper plugin; give the values "
+                              f"as a list (a,b,c) or range(start,stop)")
+    return [list(job) for job in itertools.product(*by_key.values())]
 
 
 def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = False) -> list[dict]:
@@ -205,8 +214,6 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = F
     ``summary.csv`` and onto the parent run, close that run (KILLED if
     ``interrupted``); return the failed jobs. A sweep ``refused`` before any job ran
     (its error already said why) prints nothing."""
-    from ..runtime.summary import sweep_table
-
     progress = _PROGRESS.pop(sweep_dir, None)
     if progress is not None:
         progress.close()
@@ -227,9 +234,6 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = F
         print(f"\nsweep {sweep_dir}: {len(table) - len(bad)} of {len(table)} jobs completed\n{text}", flush=True)
     _write_table(Path(sweep_dir), table, text)
     if info.get("parent_run_id"):
-        from ..commands.errors import first_line
-        from .mlflow_store import client
-
         status = "KILLED" if interrupted else "FAILED" if bad else "FINISHED"
         try:
             c = client(info["tracking_uri"])

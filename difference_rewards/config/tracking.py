@@ -1,10 +1,11 @@
-"""Typed config schema of the tracking options (``conf/tracking/*.yaml``)."""
+"""Typed config schema of the tracking options (``conf/tracking/*.yaml``): where a
+job's runs are recorded. The store itself is the ``tracking`` package, above."""
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
 
-from ..config import checks
+from ..options import ConfigError, checks, register
 
 # The store every command uses unless told otherwise: sqlite in the working directory.
 DEFAULT_URI = "sqlite:///mlflow.db"
@@ -30,8 +31,6 @@ class TrackingConfig:
     flush_every: int = 200
 
     def validate(self, prefix: str = "tracking") -> None:
-        from ..config.errors import ConfigError
-
         checks.positive(f"{prefix}.flush_every", self.flush_every)
         if not self.experiment.strip():
             raise ConfigError(f"{prefix}.experiment", "must name an MLflow experiment, got an empty name")
@@ -55,8 +54,6 @@ class ServerTrackingConfig(TrackingConfig):
     def validate(self, prefix: str = "tracking") -> None:
         super().validate(prefix)
         if not self.uri.startswith(("http://", "https://")):
-            from ..config.errors import ConfigError
-
             raise ConfigError(f"{prefix}.uri", f"tracking=server needs an http(s) server URI, got {self.uri!r}")
 
 
@@ -65,3 +62,7 @@ def add_uri_option(parser, default: str = DEFAULT_URI) -> None:
     (a subcommand passes ``argparse.SUPPRESS``: given there, it wins; else the main one)."""
     parser.add_argument("--tracking-uri", "--uri", dest="uri", default=default,
                         help=f"MLflow tracking URI (default: {DEFAULT_URI})")
+
+
+register("tracking", "sqlite", TrackingConfig)
+register("tracking", "server", ServerTrackingConfig)

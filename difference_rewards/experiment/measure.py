@@ -1,17 +1,18 @@
 """Measure a job's setting, trained (from its checkpoint state) or fresh.
 
-A new domain adds its sampler to :data:`SAMPLERS`.
+The statistics and the samplers are the ``measures`` package; this module brings
+them a job's config and checkpoint. A new domain adds its sampler to :data:`SAMPLERS`.
 """
 from __future__ import annotations
 
 import numpy as np
 import torch
 
+from ..base.progress import progress_bar
 from ..config import Config, option, trial_seeds
-from ..runtime.progress import progress_bar
-from .bar import measure_bar
-from .core import Measurement
-from .rover import Approximation, VisitedStates, measure_rover
+from ..measures.bar import measure_bar
+from ..measures.core import Measurement
+from ..measures.rover import Approximation, VisitedStates, measure_rover
 
 
 def _bar(cfg: Config, domain, state, seeds, n, bar):

@@ -1,0 +1,20 @@
+"""The errors a user caused, and the line of an error's message that a user reads.
+
+Each layer defines its own errors (``ConfigError``, ``CheckpointError``,
+``TrackingStoreError``, ``LaunchError``, ...); those that mean "what you gave cannot be
+used" derive from :class:`BadInput`, so a command ends them with exit 2 without knowing
+every layer's classes.
+"""
+from __future__ import annotations
+
+
+class BadInput(Exception):
+    """An error caused by what the user gave (a config, a checkpoint, a store, a
+    bundle): a command ends it in one line with exit 2, not 1."""
+
+
+def first_line(e: BaseException) -> str:
+    """The line of an error's message that says what happened (SQLAlchemy puts a
+    remark about autoflush before the database's own error)."""
+    lines = [s for s in str(e).strip().splitlines() if s.strip() and not s.startswith("(raised as a result of")]
+    return lines[0] if lines else ""
