@@ -1,4 +1,4 @@
-"""An interrupt waits for a tracking-store call to end (runtime/interrupts.py)."""
+"""An interrupt waits for a tracking-store call to end (base/interrupts.py)."""
 import subprocess
 import sys
 

@@ -354,7 +354,9 @@ def test_an_unexpected_error_is_reported_once_without_running_the_command_again(
     """An error outside the jobs ends in one line, exit 1: the failing call is not
     repeated (Hydra's own report once ran a whole sweep a second time)."""
     from difference_rewards.commands import train
+    from difference_rewards.config import register_configs
 
+    register_configs()  # as main() does before run_hydra
     monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
     monkeypatch.chdir(tmp_path)  # Hydra's run folder
     monkeypatch.setattr(sys, "argv", ["dr-train", "scale=smoke"])
@@ -365,14 +367,17 @@ def test_an_unexpected_error_is_reported_once_without_running_the_command_again(
         raise RuntimeError("boom")
 
     assert train.run_hydra(task) == 1 and calls == [1]
-    err = capsys.readouterr().err
-    assert err.strip().splitlines() == ["error: RuntimeError: boom (HYDRA_FULL_ERROR=1 shows the traceback)"], err
+    err = capsys.readouterr().err  # Hydra logs the failed job's overrides first; then our one line
+    assert err.strip().splitlines()[-1] == "error: RuntimeError: boom (HYDRA_FULL_ERROR=1 shows the traceback)", err
+    assert "Traceback" not in err and err.count("boom") == 1, err
     assert "HYDRA_FULL_ERROR" not in os.environ  # set for Hydra's call only
 
 
 def test_hydra_full_error_still_shows_the_traceback(monkeypatch, tmp_path):
     from difference_rewards.commands import train
+    from difference_rewards.config import register_configs
 
+    register_configs()
     monkeypatch.setenv("HYDRA_FULL_ERROR", "1")
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(sys, "argv", ["dr-train", "scale=smoke"])

@@ -29,9 +29,9 @@ from ..runtime.sweep import ACTIVE_SWEEPS, summarize_sweep
 from .errors import hydra_one_line, is_bad_input, one_line
 
 PARENT_ENV = "DR_TRAIN_PID"  # the dr-train process, as its workers see it
-# Whether the user asked for tracebacks (HYDRA_FULL_ERROR=1), as the jobs see it: dr-train
-# sets HYDRA_FULL_ERROR=1 itself, so that Hydra raises its errors to main() to be told in
-# one line, instead of printing a report of its own
+# Whether the user asked for tracebacks (HYDRA_FULL_ERROR=1), as the jobs see it: run_hydra
+# sets HYDRA_FULL_ERROR=1 itself, so that Hydra raises its errors to be told in one line,
+# instead of printing a report of its own
 TRACEBACKS_ENV = "DR_TRAIN_TRACEBACKS"
 
 

@@ -31,7 +31,7 @@ class Result:
     resumed_from: int | None = None  # the checkpoint step a resumed run continued from
     measured: dict[str, np.ndarray] = field(default_factory=dict)  # factoredness etc., if measured
     engine: str = ""  # what ran the learner's inner loop, e.g. "fused" or "eager (<why>)"
-    threads: str = ""  # torch threads and why (runtime/threads.py)
+    threads: str = ""  # torch threads and why (experiment/threads.py)
 
     def final(self, name: str) -> np.ndarray:
         return self.curve[name][-1]

@@ -43,4 +43,4 @@ def watch_parent(interval: float = 0.5, grace: float = 20.0) -> None:
 
 
 def _interrupted(signum, frame):
-    interrupt(KeyboardInterrupt())  # after a store call in progress (runtime/interrupts.py)
+    interrupt(KeyboardInterrupt())  # after a store call in progress (base/interrupts.py)

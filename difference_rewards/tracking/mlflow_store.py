@@ -59,7 +59,7 @@ def client(uri: str):
 
 class AtomicClient:
     """An MlflowClient whose calls an interrupt waits for: one raised inside a store call
-    can leave the sqlite file locked, and the run then cannot be closed (runtime/interrupts.py)."""
+    can leave the sqlite file locked, and the run then cannot be closed (base/interrupts.py)."""
 
     def __init__(self, inner):
         self._inner = inner
