@@ -14,7 +14,7 @@
 # %% tags=["parameters"]
 sweep = "factoredness"
 scale = "smoke"
-tracking_uri = None  # None: the default store (tracking.configs.DEFAULT_URI)
+tracking_uri = None  # None: the default store (config.tracking.DEFAULT_URI)
 out_dir = "analysis/out"
 
 # %%

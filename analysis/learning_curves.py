@@ -10,7 +10,7 @@
 # %% tags=["parameters"]
 sweep = "figure3"
 scale = "smoke"
-tracking_uri = None  # None: the default store (tracking.configs.DEFAULT_URI)
+tracking_uri = None  # None: the default store (config.tracking.DEFAULT_URI)
 out_dir = "analysis/out"
 
 # %%

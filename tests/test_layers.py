@@ -15,9 +15,10 @@ from pathlib import Path
 import pytest
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper  # Hydra's own order, to hold ours to
 from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.errors import HydraException
 
 import difference_rewards.config.digest as digest_module
-from difference_rewards.config import ConfigError, compose
+from difference_rewards.config import compose
 from difference_rewards.experiment import Experiment
 from difference_rewards.runtime.job import prepare
 from difference_rewards.runtime.sweep import expand_sweep
@@ -124,15 +125,16 @@ def test_imports_sit_at_the_top_unless_they_say_what_deferring_saves():
     ["seed=0,1", "reward=global", "seed=5,6,7"],  # a key given twice: its first place, its last values
     ["+labels.x=a,b", "learner.epsilon=0.1", "trials=1,2"],
     ["experiment=figure2_bar,figure3_rover10", "hydra.sweep.dir=x"],
-    ["learner.epsilon=interval(0,1)", "seed=1"],  # a range to sample: Hydra refuses it, and so do we
+    ["learner.epsilon=interval(0,1)", "seed=1"],  # a range to sample: the basic sweeper refuses it
 ])
 def test_the_sweep_expands_in_hydras_own_order(overrides):
     parsed = OverridesParser.create().parse_overrides(overrides)
     if any(o.is_sweep_override() and not o.is_discrete_sweep() for o in parsed):
-        with pytest.raises(Exception):
+        with pytest.raises(HydraException) as hydras:
             BasicSweeper.split_arguments(parsed, None)
-        with pytest.raises(ConfigError):
+        with pytest.raises(HydraException) as ours:
             expand_sweep(overrides)
+        assert str(ours.value) == str(hydras.value)
         return
     hydra_jobs = [job for batch in BasicSweeper.split_arguments(parsed, None) for job in batch]
     assert expand_sweep(overrides) == hydra_jobs

@@ -5,3 +5,5 @@ user reads; ``interrupts``: blocks that Ctrl-C and SIGTERM wait for; ``progress`
 progress bars, quiet in CI and in workers; ``heap``: the garbage collector kept off
 long-lived objects during a run.
 """
+
+__version__ = "0.1.0"  # the package's version (pyproject.toml's); tags a run that has no git commit

@@ -22,6 +22,7 @@ from typing import Any
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.utils import JobStatus
+from hydra.errors import HydraException
 from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from omegaconf import DictConfig
@@ -89,8 +90,12 @@ class MlflowSweepCallback(Callback):
                 old.unlink()
         jobs.mkdir(exist_ok=True)
         ACTIVE_SWEEPS.append(str(sweep_dir))
+        try:
+            expected = expand_sweep(overrides)
+        except HydraException:  # a sweeper plugin's sweep (or a glob): the summary lists the jobs that reported
+            expected = None
         info = {
-            "jobs": expand_sweep(overrides),
+            "jobs": expected,
             "tracking_uri": uri,
             "experiment": name,
             "experiment_id": exp_id,
@@ -98,7 +103,7 @@ class MlflowSweepCallback(Callback):
             "overrides": overrides,
         }
         (sweep_dir / SWEEP_FILE).write_text(json.dumps(info, indent=2))
-        _PROGRESS[str(sweep_dir)] = SweepProgress(jobs, len(info["jobs"]), config.get("progress", "auto"))
+        _PROGRESS[str(sweep_dir)] = SweepProgress(jobs, len(expected) if expected else None, config.get("progress", "auto"))
 
     def on_job_start(self, config: DictConfig, **kwargs: Any) -> None:
         _JOB_START[0] = time.monotonic()
@@ -193,7 +198,8 @@ def expand_sweep(overrides: list[str]) -> list[list[str]]:
     """The jobs a sweep's overrides expand to, in the order Hydra's basic sweeper runs
     them: the product of each key's values, the first key slowest; a key given twice
     keeps its first place and its last values (tests/test_layers.py holds this to
-    Hydra's own expansion)."""
+    Hydra's own expansion). A sweep the basic sweeper cannot expand (a range to
+    sample, for a sweeper plugin) raises HydraException, as that sweeper does."""
     by_key: dict[str, list[str]] = {}
     for o in OverridesParser.create().parse_overrides(overrides):
         key = o.get_key_element()
@@ -201,9 +207,8 @@ def expand_sweep(overrides: list[str]) -> list[list[str]]:
             by_key[key] = [f"{key}={o.get_value_element_as_str()}"]
         elif o.is_discrete_sweep():
             by_key[key] = [f"{key}={v}" for v in o.sweep_string_iterator()]
-        else:  # a range or interval to sample: for a sweeper plugin, not the basic one
-            raise ConfigError(key, f"a {o.value_type.name.lower()} sweep needs a sweeper plugin; give the values "
-                              f"as a list (a,b,c) or range(start,stop)")
+        else:  # an interval to sample: for a sweeper plugin, not the basic one
+            raise HydraException(f"BasicSweeper does not support sweep type : {o.value_type.name}")
     return [list(job) for job in itertools.product(*by_key.values())]
 
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import csv
 import fcntl
-import importlib.metadata
 import json
 import logging
 import os
@@ -21,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..base import __version__
 from ..base.interrupts import atomic
 from ..config import Checked, from_yaml, trial_seeds
 from ..experiment.checkpoints import CheckpointError
@@ -104,20 +104,16 @@ def ensure_experiment(uri: str, name: str) -> str:
 def code_version() -> str:
     """The git commit of the checkout this package runs from, else ``v<version>`` of
     the installed package (a wheel has no git history)."""
-    try:
-        version = importlib.metadata.version("difference-rewards")
-    except importlib.metadata.PackageNotFoundError:  # run from a checkout that is not installed
-        version = "unknown"
     package = Path(__file__).resolve().parents[1]
     try:
         out = subprocess.run(["git", "-C", str(package), "rev-parse", "--show-toplevel", "HEAD"],
                              capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
-        return f"v{version}"
+        return f"v{__version__}"
     lines = out.stdout.split()
     if out.returncode == 0 and len(lines) == 2 and Path(lines[0]).resolve() == package.parent:
         return lines[1]
-    return f"v{version}"
+    return f"v{__version__}"
 
 
 def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, str]:
