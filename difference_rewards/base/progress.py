@@ -4,10 +4,10 @@ from __future__ import annotations
 import os
 import sys
 
-from tqdm.auto import tqdm
-
 
 def progress_bar(total: int, desc: str, mode: str = "auto", in_worker: bool = False, unit: str = "step"):
+    from tqdm.auto import tqdm  # tqdm.auto: 0.12 s (asyncio, its notebook check), not needed for --help or a refused config
+
     if mode == "on":
         disable = False
     elif mode == "off":

@@ -4,8 +4,6 @@ from __future__ import annotations
 import importlib.util
 import os
 import sqlite3
-import urllib.error
-import urllib.request
 from pathlib import Path
 from contextlib import closing
 from urllib.parse import urlparse
@@ -103,6 +101,9 @@ def _check_sqlite_file(uri: str, db: Path) -> None:
 
 
 def _check_server(uri: str, timeout: float) -> None:
+    import urllib.error  # urllib.request: 50 ms (ssl, http.client), for server stores only
+    import urllib.request
+
     url = uri.rstrip("/") + "/health"
     try:
         with urllib.request.urlopen(url, timeout=timeout) as resp:
