@@ -10,7 +10,17 @@ from __future__ import annotations
 
 class BadInput(Exception):
     """An error caused by what the user gave (a config, a checkpoint, a store, a
-    bundle): a command ends it in one line with exit 2, not 1."""
+    bundle): a command ends it in one line with exit 2, not 1.
+
+    ``parts``: the subclass's own constructor arguments (default: the message), from
+    which the error is rebuilt when it crosses processes (a joblib worker's error)."""
+
+    def __init__(self, message: str, *parts):
+        self.parts = parts or (message,)
+        super().__init__(message)
+
+    def __reduce__(self):
+        return type(self), self.parts
 
 
 def first_line(e: BaseException) -> str:

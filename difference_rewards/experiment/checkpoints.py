@@ -25,10 +25,7 @@ class CheckpointError(BadInput, ValueError):
 
     def __init__(self, path, problem: str):
         self.path, self.problem = path, problem
-        super().__init__(f"checkpoint {str(path)!r} refused: {problem}")
-
-    def __reduce__(self):  # rebuilt from both arguments when it crosses processes
-        return type(self), (self.path, self.problem)
+        super().__init__(f"checkpoint {str(path)!r} refused: {problem}", path, problem)
 
 
 def save_state(path: Path, state: dict[str, np.ndarray], meta: dict) -> None:

@@ -8,7 +8,4 @@ class ConfigError(BadInput, ValueError):
 
     def __init__(self, field: str, problem: str):
         self.field, self.problem = field, problem
-        super().__init__(f"invalid config: {field}: {problem}")
-
-    def __reduce__(self):  # rebuilt from both arguments when it crosses processes
-        return type(self), (self.field, self.problem)
+        super().__init__(f"invalid config: {field}: {problem}", field, problem)

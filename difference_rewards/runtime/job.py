@@ -20,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from ..config import Checked, check
 from ..experiment import Experiment
 from ..experiment.checkpoints import load_state
-from ..tracking.mlflow_store import RunTracker, job_tags
+from ..tracking.mlflow_store import RunTracker
 from .lease import LeaseError, lease
 from .summary import run_summary
 from .sweep import JobFailure, read_sweep_info
@@ -108,13 +108,13 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
 def _open(job: Job, hydra_cfg, multirun: bool, tracker: RunTracker):
     """Open ``tracker``'s run for the job; return the earlier run instead when the job finished before."""
     choices = {g: str(hydra_cfg.runtime.choices.get(g)) for g in GROUPS}
-    overrides = " ".join(hydra_cfg.overrides.task)
     info = read_sweep_info(str(hydra_cfg.sweep.dir)) if multirun else None
     opened = tracker.open(
         job.checked,
         run_name=f"{choices['domain']}-{choices['reward']}-seed{job.cfg.seed}",
         params=OmegaConf.to_container(job.composed, resolve=True),
-        tags=job_tags(job.checked, choices, overrides),
+        choices=choices,
+        overrides=" ".join(hydra_cfg.overrides.task),
         parent_run_id=info["parent_run_id"] if info else None,
         resume=job.resume_meta,
         thorough=not multirun,  # a sweep's parent checked the whole file

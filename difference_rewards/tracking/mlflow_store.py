@@ -241,14 +241,15 @@ class RunTracker:
         t = checked.cfg.tracking
         return cls(t.uri, t.experiment, "", 10**9 if checkpointed else t.flush_every, checkpointed=checkpointed)
 
-    def open(self, checked: Checked, run_name: str, params: dict[str, Any], tags: dict[str, str],
+    def open(self, checked: Checked, run_name: str, params: dict[str, Any], choices: dict[str, str], overrides: str,
              parent_run_id: str | None = None, resume: dict | None = None, thorough: bool = True,
              on_orphaned=None) -> Opened:
         """Open the job's run: check the store (``thorough``: sqlite's quick_check too),
         find a FINISHED run of its digest (returned, unless ``force``), else reopen the
         interrupted run its checkpoint meta ``resume`` names, else start a new run with
-        ``params`` (a nested config, flattened here) and ``tags``; ``on_orphaned()`` is
-        called first when ``resume`` names a run that cannot be continued."""
+        ``params`` (a nested config, flattened here) and :func:`job_tags` of ``choices``
+        and ``overrides``; ``on_orphaned()`` is called first when ``resume`` names a run
+        that cannot be continued."""
         check_store(self.uri, thorough=thorough)
         store = client(self.uri)
         experiment_id = ensure_experiment(self.uri, self.experiment)
@@ -263,7 +264,7 @@ class RunTracker:
             return Opened(resumed=True)
         if resume is not None and on_orphaned is not None:
             on_orphaned()
-        self.start(flatten(params), tags, parent_run_id)
+        self.start(flatten(params), job_tags(checked, choices, overrides), parent_run_id)
         return Opened()
 
     def start(self, params: dict[str, str], tags: dict[str, str], parent_run_id: str | None = None) -> str:

@@ -18,10 +18,7 @@ class TrackingStoreError(BadInput, RuntimeError):
 
     def __init__(self, uri: str, problem: str):
         self.uri, self.problem = uri, problem
-        super().__init__(f"tracking store {uri!r} cannot be used: {problem}")
-
-    def __reduce__(self):  # rebuilt from both arguments when it crosses processes
-        return type(self), (self.uri, self.problem)
+        super().__init__(f"tracking store {uri!r} cannot be used: {problem}", uri, problem)
 
 
 # database URI schemes and the module SQLAlchemy needs for each (MLflow's database stores)
