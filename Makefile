@@ -3,7 +3,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: run test lint benchmark
+.PHONY: run test lint docs benchmark
 
 # uv installs the pins: parallel downloads, and .pyc files written on every core (CI sets
 # PYTHONDONTWRITEBYTECODE, so none would be written later). About 2 min against pip's 4.5.
@@ -28,8 +28,11 @@ run: $(BIN)/dr-train          ## the main job: bar problem, D_hat, quick scale, 
 test: $(BIN)/dr-train         ## the test suite (benchmarks excluded), each test file on one of 2 workers
 	MLFLOW_DISABLE_TELEMETRY=true $(BIN)/python -m pytest -n 2 --dist loadfile $(ARGS)
 
-lint: $(BIN)/dr-train         ## the layers' import contracts (pyproject.toml [tool.importlinter]; ARCHITECTURE.md)
+lint: $(BIN)/dr-train         ## the layers' import contracts (pyproject.toml [tool.importlinter]; docs/architecture.md)
 	$(BIN)/lint-imports --no-cache
+
+docs: $(BIN)/dr-train         ## the docs site (docs/, mkdocs.yml) into site/; --strict: a broken link or a missing page fails
+	NO_MKDOCS_2_WARNING=1 DISABLE_MKDOCS_2_WARNING=true $(BIN)/mkdocs build --strict --quiet
 
 benchmark: $(BIN)/dr-train
 	$(BIN)/python benchmarks/bench_bar.py

@@ -1,4 +1,4 @@
-"""The README's Layout block is the tree: every path it names exists, and every module
+"""The Layout block of the contributing docs is the tree: every path it names exists, and every module
 of the package is named in it."""
 import re
 from pathlib import Path
@@ -8,7 +8,7 @@ PACKAGE = ROOT / "difference_rewards"
 
 
 def layout_block() -> list[str]:
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "contributing.md").read_text()
     section = text.split("\n## Layout\n", 1)[1]
     return section.split("```", 2)[1].strip("\n").splitlines()
 
@@ -35,9 +35,9 @@ def test_every_path_in_the_layout_block_exists():
         if "<" in rel:  # a pattern such as conf/<axis>/<option>.yaml: its fixed part exists
             assert (ROOT / rel.split("<")[0]).exists(), rel
             continue
-        assert path.exists(), f"README Layout names {rel}, which does not exist"
+        assert path.exists(), f"docs/contributing.md Layout names {rel}, which does not exist"
         for name in described:
-            assert (path / name).exists(), f"README Layout says {rel} holds {name}; it does not"
+            assert (path / name).exists(), f"docs/contributing.md Layout says {rel} holds {name}; it does not"
 
 
 def test_every_module_of_the_package_is_in_the_layout_block():
@@ -47,8 +47,8 @@ def test_every_module_of_the_package_is_in_the_layout_block():
     for item in sorted(PACKAGE.iterdir()):
         if item.name.startswith(("_", ".")) or item.suffix not in (".py", "") or item.name == "__pycache__":
             continue
-        assert item in described, f"README Layout does not list difference_rewards/{item.name}"
+        assert item in described, f"docs/contributing.md Layout does not list difference_rewards/{item.name}"
         if item.is_dir():
             modules = {p.name for p in item.glob("*.py") if p.name != "__init__.py"}
             missing = modules - described[item]
-            assert not missing, f"README Layout's difference_rewards/{item.name}/ line does not name {sorted(missing)}"
+            assert not missing, f"docs/contributing.md Layout's difference_rewards/{item.name}/ line does not name {sorted(missing)}"
