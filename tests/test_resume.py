@@ -1,4 +1,11 @@
 """A job killed mid-run continues from its last checkpoint to the same result."""
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
 import numpy as np
 import pytest
 from mlflow.tracking import MlflowClient
@@ -195,3 +202,40 @@ def test_points_sent_before_a_kill_saved_their_checkpoint_are_not_sent_twice(tmp
         steps = sorted(m.step for m in c.get_metric_history(run_id, name))
         assert steps == ([10, 20, 30] if name.startswith("G") else [20, 30]), (name, steps)
     assert [r["step"] for r in second.rows if r["metric"] == "G"] == [10, 10, 20, 20, 30, 30]
+
+
+@pytest.mark.slow
+def test_a_default_dr_train_interrupted_at_a_random_moment_continues_into_the_same_run(tmp_path, store):
+    """A long run with every default: Ctrl-C at a random moment after the
+    first timed checkpoint (checkpoint_seconds=60), then the same command again."""
+    args = ["seed=31", "learner.steps=4000000", f"tracking.uri={store}"]
+    cmd = [sys.executable, "-m", "difference_rewards", *args]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "CI": "true", "MLFLOW_DISABLE_TELEMETRY": "true"}
+    first = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait = random.uniform(63, 78)  # it trains for about 90 s here; its first checkpoint comes at ~62 s
+    time.sleep(wait)
+    first.send_signal(signal.SIGINT)
+    out, err = first.communicate(timeout=60)
+    assert first.returncode == 130, err[-2000:]
+    assert "continue from its checkpoint at step" in err, (wait, err[-2000:])
+    second = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert "resuming run" in second.stdout
+    c = MlflowClient(store)
+    (run,) = c.search_runs([c.get_experiment_by_name("difference-rewards").experiment_id])
+    assert run.info.status == "FINISHED"
+    for name in ("G", "G_greedy"):
+        steps = [m.step for m in c.get_metric_history(run.info.run_id, name)]
+        assert sorted(steps) == list(range(1000, 4_000_001, 1000)), name  # every logged step, exactly once
+
+
+@pytest.mark.slow
+def test_an_interrupt_before_any_checkpoint_says_the_rerun_starts_over(tmp_path, store):
+    cmd = [sys.executable, "-m", "difference_rewards", "learner.steps=2000000", f"tracking.uri={store}"]
+    first = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             env={**os.environ, "CI": "true", "MLFLOW_DISABLE_TELEMETRY": "true"})
+    time.sleep(8)  # started (about 3 s of imports), well before checkpoint_seconds
+    first.send_signal(signal.SIGINT)
+    _, err = first.communicate(timeout=60)
+    assert first.returncode == 130
+    assert "No checkpoint was written yet" in err and "starts again from the beginning" in err, err[-2000:]

@@ -23,7 +23,7 @@ from ..base.interrupts import hold_ctrl_c, interrupt
 from ..cluster.launch import LEFT_RUNNING
 from ..config import ConfigError, register_configs
 from ..config.resources import conf_dir, shadowed
-from ..runtime.job import JobFailure, LeaseError, run_job
+from ..runtime.job import INTERRUPTED, JobFailure, LeaseError, run_job
 from ..runtime.orphans import PARENT_GONE, watch_parent
 from ..runtime.sweep import ACTIVE_SWEEPS, summarize_sweep
 from .errors import hydra_one_line, is_bad_input, one_line
@@ -113,11 +113,22 @@ def main() -> None:
         code, interrupted = 130, True
     failed = [f for sweep in ACTIVE_SWEEPS for f in summarize_sweep(sweep, interrupted, refused=code == 2)]
     if interrupted and not LEFT_RUNNING:  # (a SLURM sweep's jobs go on: the launcher said so)
-        print("dr-train: interrupted; the runs it had open are closed KILLED (checkpoints kept). "
-              "Run the same command again to continue.", file=sys.stderr)
+        print(f"dr-train: interrupted; the runs it had open are closed KILLED. {_rerun_says()}", file=sys.stderr)
     if failed and not code:
         code = 1
     sys.exit(code)
+
+
+def _rerun_says() -> str:
+    """What the same command does next, for the job interrupted here (a sweep's workers
+    are other processes: each of its jobs continues from its own checkpoint, if any)."""
+    if ACTIVE_SWEEPS or len(INTERRUPTED) != 1:
+        return ("Run the same command again to continue: each job continues from its checkpoint "
+                "(one is written every checkpoint_seconds), one without a checkpoint starts from the beginning.")
+    if INTERRUPTED[0] is None:
+        return ("No checkpoint was written yet (the first comes after checkpoint_seconds); "
+                "the same command starts again from the beginning.")
+    return f"Run the same command again to continue from its checkpoint at step {INTERRUPTED[0]:,}."
 
 
 def run_hydra(task) -> int:

@@ -20,7 +20,7 @@ from .schema import Config
 from .validate import validate
 
 # Top-level keys that do not change a job's result.
-NOT_IN_DIGEST = ("tracking", "progress", "labels", "force", "state_dir")
+NOT_IN_DIGEST = ("tracking", "progress", "labels", "force", "state_dir", "checkpoint_seconds")
 # Options added after runs were recorded, with the value that reproduces those runs:
 # at that value they stay out of the digest, so an earlier finished run still counts.
 ADDED_LATER = {"learner": {"action_noise": 0.0}, "measure": {"selection_at": "final"}}

@@ -20,38 +20,37 @@ from .tracking import TrackingConfig
 SCALES = ("smoke", "quick", "paper")
 
 
+def _key(default, help: str, **kw):
+    """A top-level key with its one line of help (``dr-train --help``, the reference)."""
+    if callable(default) and not isinstance(default, (int, float, str, bool)):
+        return field(default_factory=default, metadata={"help": help}, **kw)
+    return field(default=default, metadata={"help": help}, **kw)
+
+
 @dataclass
 class Config:
-    """One trial's (or one batch of trials') full setting.
+    """One trial's (or one batch of trials') full setting; each field's ``help``
+    says what it does."""
 
-    ``seed``: trial ``j`` of this job (``j < trials``) uses seed ``seed + j``; any
-    non-negative integer is a seed, 0 included. ``trials``: statistical trials run
-    batched inside this job (a tensor axis), each its own independent stream.
-    ``log_every``: steps (or generations) between logged metric points.
-    ``force``: a job whose resolved config already has a FINISHED run is skipped
-    (so re-running a sweep runs only what is missing); ``force=true`` reruns it.
-    """
-
-    domain: DomainConfig = field(default_factory=BarConfig)
-    reward: RewardConfig = field(default_factory=ApproxDifferenceRewardConfig)
-    learner: LearnerConfig = field(default_factory=ValueTableConfig)
-    approximator: ApproximatorConfig = field(default_factory=TableApproximatorConfig)
-    tracking: TrackingConfig = field(default_factory=TrackingConfig)
-    # factoredness / learnability after training (measure.samples > 0), dr-factoredness
-    measure: MeasureConfig = field(default_factory=MeasureConfig)
-    scale: str = "quick"
-    seed: int = 0
-    trials: int = 1
-    device: str = "cpu"
-    log_every: int = 1000
-    checkpoint: bool = True
-    progress: str = "auto"
-    # Rerun even when a FINISHED run with the same resolved config exists.
-    force: bool = False
-    # Where running jobs keep full-state checkpoints (<state_dir>/<config digest>.npz).
-    state_dir: str = ".dr-state"
-    # Free-form labels a sweep or pinned experiment adds (logged as tags).
-    labels: dict[str, Any] = field(default_factory=dict)
+    domain: DomainConfig = _key(BarConfig, "the problem: the El Farol bar or the rover domain")
+    reward: RewardConfig = _key(ApproxDifferenceRewardConfig, "what each agent learns from: G, D, D_hat or a critic")
+    learner: LearnerConfig = _key(ValueTableConfig, "how agents learn: value tables (bar) or CCEA (rovers)")
+    approximator: ApproximatorConfig = _key(TableApproximatorConfig, "each agent's private estimate of G (for D_hat)")
+    tracking: TrackingConfig = _key(TrackingConfig, "where runs are recorded: an sqlite file or an MLflow server")
+    measure: MeasureConfig = _key(MeasureConfig, "factoredness / learnability after training (measure.samples > 0)")
+    scale: str = _key("quick", "the budget: smoke (seconds), quick (minutes) or paper (the published sizes)")
+    seed: int = _key(0, "trial j of this job uses seed + j; any non-negative integer, 0 included")
+    trials: int = _key(1, "statistical trials run batched inside this job (a tensor axis), each its own stream")
+    device: str = _key("cpu", "cpu, cuda or cuda:N (torch-backed learners; value tables run on the CPU)")
+    log_every: int = _key(1000, "steps (or generations) between logged metric points")
+    checkpoint: bool = _key(True, "save the final tables or policies as run artifacts")
+    checkpoint_seconds: float = _key(
+        60.0, "write a resume checkpoint at least this often (wall seconds, on a logged step); 0: only "
+        "every learner.checkpoint_every steps")
+    progress: str = _key("auto", "progress bar: auto (on a terminal, quiet in CI and workers), on or off")
+    force: bool = _key(False, "rerun even when a FINISHED run with the same resolved config exists")
+    state_dir: str = _key(".dr-state", "where running jobs keep resume checkpoints (<state_dir>/<digest>.npz)")
+    labels: dict[str, Any] = _key(dict, "free-form labels a sweep or pinned experiment adds (logged as tags)")
 
 
 def trial_seeds(cfg, first: int | None = None) -> list[int]:

@@ -26,6 +26,7 @@ def validate(cfg: Config) -> Config:
     checks.non_negative("seed", cfg.seed)
     checks.positive("trials", cfg.trials)
     checks.positive("log_every", cfg.log_every)
+    checks.non_negative("checkpoint_seconds", cfg.checkpoint_seconds)
     checks.one_of("progress", cfg.progress, ("auto", "on", "off"))
     every = getattr(cfg.learner, "checkpoint_every", 0)
     if every and every % cfg.log_every:

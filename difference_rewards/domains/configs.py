@@ -28,8 +28,7 @@ class BarConfig(DomainConfig):
     def validate(self, prefix: str = "domain") -> None:
         checks.positive(f"{prefix}.n_agents", self.n_agents)
         checks.positive(f"{prefix}.capacity", self.capacity)
-        if self.n_nights < 2:
-            raise ConfigError(f"{prefix}.n_nights", f"must be >= 2, got {self.n_nights!r}")
+        checks.at_least(f"{prefix}.n_nights", self.n_nights, 2)
 
 
 @dataclass
@@ -60,6 +59,11 @@ class RoverConfig(DomainConfig):
     sensor_radius: Optional[float] = None
 
     def validate(self, prefix: str = "domain") -> None:
+        checks.note(f"{prefix}.world_size", "> delta_min")
+        checks.note(f"{prefix}.start_box", "in (0, world_size]")
+        checks.note(f"{prefix}.poi_value_low", "in [0, poi_value_high]")
+        for key in ("radius", "sensor_radius"):
+            checks.note(f"{prefix}.{key}", "unset (null), or > 0")
         checks.positive(f"{prefix}.n_rovers", self.n_rovers)
         checks.positive(f"{prefix}.n_pois", self.n_pois)
         checks.positive(f"{prefix}.world_size", self.world_size)

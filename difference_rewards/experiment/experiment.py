@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -82,6 +83,11 @@ class Experiment:
                 result.curve.setdefault(name, []).append(np.asarray(values, dtype=np.float64))
             if self.tracker is not None:
                 self.tracker.log_step(step, metrics, self.seeds)
+            # at least every checkpoint_seconds of wall time, on a logged step, so that an
+            # interrupted run continues by default (the learner's own are every checkpoint_every)
+            if (self.state_path is not None and 0 < seconds <= time.monotonic() - saved[1]
+                    and step < learner.budget):
+                save(step)
 
         # validate() allows the selection measure only for learners with populations
         selection = self.cfg.measure.selection_at if self.cfg.measure.selection_teams > 0 else None
@@ -92,21 +98,28 @@ class Experiment:
         if resuming:
             self._resume(learner, approximator, result)
 
+        seconds = self.cfg.checkpoint_seconds
+        saved = [None, time.monotonic()]  # the step and the time of the last checkpoint
+
         def on_checkpoint(step: int, state: dict) -> None:
             if self.tracker is not None and self.spec:  # the champion, for export
                 self.tracker.log_checkpoint(step, state, self.spec)
-            if self.state_path is not None:
-                meta = {
-                    "config_digest": self.digest,
-                    "step": step,
-                    "run_id": getattr(self.tracker, "run_id", None),
-                    "rows": getattr(self.tracker, "rows", []),
-                }
-                # the checkpoint first, then its points: a kill in between leaves points
-                # missing from MLflow, which the resume sends from the rows, never twice
-                save_state(self.state_path, self._full_state(learner, approximator), meta)
-                if self.tracker is not None:
-                    self.tracker.flush()
+            if self.state_path is not None and saved[0] != step:
+                save(step)
+
+        def save(step: int) -> None:
+            meta = {
+                "config_digest": self.digest,
+                "step": step,
+                "run_id": getattr(self.tracker, "run_id", None),
+                "rows": getattr(self.tracker, "rows", []),
+            }
+            # the checkpoint first, then its points: a kill in between leaves points
+            # missing from MLflow, which the resume sends from the rows, never twice
+            save_state(self.state_path, self._full_state(learner, approximator), meta)
+            saved[:] = [step, time.monotonic()]
+            if self.tracker is not None:
+                self.tracker.flush()
 
         if option("learner", self.cfg.learner.name).backend == "torch":
             import torch  # 2.3 s: a numpy learner's job (the bar) never loads it

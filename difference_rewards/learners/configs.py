@@ -51,6 +51,7 @@ class ValueTableConfig(LearnerConfig):
         checks.rate(f"{prefix}.alpha", self.alpha)
         checks.one_of(f"{prefix}.ema", self.ema, EMA_FORMS)
         checks.one_of(f"{prefix}.exploration", self.exploration, EXPLORATION)
+        checks.note(f"{prefix}.epsilon", f"0, or in [{MIN_EPSILON:g}, 1]")
         checks.probability(f"{prefix}.epsilon", self.epsilon)
         if 0 < self.epsilon < MIN_EPSILON:  # u / epsilon picks the random night, in float32
             raise ConfigError(f"{prefix}.epsilon", f"must be 0 (no exploration) or at least {MIN_EPSILON:g}: below "
@@ -109,12 +110,12 @@ class CCEAConfig(LearnerConfig):
 
     def validate(self, prefix: str = "learner") -> None:
         checks.positive(f"{prefix}.generations", self.generations)
+        checks.note(f"{prefix}.action_noise", f"in [0, {MAX_ACTION_NOISE:g}]")
         checks.non_negative(f"{prefix}.action_noise", self.action_noise)
         if not (math.isfinite(self.action_noise) and self.action_noise <= MAX_ACTION_NOISE):
             raise ConfigError(f"{prefix}.action_noise", f"must be finite and at most {MAX_ACTION_NOISE:g} (world "
                               f"units; a move is clipped to move_limit), got {self.action_noise!r}")
-        if self.population_size < 1:
-            raise ConfigError(f"{prefix}.population_size", f"must be >= 1, got {self.population_size}")
+        checks.at_least(f"{prefix}.population_size", self.population_size, 1)
         checks.positive(f"{prefix}.hidden", self.hidden)
         checks.positive(f"{prefix}.init_std", self.init_std)
         checks.positive(f"{prefix}.mutation_std", self.mutation_std)
@@ -122,6 +123,7 @@ class CCEAConfig(LearnerConfig):
         checks.non_negative(f"{prefix}.checkpoint_every", self.checkpoint_every)
         checks.one_of(f"{prefix}.engine", self.engine, ("auto", "fused", "eager"))
         n_weights = rover_core.n_params(self.hidden)
+        checks.note(f"{prefix}.mutation_count", "in [0, the policy's weights] (" + f"{n_weights} at hidden={self.hidden})")
         if not 0 <= self.mutation_count <= n_weights:
             raise ConfigError(
                 f"{prefix}.mutation_count", f"must be in [0, {n_weights}] (the policy's weights), got {self.mutation_count}"

@@ -17,7 +17,7 @@ from pathlib import Path
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
-from ..config import Checked, check
+from ..config import Checked, check, option
 from ..experiment import Experiment
 from ..experiment.checkpoints import load_state
 from ..tracking.mlflow_store import RunTracker
@@ -25,7 +25,11 @@ from .lease import LeaseError, lease
 from .summary import run_summary
 from .sweep import JobFailure, read_sweep_info
 
-__all__ = ["Job", "JobFailure", "LeaseError", "prepare", "run_job"]
+__all__ = ["INTERRUPTED", "Job", "JobFailure", "LeaseError", "prepare", "run_job"]
+
+# The jobs this process saw interrupted: the step a rerun continues from, or None
+# where no checkpoint was written yet (the rerun starts from the beginning)
+INTERRUPTED: list[int | None] = []
 
 GROUPS = ("domain", "reward", "learner", "approximator")
 
@@ -34,7 +38,7 @@ GROUPS = ("domain", "reward", "learner", "approximator")
 class Job:
     """A validated job: its checked config (typed, with its digest), the config it was
     composed as, and where its full-state checkpoint lives (None without
-    ``learner.checkpoint_every``) with that checkpoint's meta, if one is there."""
+    checkpoints: see :func:`resumable`) with that checkpoint's meta, if one is there."""
 
     checked: Checked
     composed: DictConfig
@@ -55,11 +59,19 @@ def prepare(cfg: DictConfig) -> Job:
     checked = check(cfg)
     composed = OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"])
     state_path, meta = None, None
-    if getattr(checked.cfg.learner, "checkpoint_every", 0):
+    if resumable(checked.cfg):
         state_path = Path(checked.cfg.state_dir) / f"{checked.digest}.npz"
         if state_path.exists():  # refuses a corrupt or foreign checkpoint right here
             meta = load_state(state_path, checked.digest)[1]
     return Job(checked, composed, state_path, meta)
+
+
+def resumable(cfg) -> bool:
+    """Whether the job keeps a full-state checkpoint: by default it does (every
+    ``checkpoint_seconds``), for a learner that can save and reload its state."""
+    learner = option("learner", cfg.learner.name).build()
+    saves = getattr(cfg.learner, "checkpoint_every", 0) or cfg.checkpoint_seconds > 0
+    return bool(saves) and hasattr(learner, "full_state") and hasattr(learner, "load_full_state")
 
 
 def run_job(cfg: DictConfig, hydra_cfg) -> float | None:
@@ -86,6 +98,8 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
             return finished.data.metrics.get("G")
         result = Experiment(job.checked, in_worker=multirun, tracker=tracker, state_path=job.state_path).run()
     except BaseException as e:
+        if isinstance(e, KeyboardInterrupt):
+            INTERRUPTED.append(_checkpoint_step(job))
         if tracker is not None:  # Ctrl-C, SIGTERM, a dead parent, submitit's requeue (SystemExit): KILLED
             tracker.fail(traceback.format_exc(), "KILLED" if isinstance(e, (KeyboardInterrupt, SystemExit)) else "FAILED")
         raise
@@ -103,6 +117,15 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
                           t.uri if tracker else None, getattr(tracker, "experiment_id", None), result.engine,
                           result.threads, when), flush=True)
     return float(result.final("G").mean())
+
+
+def _checkpoint_step(job: Job) -> int | None:
+    if job.state_path is None or not job.state_path.exists():
+        return None
+    try:
+        return int(load_state(job.state_path, job.digest)[1]["step"])
+    except Exception:  # noqa: BLE001 - an interrupt mid-write: the rerun says what it finds
+        return None
 
 
 def _open(job: Job, hydra_cfg, multirun: bool, tracker: RunTracker):
