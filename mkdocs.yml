@@ -24,6 +24,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Configuration: configuration.md
+  - Configuration reference: reference.md
   - Sweeps and the MLflow UI: sweeps-and-ui.md
   - Reproducing the paper: reproducing.md
   - Results: results.md

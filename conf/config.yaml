@@ -21,6 +21,8 @@ defaults:
 hydra:
   job:
     chdir: false
+  help:  # dr-train --help: the groups, options and keys, from the registry (config/reference.py)
+    template: ${dr_help:}
   callbacks:
     mlflow:
       _target_: difference_rewards.runtime.sweep.MlflowSweepCallback

@@ -28,7 +28,7 @@ def test_option_files_hold_no_values(axis, name):
     values = sorted(set(raw) - {"defaults"})
     assert not values, (f"{path} sets {values}: an option's defaults live in its schema "
                         f"({options(axis)[name].schema.__name__}); pin other values in conf/experiment/")
-    assert f"schema_{name}" in raw.get("defaults", [])
+    assert f"/schema/{axis}/{name}@_here_" in raw.get("defaults", [])
 
 
 def domain_defaults(domain: str) -> Config:

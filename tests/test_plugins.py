@@ -48,7 +48,7 @@ def plugin_env(tmp_path):
     (site / "dr_scaled_reward.py").write_text(PLUGIN)
     conf = tmp_path / "my_conf" / "reward"
     conf.mkdir(parents=True)
-    (conf / "scaled_global.yaml").write_text("defaults:\n  - schema_scaled_global\n  - _self_\n")
+    (conf / "scaled_global.yaml").write_text("defaults:\n  - /schema/reward/scaled_global@_here_\n  - _self_\n")
     return {"PYTHONPATH": str(site)}, str(tmp_path / "my_conf")
 
 
@@ -112,7 +112,7 @@ def test_an_outside_class_that_does_not_import_is_refused_before_any_record(tmp_
     (tmp_path / "bad_target.py").write_text(PLUGIN.replace("ScaledGlobal, label", "'no_such_module_zz:Thing', label"))
     conf = tmp_path / "c" / "reward"
     conf.mkdir(parents=True)
-    (conf / "scaled_global.yaml").write_text("defaults:\n  - schema_scaled_global\n  - _self_\n")
+    (conf / "scaled_global.yaml").write_text("defaults:\n  - /schema/reward/scaled_global@_here_\n  - _self_\n")
     proc = dr_train(["--config-dir", str(tmp_path / "c"), "reward=scaled_global", "approximator=none", "scale=smoke"],
                     tmp_path, DR_PLUGINS="bad_target", PYTHONPATH=str(tmp_path))
     assert proc.returncode == 2, proc.stderr[-2000:]
@@ -123,7 +123,7 @@ def test_an_outside_class_that_does_not_import_is_refused_before_any_record(tmp_
 def test_a_user_file_with_a_shipped_name_is_named_as_ignored(tmp_path):
     mine = tmp_path / "mine" / "domain"
     mine.mkdir(parents=True)
-    (mine / "bar.yaml").write_text("defaults:\n  - schema_bar\n  - _self_\nn_agents: 7\n")
+    (mine / "bar.yaml").write_text("defaults:\n  - /schema/domain/bar@_here_\n  - _self_\nn_agents: 7\n")
     proc = dr_train(["--config-dir", str(tmp_path / "mine"), "--cfg", "job"], tmp_path)
     assert proc.returncode == 0
     assert f"warning: {tmp_path / 'mine'}/domain/bar.yaml has the name of a shipped config" in proc.stderr

@@ -1,4 +1,4 @@
 # No private approximator (for rewards G and D).
 defaults:
-  - schema_none
+  - /schema/approximator/none@_here_
   - _self_

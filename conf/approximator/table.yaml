@@ -1,5 +1,5 @@
 # Private vector G_hat_i(a) per agent (Eq. 4), D_hat = G - G_hat_i(c) (Eq. 5).
 # Defaults: TableApproximatorConfig (difference_rewards/approximators/configs.py).
 defaults:
-  - schema_table
+  - /schema/approximator/table@_here_
   - _self_

@@ -2,5 +2,5 @@
 # Values: the schema BarConfig (difference_rewards/domains/configs.py) holds every
 # default; `dr-train --cfg job` prints them. Override with domain.<key>=...
 defaults:
-  - schema_bar
+  - /schema/domain/bar@_here_
   - _self_

@@ -1,4 +1,4 @@
 # D: the analytic difference evaluation, G(z) - G(z without the agent).
 defaults:
-  - schema_difference
+  - /schema/reward/difference@_here_
   - _self_

@@ -1,4 +1,4 @@
 # G: every agent learns from the broadcast system evaluation.
 defaults:
-  - schema_global
+  - /schema/reward/global@_here_
   - _self_

@@ -1,3 +1,3 @@
 # @package _global_
-# Scale preset name; the sizes it sets per domain are in conf/preset/<domain>_paper.yaml.
+# The paper's sizes and budgets (hours for the rovers); per domain in conf/preset/<domain>_paper.yaml.
 scale: paper

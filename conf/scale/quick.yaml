@@ -1,3 +1,3 @@
 # @package _global_
-# Scale preset name; the sizes it sets per domain are in conf/preset/<domain>_quick.yaml.
+# Minutes: the paper's sizes for fewer steps or generations; per domain in conf/preset/<domain>_quick.yaml.
 scale: quick

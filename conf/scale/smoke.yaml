@@ -1,3 +1,3 @@
 # @package _global_
-# Scale preset name; the sizes it sets per domain are in conf/preset/<domain>_smoke.yaml.
+# Seconds: for tests and CI; the sizes it sets per domain are in conf/preset/<domain>_smoke.yaml.
 scale: smoke

@@ -2,5 +2,5 @@
 # The URI comes from $MLFLOW_TRACKING_URI, else ServerTrackingConfig's default; no
 # credentials here.
 defaults:
-  - schema_server
+  - /schema/tracking/server@_here_
   - _self_

@@ -79,7 +79,7 @@ def hydra_one_line(e: BaseException) -> str:
         return f"invalid override: {key}: no such setting in {where}" + (f"; did you mean {parent + '.' if parent else ''}{close[0]}?" if close else "")
     found = re.match(r"In '[^']*': Could not find '([^']+)'", text)
     if found:
-        options = [o.strip() for o in re.findall(r"^\t(\S+)$", text, flags=re.M) if not o.strip().startswith("schema_")]
+        options = [o.strip() for o in re.findall(r"^\t(\S+)$", text, flags=re.M)]
         return f"invalid override: no config {found.group(1)!r}" + (f"; available: {', '.join(options)}" if options else "")
     because = f": {first_line(cause)}" if cause is not None and first_line(cause) else ""
     return f"invalid override: {first_line(e)}{because}"

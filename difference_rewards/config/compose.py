@@ -9,13 +9,18 @@ from hydra.core.config_store import ConfigStore
 from hydra.core.global_hydra import GlobalHydra
 
 from ..options import AXES, ConfigError, schemas
+from .reference import help_text
 from .resources import conf_dir
 from .schema import Config
 
 
+SCHEMA_GROUP = "schema"  # schema/<axis>/<name>: outside the axis groups, so not a choice of dr-train
+
+
 def register_configs() -> None:
-    """Store every registered option's schema in Hydra's ConfigStore
-    (``schema_<name>`` in its axis group) and the top-level ``schema_config``."""
+    """Store every registered option's schema in Hydra's ConfigStore (``schema/<axis>/<name>``,
+    which an option's yaml extends as ``- /schema/<axis>/<name>@_here_``) and the top-level
+    ``schema_config``; and the ``dr_help`` resolver of ``dr-train --help``."""
     cs = ConfigStore.instance()
     # Group fields start MISSING so any option's schema (a subclass) can fill them;
     # the Python defaults of Config serve Config() used without Hydra.
@@ -25,7 +30,9 @@ def register_configs() -> None:
     cs.store(name="schema_config", node=root)
     for axis, options in schemas().items():
         for name, schema in options.items():
-            cs.store(group=axis, name=f"schema_{name}", node=schema)
+            cs.store(group=f"{SCHEMA_GROUP}/{axis}", name=name, node=schema)
+    # Hydra fills its help page with string.Template: a $ of ours must be $$
+    OmegaConf.register_new_resolver("dr_help", lambda: help_text().replace("$", "$$"), replace=True)
 
 
 def to_config(cfg: DictConfig | Config) -> Config:

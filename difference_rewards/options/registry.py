@@ -6,8 +6,7 @@ by ``config.schema``, which assembles the root config from them)::
     register("learner", "ccea", CCEAConfig, "difference_rewards.learners.ccea:CCEALearner",
              domains=("rover",), backend="torch")
 
-and everything else reads the registration: Hydra's ConfigStore (``schema_<name>`` in
-the axis group), building the component, validation (which domains a learner or
+and everything else reads the registration: Hydra's ConfigStore (``schema/<axis>/<name>``), building the component, validation (which domains a learner or
 approximator serves, whether a reward needs an approximator or an analytic
 counterfactual, which devices a backend runs on) and the tests that compose and run
 every option. An option from outside this package registers the same way, from a

@@ -37,8 +37,10 @@ class ApproxDifferenceRewardConfig(RewardConfig):
 
 @dataclass
 class FitnessCriticRewardConfig(RewardConfig):
-    """A fitness critic (beyond the paper; issue 17; after Rockefeller et al., "Multi-level
-    fitness critics for cooperative coevolution", AAMAS 2020): each agent's fitness is
+    """A fitness critic: each agent's fitness is its own estimate of G (beyond the paper).
+
+    After Rockefeller et al., "Multi-level fitness critics for cooperative coevolution",
+    AAMAS 2020: each agent's fitness is
     its approximator's estimate of the episode's G over its own (s_t, a_t), aggregated
     over the episode by ``aggregate`` (``max``, the critics paper's, or ``mean``); the
     approximator is fitted after each episode to that episode's mean G_t, from every
