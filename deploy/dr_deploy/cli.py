@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from difference_rewards.commands.errors import command
+from difference_rewards.commands.parsers import parser
 from difference_rewards.config.tracking import add_uri_option
 from difference_rewards.tracking.preflight import require_store
 from dr_robot.bundle import BundleError, Limits
@@ -29,8 +30,7 @@ os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="dr-deploy", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = parser("dr-deploy", __doc__)
     add_uri_option(ap)
     ap.add_argument("--name", default="rover-policy", help="registered model name (default: %(default)s)")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -109,8 +109,12 @@ def _export(args) -> int:
         raise DeployError("export signs the bundle: give --key (a key from `dr-deploy keygen`) or set $DR_SIGNING_KEY")
     if not args.samples > 0:
         raise DeployError(f"--samples must be > 0 (observations in the parity check), got {args.samples}")
-    if not args.out.parent.is_dir():
-        raise DeployError(f"--out: folder {str(args.out.parent)!r} does not exist")
+    if args.out.exists() and not args.out.is_dir():
+        raise DeployError(f"--out: {str(args.out)!r} exists and is not a folder")
+    try:
+        args.out.parent.mkdir(parents=True, exist_ok=True)  # bundles/v1: bundles/ is made as needed
+    except OSError as e:
+        raise DeployError(f"--out: cannot make folder {str(args.out.parent)!r} ({e.strerror})") from None
     try:
         limits = Limits(args.max_step, args.max_arena)
     except ValueError as e:

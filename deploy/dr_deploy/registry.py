@@ -28,7 +28,8 @@ def best_run(uri: str, experiment: str, metric: str = "G", mode: str = "max", fi
     for run in c.search_runs([exp.experiment_id], query, order_by=[order], max_results=200):
         if metric in run.data.metrics and _has_policy(c, run.info.run_id):
             return run
-    raise DeployError(f"no finished run of {experiment!r} with metric {metric!r} and a policy checkpoint")
+    raise DeployError(f"no finished run of {experiment!r} with metric {metric!r} and a policy checkpoint "
+                      f"(only rover CCEA runs have one: promote from a rover sweep, e.g. figure3-<scale>)")
 
 
 def _has_policy(c, run_id: str) -> bool:
@@ -54,7 +55,10 @@ def promote(uri: str, name: str = "rover-policy", alias: str = "hardware", run_i
     if run.info.status != "FINISHED":
         raise DeployError(f"run {rid} is {run.info.status}, not FINISHED")
     if not _has_policy(c, rid):
-        raise DeployError(f"run {rid} has no policy to deploy (needs {list(REQUIRED)}; rover CCEA runs have one)")
+        domain = run.data.tags.get("domain", "")
+        what = f"a {domain} run" if domain and domain != "rover" else "a run without a policy checkpoint"
+        raise DeployError(f"run {rid} is {what}: only rover CCEA runs carry a policy for robots "
+                          f"(needs {', '.join(REQUIRED)}); promote a run of a rover sweep")
     try:
         c.get_registered_model(name)
     except Exception:

@@ -2,16 +2,14 @@
 for a failure; ``DR_DEBUG=1`` shows the traceback instead."""
 from __future__ import annotations
 
-import difflib
 import functools
 import os
-import re
 import sys
-from dataclasses import fields, is_dataclass
 
 from hydra.errors import ConfigCompositionException, OverrideParseException
 
 from ..base.errors import BadInput, first_line
+from ..config.compose import composition_error as hydra_one_line  # noqa: F401 (dr-train and the sweep use it)
 
 # what the user gave and Hydra could not compose or parse is bad input too
 HYDRA_BAD_INPUT = (ConfigCompositionException, OverrideParseException)
@@ -62,24 +60,3 @@ def command(prog: str, bad_input: tuple[type, ...] = ()):
         return run
 
     return wrap
-
-
-def hydra_one_line(e: BaseException) -> str:
-    """One line for Hydra's composition errors: the override and, for a misspelt
-    key, the nearest setting; for an unknown option, the options there are."""
-    text = str(e)
-    cause = e.__cause__
-    key = getattr(cause, "full_key", None)
-    kind = getattr(cause, "object_type", None)
-    if text.startswith("Could not override") and key:
-        parent, _, name = key.rpartition(".")
-        names = sorted(f.name for f in fields(kind)) if kind is not None and is_dataclass(kind) else []
-        close = difflib.get_close_matches(name, names, 1)
-        where = parent or "the config"
-        return f"invalid override: {key}: no such setting in {where}" + (f"; did you mean {parent + '.' if parent else ''}{close[0]}?" if close else "")
-    found = re.match(r"In '[^']*': Could not find '([^']+)'", text)
-    if found:
-        options = [o.strip() for o in re.findall(r"^\t(\S+)$", text, flags=re.M)]
-        return f"invalid override: no config {found.group(1)!r}" + (f"; available: {', '.join(options)}" if options else "")
-    because = f": {first_line(cause)}" if cause is not None and first_line(cause) else ""
-    return f"invalid override: {first_line(e)}{because}"

@@ -23,13 +23,13 @@ from ..measures.configs import MEASURE_POIS, MEASURE_STATES, READINGS, MeasureCo
 from ..tracking.mlflow_store import client, log_metrics, read_run
 from ..tracking.preflight import require_store
 from .errors import command
+from .parsers import parser
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="dr-factoredness", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = parser("dr-factoredness", __doc__)
     src = p.add_mutually_exclusive_group()
     src.add_argument("--run", help="MLflow run id whose checkpoint to measure")
     src.add_argument("--experiment", help="measure every FINISHED run of this MLflow experiment")
@@ -70,9 +70,9 @@ def run_state(uri: str, run_id: str):
 
 
 def measure_run(uri: str, run_id: str, args, log: bool = True):
+    cfg, state, step, _ = run_state(uri, run_id)  # an unknown or unreadable run is refused first
     from ..experiment.measure import measure  # torch: 2.3 s, not needed for --help or a refused run
 
-    cfg, state, step, _ = run_state(uri, run_id)
     _apply(cfg, args)
     m = measure(cfg, state)
     metrics = m.metrics(cfg.reward.name)

@@ -1,6 +1,7 @@
 """``dr-figures``: execute an analysis notebook headless for one sweep.
 
-    dr-figures figure3 --scale quick        # -> analysis/out/figure3-quick/*.png, .pdf, tables
+    dr-figures figure2 --scale smoke                  # -> analysis/out/figure2-smoke/*.png, .pdf, tables
+    dr-figures figure3 --scale quick --tracking-uri sqlite:////data/lab/mlflow.db
 
 The notebook (``analysis/learning_curves.py``, or the one a sweep spec names as
 ``notebook``; jupytext percent format) gets its parameters in a cell injected after its ``parameters`` cell, runs in a real Jupyter
@@ -8,7 +9,6 @@ kernel through nbclient, and is saved executed beside its outputs.
 """
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import tempfile
@@ -20,7 +20,8 @@ from ..config.tracking import add_uri_option
 from ..tracking.mlflow_store import client
 from ..tracking.preflight import require_store
 from .errors import command
-from .sweep import experiment_name, load_spec
+from .parsers import parser
+from .sweep import experiment_name, known_sweeps, load_spec
 
 NOTEBOOK = "learning_curves"  # the default notebook; a sweep spec may name another
 
@@ -67,11 +68,11 @@ def check_recorded(sweep: str, scale: str, uri: str) -> None:
 
 @command("dr-figures")
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="dr-figures", description=__doc__.splitlines()[0])
-    ap.add_argument("sweep")
-    ap.add_argument("--scale", default="quick", choices=SCALES)
+    ap = parser("dr-figures", __doc__)
+    ap.add_argument("sweep", help=f"the sweep whose runs to plot: {', '.join(known_sweeps())}")
+    ap.add_argument("--scale", default="quick", choices=SCALES, help="the scale it ran at (default: %(default)s)")
     add_uri_option(ap)
-    ap.add_argument("--out", default="analysis/out")
+    ap.add_argument("--out", default="analysis/out", help="where the figures go (default: %(default)s)")
     args = ap.parse_args(argv)
     check_recorded(args.sweep, args.scale, args.uri)
     path = run_notebook(args.sweep, args.scale, args.uri, args.out)

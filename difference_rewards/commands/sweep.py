@@ -5,12 +5,13 @@ per scale the number of statistical trials and how many run batched in one job. 
 sweep fills MLflow experiment ``<name>-<scale>`` (the analysis finds it by that name;
 the sweep folder's ``mlflow_sweep.json`` records it too).
 
-    dr-sweep figure3 --scale quick          # prints, then runs, the dr-train command
-    dr-sweep figure2 --scale paper --dry-run
+    dr-sweep figure2 --scale smoke                    # seconds: the bar, G vs D vs D_hat
+    dr-sweep figure3 --scale quick                    # prints, then runs, the dr-train command
+    dr-sweep figure2 --scale paper --dry-run          # print the command only
+    dr-sweep figure3 --scale paper --trials 10 tracking=server   # paper sizes, 10 trials, a shared store
 """
 from __future__ import annotations
 
-import argparse
 import math
 import subprocess
 import sys
@@ -20,15 +21,18 @@ import yaml
 from ..config import SCALES, ConfigError
 from ..config.resources import sweeps_dir
 from .errors import command
+from .parsers import parser
 
+
+
+def known_sweeps() -> list[str]:
+    return sorted(p.stem for p in sweeps_dir().glob("*.yaml"))
 
 
 def load_spec(name: str) -> dict:
-    folder = sweeps_dir()
-    path = folder / f"{name}.yaml"
-    if not path.exists():
-        known = sorted(p.stem for p in folder.glob("*.yaml"))
-        raise ConfigError("sweep", f"no sweep {name!r}; known: {known}")
+    path = sweeps_dir() / f"{name}.yaml"
+    if "/" in name or not path.is_file():
+        raise ConfigError("sweep", f"no sweep {name!r}; known: {', '.join(known_sweeps())} (dr-sweep --help)")
     return yaml.safe_load(path.read_text())
 
 
@@ -71,9 +75,9 @@ def dr_train_args(name: str, scale: str, extra: list[str] = (), trials: int | No
 
 @command("dr-sweep")
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="dr-sweep", description=__doc__.splitlines()[0])
-    ap.add_argument("name", help="figure2, figure3, figure4, factoredness (a file in sweeps/)")
-    ap.add_argument("--scale", default="quick", choices=SCALES)
+    ap = parser("dr-sweep", __doc__)
+    ap.add_argument("name", help=f"the sweep: {', '.join(known_sweeps())} (a file in sweeps/)")
+    ap.add_argument("--scale", default="quick", choices=SCALES, help="the budget (default: %(default)s)")
     ap.add_argument("--trials", type=int, help="trials per reward instead of the spec's")
     ap.add_argument("--dry-run", action="store_true", help="print the command only")
     ap.add_argument("overrides", nargs="*", help="extra dr-train overrides, e.g. tracking.uri=...")

@@ -1,6 +1,10 @@
 """Hydra's side of the configs: the ConfigStore, composing, and typed conversion."""
 from __future__ import annotations
 
+import difflib
+import re
+from dataclasses import fields, is_dataclass
+
 from omegaconf import DictConfig, OmegaConf
 
 from hydra import compose as hydra_compose
@@ -8,6 +12,7 @@ from hydra import initialize_config_dir
 from hydra.core.config_store import ConfigStore
 from hydra.core.global_hydra import GlobalHydra
 
+from ..base.errors import first_line
 from ..options import AXES, ConfigError, schemas
 from .reference import help_text
 from .resources import conf_dir
@@ -68,3 +73,35 @@ def compose(overrides=(), config_dir=None) -> DictConfig:
         overrides.append(f"hydra.searchpath=[file://{config_dir}]")
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         return hydra_compose(config_name="config", overrides=overrides)
+
+
+# what a typed field takes, for the one line of a value of the wrong type
+TYPE_WORDS = {"Float": "a number (e.g. 0.05)", "Integer": "a whole number (e.g. 10)",
+              "Boolean": "true or false"}
+
+
+def composition_error(e: BaseException) -> str:
+    """One line for Hydra's composition errors: the override and, for a misspelt
+    key, the nearest setting; for an unknown option, the options there are."""
+    text = str(e)
+    cause = e.__cause__
+    key = getattr(cause, "full_key", None)
+    kind = getattr(cause, "object_type", None)
+    if text.startswith("Could not override") and key:
+        parent, _, name = key.rpartition(".")
+        names = sorted(f.name for f in fields(kind)) if kind is not None and is_dataclass(kind) else []
+        close = difflib.get_close_matches(name, names, 1)
+        where = parent or "the config"
+        return f"invalid override: {key}: no such setting in {where}" + (f"; did you mean {parent + '.' if parent else ''}{close[0]}?" if close else "")
+    wrong = re.match(r"Error merging override ([^=\s]+)=(.*)", text)
+    kind = re.search(r"could not be converted to (\w+)|is not a valid (bool)", str(cause) if cause is not None else "")
+    if wrong and kind:
+        typ = kind.group(1) or "Boolean"
+        wanted = TYPE_WORDS.get(typ, f"a value of type {typ}")
+        return f"invalid override: {wrong.group(1)} takes {wanted}, got {wrong.group(2)!r}"
+    found = re.match(r"In '[^']*': Could not find '([^']+)'", text)
+    if found:
+        options = [o.strip() for o in re.findall(r"^\t(\S+)$", text, flags=re.M)]
+        return f"invalid override: no config {found.group(1)!r}" + (f"; available: {', '.join(options)}" if options else "")
+    because = f": {first_line(cause)}" if cause is not None and first_line(cause) else ""
+    return f"invalid override: {first_line(e)}{because}"

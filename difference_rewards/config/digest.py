@@ -17,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from .compose import to_config
 from .schema import Config
+from .tracking import store_uri
 from .validate import validate
 
 # Top-level keys that do not change a job's result.
@@ -54,5 +55,7 @@ def check(cfg: DictConfig | Config | Checked) -> Checked:
     digest, once: a :class:`Checked` passes through as it is."""
     if isinstance(cfg, Checked):
         return cfg
-    typed = validate(to_config(cfg))
+    typed = to_config(cfg)
+    typed.tracking.uri = store_uri(typed.tracking.uri)  # the store every command finds the same way
+    typed = validate(typed)
     return Checked(typed, config_digest(typed))

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from ..options import ConfigError, checks, register
 
-# The store every command uses unless told otherwise: sqlite in the working directory.
+# The store every command uses unless told otherwise (see store_uri): mlflow.db in the
+# working folder or the nearest folder above it that has one.
 DEFAULT_URI = "sqlite:///mlflow.db"
+STORE_FILE = "mlflow.db"
+PROJECT_MARKERS = (".git", "pyproject.toml")  # the search for mlflow.db stops at a project's root
 LOCAL_SERVER = "http://127.0.0.1:5000"  # tracking=server without $MLFLOW_TRACKING_URI
 NAME_LIMIT = 250  # characters of an experiment or run name that MLflow's stores keep
 
@@ -57,11 +61,37 @@ class ServerTrackingConfig(TrackingConfig):
             raise ConfigError(f"{prefix}.uri", f"tracking=server needs an http(s) server URI, got {self.uri!r}")
 
 
+def store_uri(uri: str = DEFAULT_URI, cwd: str | None = None) -> str:
+    """The store a command uses, found the same way by every command: a URI given
+    (``tracking.uri=``, ``--tracking-uri``) as it is; else ``$MLFLOW_TRACKING_URI``;
+    else ``mlflow.db`` in the working folder or the nearest folder above it that has
+    one (up to the project's root: a folder with ``.git`` or ``pyproject.toml``, or
+    the home folder); else a new ``mlflow.db`` in the working folder. The result is
+    absolute, so every message names the file."""
+    if uri != DEFAULT_URI:
+        return uri
+    env = os.environ.get("MLFLOW_TRACKING_URI", "").strip()
+    if env:
+        return env
+    here = Path(cwd or os.getcwd()).absolute()
+    home = Path.home().absolute()
+    for folder in (here, *here.parents):
+        if folder.parent == folder:  # the filesystem's root is nobody's project
+            break
+        if (folder / STORE_FILE).is_file():
+            return f"sqlite:///{folder / STORE_FILE}"
+        if folder == home or any((folder / m).exists() for m in PROJECT_MARKERS):
+            break
+    return f"sqlite:///{here / STORE_FILE}"
+
+
 def add_uri_option(parser, default: str = DEFAULT_URI) -> None:
     """``--tracking-uri`` (alias ``--uri``), the one spelling every command takes
-    (a subcommand passes ``argparse.SUPPRESS``: given there, it wins; else the main one)."""
-    parser.add_argument("--tracking-uri", "--uri", dest="uri", default=default,
-                        help=f"MLflow tracking URI (default: {DEFAULT_URI})")
+    (a subcommand passes ``argparse.SUPPRESS``: given there, it wins; else the main one);
+    the default is found by :func:`store_uri`, as dr-train finds it."""
+    parser.add_argument("--tracking-uri", "--uri", dest="uri", default=default, type=store_uri, metavar="URI",
+                        help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else mlflow.db in this folder "
+                             "or the nearest one above it that has one)")
 
 
 register("tracking", "sqlite", TrackingConfig)

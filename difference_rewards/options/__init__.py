@@ -5,6 +5,6 @@ This layer sits below the axes: each axis package (``domains``, ``rewards``, ...
 registers its options here, and ``config`` assembles the root config from them.
 """
 from .errors import ConfigError
-from .registry import AXES, Option, option, options, register, schemas
+from .registry import AXES, Option, math_label, option, options, register, schemas
 
-__all__ = ["AXES", "ConfigError", "Option", "option", "options", "register", "schemas"]
+__all__ = ["AXES", "ConfigError", "Option", "math_label", "option", "options", "register", "schemas"]

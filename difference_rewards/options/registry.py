@@ -105,6 +105,14 @@ def ensure_loaded() -> None:
     _loaded_for = wanted
 
 
+def math_label(label: str) -> str:
+    """A label as matplotlib mathtext: G -> $G$, D_hat -> $\\hat{D}$; a longer name stays text."""
+    base, hat = (label[:-4], True) if label.endswith("_hat") else (label, False)
+    if len(base) != 1:
+        return label
+    return f"$\\hat{{{base}}}$" if hat else f"${base}$"
+
+
 def options(axis: str) -> dict[str, Option]:
     """Every registered option of ``axis``, by name."""
     ensure_loaded()

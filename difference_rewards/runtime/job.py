@@ -23,7 +23,7 @@ from ..experiment.checkpoints import load_state
 from ..tracking.mlflow_store import RunTracker
 from .lease import LeaseError, lease
 from .summary import run_summary
-from .sweep import JobFailure, read_sweep_info
+from .sweep import JobDone, JobFailure, read_sweep_info
 
 __all__ = ["INTERRUPTED", "Job", "JobFailure", "LeaseError", "prepare", "run_job"]
 
@@ -74,8 +74,8 @@ def resumable(cfg) -> bool:
     return bool(saves) and hasattr(learner, "full_state") and hasattr(learner, "load_full_state")
 
 
-def run_job(cfg: DictConfig, hydra_cfg) -> float | None:
-    """Run one job of dr-train (``hydra_cfg``: its HydraConfig); return its final mean G."""
+def run_job(cfg: DictConfig, hydra_cfg) -> JobDone:
+    """Run one job of dr-train (``hydra_cfg``: its HydraConfig); return how it ended."""
     job = prepare(cfg)
     t = job.cfg.tracking
     # one holder per job and store: a second process (an orphaned worker, a concurrent sweep) refuses it
@@ -84,8 +84,8 @@ def run_job(cfg: DictConfig, hydra_cfg) -> float | None:
         return _run(job, hydra_cfg, hydra_cfg.mode == RunMode.MULTIRUN)
 
 
-def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
-    started = time.monotonic()
+def _run(job: Job, hydra_cfg, multirun: bool) -> JobDone:
+    started = time.time()
     tracker = RunTracker.for_job(job.checked, job.state_path is not None) if job.cfg.tracking.enabled else None
     # opening the run is inside the guard: an interrupt while its tags and params are
     # being written (a sweep killed just after its runs appear) still closes it KILLED
@@ -95,7 +95,7 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
             print(f"skipping: this job already finished as run {finished.info.run_id} (force=true reruns it)")
             if job.resume_meta is not None and job.resume_meta.get("run_id") == finished.info.run_id:
                 job.state_path.unlink(missing_ok=True)  # a kill after the run closed left its checkpoint
-            return finished.data.metrics.get("G")
+            return JobDone(_finished_trials(finished), skipped=True, run_id=finished.info.run_id)
         result = Experiment(job.checked, in_worker=multirun, tracker=tracker, state_path=job.state_path).run()
     except BaseException as e:
         if isinstance(e, KeyboardInterrupt):
@@ -106,6 +106,10 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
     if tracker is not None:
         state = result.state if job.cfg.checkpoint else {}
         tracker.finish(OmegaConf.to_yaml(job.composed, resolve=True), state, result.spec)
+    # the MLflow run's start and end are the job's own: its Duration is this, to the millisecond
+    seconds = (tracker.ended_at if tracker is not None and tracker.ended_at else time.time()) - started
+    if result.resumed_from is not None:
+        seconds = time.time() - started  # this session's part (the run started before the interrupt)
     if job.state_path is not None:
         job.state_path.unlink(missing_ok=True)  # finished: a rerun is skipped by its digest
     if not multirun:  # a sweep's workers stay quiet: the sweep prints its table
@@ -113,10 +117,18 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> float | None:
         fresh = job.cfg.measure.selection_at == "fresh"
         when = {k: "fresh" for k in result.measured if fresh and k.startswith("selection/")}
         print(run_summary(tracker.run_name if tracker else "untracked", getattr(tracker, "run_id", None),
-                          {**{k: result.final(k) for k in result.curve}, **result.measured}, result.seeds, time.monotonic() - started,
+                          {**{k: result.final(k) for k in result.curve}, **result.measured}, result.seeds, seconds,
                           t.uri if tracker else None, getattr(tracker, "experiment_id", None), result.engine,
                           result.threads, when), flush=True)
-    return float(result.final("G").mean())
+    return JobDone(tuple(float(g) for g in result.final("G").reshape(-1)), seconds=seconds,
+                   run_id=getattr(tracker, "run_id", None))
+
+
+def _finished_trials(run) -> tuple[float, ...]:
+    """The final G of each trial of an earlier FINISHED run (``G/seed_<s>``, else its mean G)."""
+    metrics = run.data.metrics
+    per_seed = [v for k, v in sorted(metrics.items()) if k.startswith("G/seed_")]
+    return tuple(per_seed) if per_seed else ((metrics["G"],) if "G" in metrics else ())
 
 
 def _checkpoint_step(job: Job) -> int | None:

@@ -82,16 +82,20 @@ def sweep_table(jobs: list[dict]) -> str:
     lines += [fmt(header), fmt(tuple("-" * w for w in widths)), *map(fmt, rows)]
     # replicates are the jobs that differ only in their seed; other swept options
     # (an approximator's scope, measure.selection_at, ...) name their own line
-    groups: dict[tuple[str, str], list[float]] = {}
+    # the mean pools every trial of those jobs (a job batches several): n = trials
+    groups: dict[tuple[str, str], list[list[float]]] = {}
     for j in jobs:
-        if j["status"] == "COMPLETED" and j.get("G") is not None:
+        trials = j.get("G_trials") or ([j["G"]] if j.get("G") is not None else [])
+        if j["status"] in ("COMPLETED", "SKIPPED") and trials:
             rest = " ".join(o for o in j["overrides"]
                             if o not in common and not o.startswith(("seed=", "reward=")))
-            groups.setdefault((j.get("reward") or reward_of(j["overrides"]), rest), []).append(j["G"])
+            groups.setdefault((j.get("reward") or reward_of(j["overrides"]), rest), []).append(trials)
     if groups:
         lines.append("")
-        for (reward, rest), values in sorted(groups.items()):
+        for (reward, rest), per_job in sorted(groups.items()):
+            values = [v for trials in per_job for v in trials]
             m, s = mean_sem(values)
             lines.append(f"mean final G, reward {reward}{', ' + rest if rest else ''}: {m:.4g} +- {s:.2g} "
-                         f"(SEM over {len(values)} job{'s' * (len(values) > 1)})")
+                         f"(mean +- SEM, n = {len(values)} trial{'s' * (len(values) > 1)} "
+                         f"of {len(per_job)} job{'s' * (len(per_job) > 1)})")
     return "\n".join(lines)

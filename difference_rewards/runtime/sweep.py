@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.utils import JobStatus
@@ -29,11 +30,14 @@ from omegaconf import DictConfig
 
 from ..base.errors import first_line
 from ..base.progress import progress_bar
+from ..config.compose import composition_error
+from ..config.tracking import store_uri
 from ..options import ConfigError
 from ..tracking.mlflow_store import client, code_version, ensure_experiment
 from ..tracking.preflight import TrackingStoreError, check_store
 from ..tracking.resume import mark_dead_runs, process_tags
-from .summary import sweep_table
+from .summary import sweep_table, ui_hint
+from .sweep_figure import learning_curves
 
 SWEEP_FILE = "mlflow_sweep.json"
 JOBS_DIR = "jobs"  # one record per finished job: <num>.json with its status
@@ -49,6 +53,22 @@ class JobFailure:
     error: str
 
 
+@dataclass(frozen=True)
+class JobDone:
+    """What a job returns when it ends well: each trial's final G; ``skipped`` when it had
+    FINISHED before (its run is ``run_id``); ``seconds``: its own wall time, which is its
+    MLflow run's Duration (None when skipped: it ran nothing)."""
+
+    G: tuple[float, ...]
+    skipped: bool = False
+    seconds: float | None = None
+    run_id: str | None = None
+
+    @property
+    def mean(self) -> float | None:
+        return sum(self.G) / len(self.G) if self.G else None
+
+
 def read_sweep_info(sweep_dir: str) -> dict[str, Any] | None:
     path = Path(sweep_dir) / SWEEP_FILE
     return json.loads(path.read_text()) if path.exists() else None
@@ -60,14 +80,18 @@ class MlflowSweepCallback(Callback):
         Hydra's callback wrapper, which turns any Exception into a warning and goes on)."""
         try:
             _check_launcher(config.hydra.launcher)
+            compose_each(config)
             if config.tracking.enabled:
                 self._start_sweep(config)
         except (ConfigError, TrackingStoreError) as e:
             print(f"error: {e}", file=sys.stderr)
             raise SystemExit(2) from None
+        except HydraException as e:  # a job that does not compose: refused before the store or a worker
+            print(f"error: {composition_error(e)}", file=sys.stderr)
+            raise SystemExit(2) from None
 
     def _start_sweep(self, config: DictConfig) -> None:
-        uri, name = config.tracking.uri, config.tracking.experiment
+        uri, name = store_uri(config.tracking.uri), config.tracking.experiment
         check_store(uri)  # before any job starts
         exp_id = ensure_experiment(uri, name)
         store = client(uri)
@@ -75,13 +99,19 @@ class MlflowSweepCallback(Callback):
         if killed:
             print(f"marked {killed} run(s) KILLED: their processes are gone", file=sys.stderr)
         overrides = list(config.hydra.overrides.task)
-        parent = client(uri).create_run(
-            exp_id,
-            run_name=f"sweep {Path(str(config.hydra.sweep.dir)).name}",
-            tags={"kind": "sweep", "overrides": " ".join(overrides), "git_commit": code_version(),
-                  "mlflow.note.content": "dr-train -m " + " ".join(overrides),  # the run's description in the UI
-                  **process_tags()},  # its pid: a later sweep marks it KILLED once the process is gone
-        )
+        run_name = f"sweep {Path(str(config.hydra.sweep.dir)).name}"
+        tags = {"kind": "sweep", "overrides": " ".join(overrides), "git_commit": code_version(),
+                "mlflow.note.content": "dr-train -m " + " ".join(overrides),  # the run's description in the UI
+                **process_tags()}  # its pid: a later sweep marks it KILLED once the process is gone
+        parent = earlier_parent(store, exp_id, run_name, tags["overrides"])
+        if parent is not None:  # the same sweep again: its run goes on (finished jobs are SKIPPED)
+            for k, v in tags.items():
+                store.set_tag(parent.info.run_id, k, v)
+            store.update_run(parent.info.run_id, status="RUNNING")
+            print(f"continuing the sweep's run {parent.info.run_id} (jobs that finished before are skipped)",
+                  file=sys.stderr)
+        else:
+            parent = store.create_run(exp_id, run_name=run_name, tags=tags)
         sweep_dir = Path(str(config.hydra.sweep.dir))
         sweep_dir.mkdir(parents=True, exist_ok=True)
         jobs = sweep_dir / JOBS_DIR
@@ -117,16 +147,28 @@ class MlflowSweepCallback(Callback):
         jobs.mkdir(parents=True, exist_ok=True)
         value = job_return._return_value
         failed = job_return.status == JobStatus.FAILED or isinstance(value, JobFailure)
+        done = value if isinstance(value, JobDone) and not failed else None
         record = {
             "num": hc.job.num,
             "overrides": list(hc.overrides.task),
-            "status": "FAILED" if failed else "COMPLETED",
+            "status": "FAILED" if failed else "SKIPPED" if done is not None and done.skipped else "COMPLETED",
             "error": (value.error if isinstance(value, JobFailure) else repr(value)) if failed else None,
             "reward": str(hc.runtime.choices.get("reward")),
-            "G": value if isinstance(value, float) and not failed else None,  # the job's final mean G
-            "seconds": time.monotonic() - _JOB_START[0] if _JOB_START[0] is not None else None,
+            "G": done.mean if done is not None else None,  # the job's final mean G
+            "G_trials": list(done.G) if done is not None else [],  # each trial's, for the sweep's pooled mean
+            # its run's Duration; none when skipped; a failed job's from its start here
+            "seconds": done.seconds if done is not None else (
+                time.monotonic() - _JOB_START[0] if failed and _JOB_START[0] is not None else None),
+            "run_id": done.run_id if done is not None else None,
         }
         (jobs / f"{hc.job.num}.json").write_text(json.dumps(record))
+
+
+def earlier_parent(store, experiment_id: str, run_name: str, overrides: str):
+    """The parent run an earlier launch of the same sweep (same name, same overrides) made, if any."""
+    runs = store.search_runs([experiment_id], "tags.kind = 'sweep'", order_by=["attributes.start_time DESC"],
+                             max_results=200)
+    return next((r for r in runs if r.info.run_name == run_name and r.data.tags.get("overrides") == overrides), None)
 
 
 def _close_dead_children(c, info: dict, wait: float = 10.0) -> None:
@@ -166,7 +208,7 @@ class SweepProgress:
         done = failed = 0
         for p in self.jobs_dir.glob("*.json"):
             try:
-                failed += json.loads(p.read_text())["status"] != "COMPLETED"
+                failed += json.loads(p.read_text())["status"] not in ("COMPLETED", "SKIPPED")
                 done += 1
             except (OSError, ValueError, KeyError):
                 continue  # being written
@@ -192,6 +234,25 @@ def _check_launcher(launcher) -> None:
     n = launcher.get("n_jobs") if launcher is not None else None
     if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n == 0):
         raise ConfigError("hydra.launcher.n_jobs", f"must be a whole number of workers >= 1 (or -1: one per core), got {n!r}")
+
+
+def compose_each(config: DictConfig) -> None:
+    """Compose, as the launcher will, one job for each value of each swept key (a
+    misspelt option or key, a value of the wrong type): the first bad one raises
+    HydraException here, in the parent, in about the time a single run takes to
+    refuse it, before the store is touched or a worker starts."""
+    try:
+        jobs = expand_sweep(list(config.hydra.overrides.task))
+    except HydraException:  # a sweeper plugin's sweep: its jobs compose as it makes them
+        return
+    seen, chosen = set(), []
+    for job in jobs:
+        if not seen.issuperset(job):
+            chosen.append(job)
+            seen.update(job)
+    loader = GlobalHydra.instance().config_loader()
+    for job in chosen:
+        loader.load_sweep_config(config, list(job))
 
 
 def expand_sweep(overrides: list[str]) -> list[list[str]]:
@@ -232,11 +293,14 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = F
         rec = records.get(num, {"num": num, "overrides": overrides, "status": "NOT FINISHED",
                                 "error": "the job did not finish (its worker died, or the sweep stopped)"})
         table.append(rec)
-        if rec["status"] != "COMPLETED":
+        if rec["status"] not in ("COMPLETED", "SKIPPED"):
             bad.append(rec)
     text = sweep_table(table)
+    skipped = sum(r["status"] == "SKIPPED" for r in table)
     if not refused:
-        print(f"\nsweep {sweep_dir}: {len(table) - len(bad)} of {len(table)} jobs completed\n{text}", flush=True)
+        done = f"{len(table) - len(bad)} of {len(table)} jobs completed" + (
+            f" ({skipped} SKIPPED: finished before; force=true reruns them)" if skipped else "")
+        print(f"\nsweep {sweep_dir}: {done}\n{text}", flush=True)
     _write_table(Path(sweep_dir), table, text)
     if info.get("parent_run_id"):
         status = "KILLED" if interrupted else "FAILED" if bad else "FINISHED"
@@ -246,10 +310,16 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = F
                 _close_dead_children(c, info)
             c.log_artifact(info["parent_run_id"], str(Path(sweep_dir) / "summary.md"))
             c.log_artifact(info["parent_run_id"], str(Path(sweep_dir) / "summary.csv"))
+            figure = learning_curves(c, table, Path(sweep_dir) / "learning_curves.png", info.get("experiment", ""))
+            if figure is not None:  # the parent run's page shows the sweep's result
+                c.log_artifact(info["parent_run_id"], str(figure))
             c.set_terminated(info["parent_run_id"], status)
         except Exception as e:  # the store went away during the sweep: say so, report the jobs anyway
             print(f"warning: could not close the sweep's run {info['parent_run_id']} as {status}: "
                   f"{type(e).__name__}: {first_line(e)}", file=sys.stderr)
+    if info.get("parent_run_id") and not refused:
+        print(f"the sweep in the MLflow UI: {ui_hint(info['tracking_uri'], info.get('experiment_id'), info['parent_run_id'])}",
+              flush=True)
     if bad and not refused:
         lines = [f"{len(bad)} of {len(expected)} jobs failed or did not finish (sweep {sweep_dir}):"]
         lines += [f"  #{j['num']} {' '.join(j['overrides'])}: {j['status']}: {j['error']}" for j in bad]

@@ -24,7 +24,7 @@ from ..base import __version__
 from ..base.interrupts import atomic
 from ..config import Checked, from_yaml, trial_seeds
 from ..experiment.checkpoints import CheckpointError
-from .preflight import check_store, require_store
+from .preflight import check_store, require_store, sqlite_has_run
 from .resume import finished_run, process_tags
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
@@ -164,6 +164,8 @@ def read_run(uri: str, run_id: str, extra: tuple[str, ...] = ()):
     Returns ``(run, cfg, state, texts)``; raises CheckpointError naming what is missing
     or unreadable (checkpoints load without pickles)."""
     require_store(uri)
+    if sqlite_has_run(uri, run_id) is False:  # said before MLflow's seconds of start-up
+        raise CheckpointError(f"run {run_id}", f"no such run in the store {uri}")
     c = client(uri)
     try:
         run = c.get_run(run_id)
@@ -232,6 +234,10 @@ class RunTracker:
         self._held: dict[str, int] | None = None
         self.run_id: str | None = None
         self.experiment_id: str | None = None
+        # the job's own start (epoch seconds): a new run starts then, so MLflow's
+        # Duration is the job's wall time, as dr-train prints it
+        self.started_at = time.time()
+        self.ended_at: float | None = None
 
     @classmethod
     def for_job(cls, checked: Checked, checkpointed: bool) -> "RunTracker":
@@ -276,7 +282,8 @@ class RunTracker:
         if parent_run_id:
             tags["mlflow.parentRunId"] = parent_run_id
         with atomic():  # an interrupt held by create_run finds run_id set, so fail() closes the run
-            run = self._client.create_run(exp_id, run_name=self.run_name, tags=tags)
+            run = self._client.create_run(exp_id, run_name=self.run_name, tags=tags,
+                                          start_time=int(self.started_at * 1000))
             self.run_id = run.info.run_id
         items = [Param(k, v) for k, v in params.items() if len(v) <= PARAM_LIMIT]
         for i in range(0, len(items), 100):  # log_batch takes at most 100 params
@@ -353,7 +360,8 @@ class RunTracker:
                 w.writeheader()
                 w.writerows(self.rows)
             self._client.log_artifacts(self.run_id, tmp)
-        self._client.set_terminated(self.run_id, status)
+        self.ended_at = time.time()
+        self._client.set_terminated(self.run_id, status, end_time=int(self.ended_at * 1000))
 
     def fail(self, message: str, status: str = "FAILED") -> None:
         """Close the run ``status`` (FAILED, or KILLED when interrupted) with the traceback."""

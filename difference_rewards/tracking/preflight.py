@@ -115,4 +115,19 @@ def require_store(uri: str) -> None:
     path is refused, not created empty)."""
     check_store(uri, thorough=False)
     if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
-        raise TrackingStoreError(uri, f"no sqlite database at {uri[len('sqlite:///'):]!r} (nothing has been recorded there)")
+        raise TrackingStoreError(uri, f"no sqlite database at {uri[len('sqlite:///'):]!r} (nothing has been recorded "
+                                 "there; run from the folder of your runs, or give --tracking-uri or $MLFLOW_TRACKING_URI)")
+
+
+def sqlite_has_run(uri: str, run_id: str) -> bool | None:
+    """Whether a sqlite store holds run ``run_id``, read with sqlite itself (milliseconds,
+    where MLflow's store takes seconds to start); None for another kind of store, or
+    one sqlite cannot read this way (MLflow then answers)."""
+    if not uri.startswith("sqlite:///"):
+        return None
+    db = Path(uri[len("sqlite:///"):])
+    try:
+        with closing(sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5)) as con:
+            return con.execute("SELECT 1 FROM runs WHERE run_uuid = ?", (run_id,)).fetchone() is not None
+    except sqlite3.Error:
+        return None
