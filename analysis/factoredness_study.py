@@ -24,14 +24,16 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import numpy as np
 import seaborn as sns
 
 from difference_rewards import analysis
 from difference_rewards.analysis import study
-from difference_rewards.commands.sweep import experiment_name
-from difference_rewards.config.tracking import DEFAULT_URI
+from difference_rewards.commands.sweep import experiment_name, load_spec
+from difference_rewards.config.tracking import DEFAULT_URI, store_uri
 
-tracking_uri = tracking_uri or DEFAULT_URI
+tracking_uri = store_uri(tracking_uri or DEFAULT_URI)
+spec = load_spec(sweep)
 name = experiment_name(sweep, scale)
 out = Path(out_dir) / name
 out.mkdir(parents=True, exist_ok=True)
@@ -64,6 +66,11 @@ for k, p in pts.items():
 print(corr.to_string(index=False))
 
 # %%
+def bar(mid, lo, hi):
+    """An interval as errorbar lengths; none (0) where it was not computed (n too small)."""
+    return np.nan_to_num([np.subtract(mid, lo), np.subtract(hi, mid)], nan=0.0).reshape(2, -1)
+
+
 sns.set_theme(style="whitegrid", context="paper")
 fig, axes = plt.subplots(1, len(pts) + 2, figsize=(4 * (len(pts) + 2), 3.6))
 any_pts = next(iter(pts.values()))
@@ -73,12 +80,12 @@ colours = {s: palette[i] for i, s in enumerate(sorted(any_pts["size"].unique()))
 for ax, (k, p) in zip(axes, pts.items()):
     for row in p.itertuples():
         ax.errorbar(row.factoredness, row.ratio,
-                    xerr=[[row.factoredness - row.fac_lo], [row.fac_hi - row.factoredness]],
-                    yerr=[[row.ratio - row.ratio_lo], [row.ratio_hi - row.ratio]], fmt=markers[row.hidden],
+                    xerr=bar(row.factoredness, row.fac_lo, row.fac_hi),
+                    yerr=bar(row.ratio, row.ratio_lo, row.ratio_hi), fmt=markers[row.hidden],
                     color=colours[row.size], capsize=2, label=f"{row.size} rovers, {row.hidden} hidden")
     ax.scatter([0.94, 0.78], [0.88, 0.79], marker="*", s=120, color="red", label="paper (10, 100 rovers)", zorder=5)
-    ax.set_xlabel(f"factoredness of G_hat, {readings[k]}")
-    ax.set_ylabel("D_hat / D (converged G)")
+    ax.set_xlabel(f"factoredness of $\\hat{{G}}$, {readings[k]}")
+    ax.set_ylabel("$\\hat{D}$ / $D$ (converged $G$)")
     r = corr[corr["factoredness"] == k].set_index("correlation")
     ax.set_title(f"Pearson {r.loc['pearson', 'r']:.2f}, Spearman {r.loc['spearman', 'r']:.2f}")
     ax.legend(fontsize=5, loc="best")
@@ -86,15 +93,17 @@ ax = axes[len(pts)]
 for k, p in pts.items():
     for hidden, g in p.groupby("hidden"):
         g = g.sort_values("size")
-        ax.errorbar(g["size"], g["factoredness"], yerr=[g["factoredness"] - g["fac_lo"], g["fac_hi"] - g["factoredness"]],
+        ax.errorbar(g["size"], g["factoredness"], yerr=bar(g["factoredness"], g["fac_lo"], g["fac_hi"]),
                     marker=markers[hidden], capsize=2, label=f"{readings[k]}, {hidden} hidden")
-ax.set_xscale("log"); ax.set_xlabel("rovers (= POIs)"); ax.set_ylabel("factoredness of G_hat"); ax.legend(fontsize=6)
+ax.set_xscale("log"); ax.set_xlabel("rovers (= POIs)"); ax.set_ylabel("factoredness of $\\hat{G}$"); ax.legend(fontsize=6)
 ax = axes[len(pts) + 1]
 for hidden, g in any_pts.groupby("hidden"):
     g = g.sort_values("size")
-    ax.errorbar(g["size"], g["ratio"], yerr=[g["ratio"] - g["ratio_lo"], g["ratio_hi"] - g["ratio"]],
+    ax.errorbar(g["size"], g["ratio"], yerr=bar(g["ratio"], g["ratio_lo"], g["ratio_hi"]),
                 marker=markers[hidden], capsize=2, label=f"{hidden} hidden")
-ax.set_xscale("log"); ax.set_xlabel("rovers (= POIs)"); ax.set_ylabel("D_hat / D"); ax.legend(fontsize=7)
+ax.set_xscale("log"); ax.set_xlabel("rovers (= POIs)"); ax.set_ylabel("$\\hat{D}$ / $D$"); ax.legend(fontsize=7)
+fig.suptitle(f"{spec['title']} ({scale} scale); bars: 95% bootstrap intervals where n >= "
+             f"{analysis.MIN_INTERVAL_N} trials, none where n is too small", fontsize="small")
 fig.tight_layout()
-for ext in ("png", "pdf"):
-    fig.savefig(out / f"{name}.{ext}", dpi=150)
+for ext in ("png", "pdf"):  # the PNG at print resolution, beside the vector PDF
+    fig.savefig(out / f"{name}.{ext}", dpi=300)

@@ -3,7 +3,8 @@
 #
 # Reads the runs of sweep `sweep` at `scale` (MLflow experiment `<sweep>-<scale>`),
 # plots the mean G per reward with a +-1 SEM band (the paper's error bars), and
-# tabulates converged performance, the paper's ratios with 95% bootstrap intervals,
+# tabulates converged performance, the paper's ratios with 95% bootstrap intervals
+# (only where each group has at least 10 trials: "n too small" otherwise),
 # and the steps (or generations) to 90% of the final value.
 # `dr-figures <sweep> --scale <scale>` executes this notebook headless.
 
@@ -23,10 +24,10 @@ import matplotlib.pyplot as plt
 import seaborn as sns
 
 from difference_rewards import analysis
-from difference_rewards.config.tracking import DEFAULT_URI
+from difference_rewards.config.tracking import DEFAULT_URI, store_uri
 from difference_rewards.commands.sweep import experiment_name, load_spec
 
-tracking_uri = tracking_uri or DEFAULT_URI
+tracking_uri = store_uri(tracking_uri or DEFAULT_URI)
 spec = load_spec(sweep)
 name = experiment_name(sweep, scale)
 out = Path(out_dir) / name
@@ -39,10 +40,10 @@ print(f"{name}: {curves.groupby('reward')['seed'].nunique().to_dict()} trials pe
 sns.set_theme(style="whitegrid", context="paper")
 fig, ax = plt.subplots(figsize=(5, 3.4))
 analysis.plot_curves(curves, ax, xlabel=spec["x"].capitalize() + "s")
-ax.set_title(f"{spec['experiment']} ({scale} scale)")
+ax.set_title(f"{spec['title']}\n({scale} scale)", fontsize="medium")
 fig.tight_layout()
-for ext in ("png", "pdf"):
-    fig.savefig(out / f"{name}.{ext}", dpi=150)
+for ext in ("png", "pdf"):  # the PNG at print resolution, beside the vector PDF
+    fig.savefig(out / f"{name}.{ext}", dpi=300)
 
 # %%
 tables = analysis.summary(curves)
@@ -50,6 +51,6 @@ tables["per_reward"].to_csv(out / f"{name}-converged.csv", index=False)
 tables["ratios"].to_csv(out / f"{name}-ratios.csv", index=False)
 with open(out / f"{name}-table.md", "w") as f:
     f.write(analysis.markdown_table(tables["per_reward"]) + "\n")
-    f.write(analysis.markdown_table(tables["ratios"]))
+    f.write(analysis.markdown_table(tables["ratios"].drop(columns=["ci_low", "ci_high"])))
 print(tables["per_reward"].to_string(index=False))
 print(tables["ratios"].to_string(index=False))

@@ -2,6 +2,7 @@
 # trained approximations predict how close D_hat comes to D, across system sizes
 # and approximator capacities? Every job measures its trained run (measure.*).
 # Largest sizes first, so the two workers finish together.
+title: "Factoredness and D_hat/D across rover teams and approximator sizes"  # figure titles
 experiments: [study_rovers100, study_rovers50, study_rovers20, study_rovers10, study_rovers5]
 multiruns:
   - [reward=difference, approximator=none]

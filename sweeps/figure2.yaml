@@ -1,4 +1,5 @@
 # Paper Figure 2: bar problem, 1000 agents, 10 nights, capacity 10 (Sec. 5.1).
+title: "The El Farol bar: 1000 agents, 10 nights, capacity 10"  # figure titles
 experiment: bar_paper
 rewards: [global, difference, approx_difference]
 paper_trials: 100

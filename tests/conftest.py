@@ -73,6 +73,12 @@ def check_figure_outputs(nb, name):
     assert list(per["reward"]) == ["G", "D", "D_hat"] and list(per["trials"]) == [2, 2, 2]
     ratios = pd.read_csv(out / f"{name}-ratios.csv")
     assert list(ratios["ratio"]) == ["D_hat/D", "D/G", "D_hat/G"] and ratios["value"].notna().all()
+    # 2 trials a reward: no interval is shown, the table says why
+    assert ratios["ci_low"].isna().all() and (ratios["95% interval"] == "n too small (n = 2)").all()
+    assert "n too small (n = 2)" in (out / f"{name}-table.md").read_text()
+    png = (out / f"{name}.png").read_bytes()
+    width, height = int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")
+    assert width >= 1500 and height >= 1000, (width, height)  # 300 dpi, a 5 x 3.4 in figure
     executed = nbformat.read(nb, as_version=4)
     text = "".join(o.get("text", "") for c in executed.cells if c.cell_type == "code" for o in c.get("outputs", []))
     assert "{'approx_difference': 2, 'difference': 2, 'global': 2} trials per reward" in text

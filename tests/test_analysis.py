@@ -38,6 +38,14 @@ def test_bootstrap_ratio_and_its_interval():
     assert all(math.isnan(x) for x in analysis.bootstrap_ratio(np.array([]), den))
 
 
+def test_no_interval_rests_on_fewer_than_10_trials():
+    ratio, lo, hi = analysis.bootstrap_ratio(np.array([1.0, 2.0]), np.array([2.0, 3.0]))
+    assert ratio == pytest.approx(1.5 / 2.5) and math.isnan(lo) and math.isnan(hi)
+    assert analysis.interval_text(lo, hi, 2) == "n too small (n = 2)"
+    full = analysis.bootstrap_ratio(np.arange(1.0, 11.0), np.arange(2.0, 12.0))
+    assert analysis.interval_text(full[1], full[2], 10).startswith("[")
+
+
 def test_learning_speed_is_the_first_step_at_90_percent():
     mean = pd.DataFrame({"step": [10, 20, 30, 40], "mean": [1.0, 5.0, 9.0, 10.0]})
     assert analysis.learning_speed(mean, final=10.0) == 30

@@ -66,7 +66,7 @@ def test_export_refuses_a_failed_parity_an_existing_folder_and_a_run_without_pol
         export(uri, trained["bundle"], trained["key"])
     proc = dr_train(["scale=smoke", f"tracking.uri={uri}", "tracking.experiment=bar"], root)
     assert proc.returncode == 0
-    with pytest.raises(DeployError, match="no policy"):
+    with pytest.raises(DeployError, match="is a bar run: only rover CCEA runs carry a policy"):
         promote(uri, experiment=None, run_id=_only_run(uri, "bar"))
 
 

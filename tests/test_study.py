@@ -23,8 +23,10 @@ def test_points_give_ratio_and_factoredness_with_intervals():
     pts = study.points(df, n_boot=500)
     row = pts[pts["size"] == 10].iloc[0]
     assert row["ratio"] == np.mean(100 * 0.7 + np.arange(4) - 1.5) / 100
-    assert row["ratio_lo"] <= row["ratio"] <= row["ratio_hi"]
+    assert np.isnan(row["ratio_lo"]) and np.isnan(row["fac_hi"])  # 4 trials: no interval ("n too small")
     assert row["factoredness"] == np.mean(0.8 + 0.001 * np.arange(4)) and row["trials"] == 4
+    row = study.points(_trials({10: 0.8}, {10: 0.7}, n=12), n_boot=500).iloc[0]
+    assert row["ratio_lo"] <= row["ratio"] <= row["ratio_hi"] and row["fac_lo"] <= row["factoredness"] <= row["fac_hi"]
 
 
 def test_correlations_follow_the_data():

@@ -185,8 +185,8 @@ def test_a_killed_sweep_takes_its_workers_and_the_rerun_logs_every_point_once(tm
     for r in runs:
         steps = [m.step for m in c.get_metric_history(r.info.run_id, "G")]
         assert sorted(steps) == list(range(1000, STEPS + 1, 1000)), "a point is missing or logged twice"
-    first, second = sorted(_runs(store, "kill", "sweep"), key=lambda r: r.info.start_time)
-    assert first.info.status == "KILLED" and second.info.status == "FINISHED"
+    (sweep_run,) = _runs(store, "kill", "sweep")  # the rerun continued the killed sweep's run
+    assert sweep_run.info.status == "FINISHED"
 
 
 def test_every_command_refuses_bad_input_in_one_line_and_creates_nothing(tmp_path, store, capsys):
@@ -219,7 +219,7 @@ def test_every_command_refuses_bad_input_in_one_line_and_creates_nothing(tmp_pat
         (deploy.main, ["--tracking-uri", store, "export", "--run", "0" * 32, "--out", str(tmp_path / "b"), "--key",
                        str(key)], 2, "no such run"),
         (deploy.main, ["--tracking-uri", store, "export", "--run", run_id, "--out", str(tmp_path / "no" / "b"),
-                       "--key", str(key)], 2, "does not exist"),
+                       "--key", str(key)], 2, "has no policy artifacts"),  # and no/ is not left behind
         (deploy.main, ["--tracking-uri", store, "export", "--run", run_id, "--out", str(tmp_path / "b"), "--key",
                        str(key), "--samples", "0"], 2, "--samples"),
     ]
@@ -228,6 +228,7 @@ def test_every_command_refuses_bad_input_in_one_line_and_creates_nothing(tmp_pat
         line = _one_line(capsys.readouterr().err)
         assert line.startswith("error: ") and needle in line, (argv, line)
     assert not (tmp_path / "typo").exists() and not (tmp_path / "none.db").exists() and not (tmp_path / "b").exists()
+    assert not (tmp_path / "no").exists()
 
 
 @pytest.mark.parametrize("overrides, needle", [
@@ -319,7 +320,7 @@ def test_a_checkpoint_is_not_continued_into_another_experiment(tmp_path, store):
 def test_misspelt_overrides_end_in_one_line_with_a_suggestion(tmp_path):
     for args, needle in ((["learner.epsilonn=3"], "learner.epsilonn: no such setting in learner; did you mean learner.epsilon?"),
                          (["-m", "seed=0,1", "domain=nope"], "no config 'domain/nope'; available: bar, rover"),
-                         (["seed=abc"], "could not be converted to Integer"),
+                         (["seed=abc"], "seed takes a whole number (e.g. 10), got 'abc'"),
                          (["+domain.n_agnets=5"], "did you mean domain.n_agents?")):
         proc = dr_train(args, tmp_path)
         assert proc.returncode == 2 and needle in _one_line(proc.stderr), proc.stderr

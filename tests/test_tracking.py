@@ -65,7 +65,8 @@ def test_smoke_multirun_with_two_joblib_workers(tmp_path, store):
         mean = np.mean([g for (w, _), g in by_job.items() if w == reward])
         assert f"mean final G, reward {reward}: {mean:.4g}" in proc.stdout
     parent = parents[0]
-    assert {a.path for a in client.list_artifacts(parent.info.run_id)} == {"summary.md", "summary.csv"}
+    assert {a.path for a in client.list_artifacts(parent.info.run_id)} == {"summary.md", "summary.csv",
+                                                                         "learning_curves.png"}
     assert parent.data.tags["mlflow.note.content"].startswith("dr-train -m reward=global,difference,approx_difference")
     assert exp.tags["mlflow.experimentKind"] == "custom_model_development"
 
@@ -109,8 +110,7 @@ def test_batched_trials_log_one_curve_per_seed(tmp_path, store):
     assert re.search(r"final G +" + re.escape(f"{g:.4g} +- {sem:.2g} (mean +- SEM over 3 trials;"), out), out
     assert all(f"seed {s}: {v:.4g}" in out for s, v in zip((4, 5, 6), finals))
     assert re.search(r"final G_greedy +" + re.escape(f"{greedy:.4g} +- "), out), out
-    assert f"mlflow ui --backend-store-uri {store}" in out
-    assert f"/runs/{run.info.run_id}?workflowType=machine_learning" in out  # the UI's runs view, not GenAI
+    assert f"dr-ui --run {run.info.run_id} (starts the UI" in out  # the store it finds from here is this one
     exp = client.get_experiment_by_name("difference-rewards")
     assert exp.tags["mlflow.experimentKind"] == "custom_model_development"  # opens on its runs in the UI
 

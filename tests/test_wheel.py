@@ -109,10 +109,13 @@ def test_train_sweep_figures_and_factoredness_from_the_wheel(installed, tmp_path
     assert measured["samples_per_trial"] == 2000 and 0 <= measured["factoredness"][0] <= 1, fac.stdout
 
 
-@pytest.mark.parametrize("command", ["dr-deploy", "dr-tracking-server"])
+@pytest.mark.parametrize("command", ["dr-deploy", "dr-tracking-server", "dr-ui", "dr-sweep", "dr-figures",
+                                     "dr-factoredness"])
 def test_tool_commands_answer_help(installed, tmp_path, command):
     out = run(installed, tmp_path, command, "--help")
     assert "usage:" in out.stdout
+    if command != "dr-tracking-server":  # each user-facing command shows examples of itself
+        assert f"examples:\n  {command} " in out.stdout, out.stdout
 
 
 def test_a_users_config_folder_composes_on_top(installed, tmp_path):

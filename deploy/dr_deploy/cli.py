@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import signal
 import sys
 from pathlib import Path
@@ -111,6 +112,7 @@ def _export(args) -> int:
         raise DeployError(f"--samples must be > 0 (observations in the parity check), got {args.samples}")
     if args.out.exists() and not args.out.is_dir():
         raise DeployError(f"--out: {str(args.out)!r} exists and is not a folder")
+    made = next((p for p in reversed(args.out.parents) if not p.exists()), None)  # the first folder to make
     try:
         args.out.parent.mkdir(parents=True, exist_ok=True)  # bundles/v1: bundles/ is made as needed
     except OSError as e:
@@ -119,8 +121,13 @@ def _export(args) -> int:
         limits = Limits(args.max_step, args.max_arena)
     except ValueError as e:
         raise DeployError(str(e).replace("the robot's", "--")) from None
-    m = export(args.uri, args.out, args.key, args.name, None if args.run else args.alias, args.run, args.trial,
-               args.metres_per_unit, args.samples, args.tolerance, limits)
+    try:
+        m = export(args.uri, args.out, args.key, args.name, None if args.run else args.alias, args.run, args.trial,
+                   args.metres_per_unit, args.samples, args.tolerance, limits)
+    except BaseException:
+        if made is not None:  # a refused export leaves no folder behind
+            shutil.rmtree(made, ignore_errors=True)
+        raise
     print(f"bundle {args.out}: {len(m['policies'])} rover policies from run {m['model']['run_id']} "
           f"(version {m['model']['version']}); parity max |error| {m['parity']['max_abs_err']:.2g} "
           f"on {m['parity']['samples']} observations")

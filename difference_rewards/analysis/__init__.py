@@ -5,7 +5,8 @@ The names the notebooks use are re-exported here: ``from difference_rewards impo
 """
 from .plots import markdown_table, plot_curves
 from .runs import converged_by, load_curves, trial_histories
-from .stats import PAIRS, bootstrap_ratio, converged, label, learning_speed, mean_sem, summary, tail_mean
+from .stats import (MIN_INTERVAL_N, PAIRS, bootstrap_ratio, converged, interval_text, label, learning_speed, mean_sem,
+                    summary, tail_mean)
 
-__all__ = ["PAIRS", "bootstrap_ratio", "converged", "converged_by", "label", "learning_speed", "load_curves",
+__all__ = ["MIN_INTERVAL_N", "PAIRS", "bootstrap_ratio", "converged", "converged_by", "interval_text", "label", "learning_speed", "load_curves",
            "markdown_table", "mean_sem", "plot_curves", "summary", "tail_mean", "trial_histories"]

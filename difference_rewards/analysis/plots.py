@@ -5,11 +5,13 @@ import numpy as np
 import pandas as pd
 import seaborn as sns
 
+from ..options import math_label
 from .stats import REWARDS, label, mean_sem
 
 
-def plot_curves(curves: pd.DataFrame, ax, xlabel: str, ylabel: str = "G (system performance)"):
-    """Mean curve per reward with a +-1 SEM band; the legend gives each curve's trials."""
+def plot_curves(curves: pd.DataFrame, ax, xlabel: str, ylabel: str = "$G$ (system performance)"):
+    """Mean curve per reward with a +-1 SEM band; the legend says so and gives each
+    curve's trials (n); labels are mathtext ($G$, $D$, $\\hat{D}$)."""
     stats = mean_sem(curves)
     palette = sns.color_palette("colorblind", 3)
     for color, r in zip(palette, REWARDS):
@@ -17,12 +19,12 @@ def plot_curves(curves: pd.DataFrame, ax, xlabel: str, ylabel: str = "G (system 
         if s.empty:
             continue
         n = int(curves.loc[curves.reward == r, "seed"].nunique())
-        ax.plot(s["step"], s["mean"], color=color, label=f"{label(r)} (n={n})")
+        ax.plot(s["step"], s["mean"], color=color, label=f"{math_label(label(r))} (n = {n})")
         band = s["sem"].fillna(0)
         ax.fill_between(s["step"], s["mean"] - band, s["mean"] + band, color=color, alpha=0.25, linewidth=0)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.legend(frameon=False)
+    ax.legend(frameon=False, title="mean $\\pm$ 1 SEM over n trials", title_fontsize="small")
     return ax
 
 

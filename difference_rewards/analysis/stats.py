@@ -10,6 +10,10 @@ import pandas as pd
 
 from ..options import option
 
+# an interval over fewer trials than this is not shown ("n too small"): a percentile
+# bootstrap of 2 trials, say, has 4 distinct resamples and an interval that means nothing
+MIN_INTERVAL_N = 10
+TOO_FEW = "n too small"
 # the paper's ratios of converged performance (reward names)
 PAIRS = (("approx_difference", "difference"), ("difference", "global"), ("approx_difference", "global"))
 REWARDS = ("global", "difference", "approx_difference")
@@ -53,11 +57,14 @@ def bootstrap_ratio(num: np.ndarray, den: np.ndarray, n_boot: int = 10_000, seed
                     level: float = 0.95) -> tuple[float, float, float]:
     """mean(num) / mean(den) with a percentile bootstrap CI, trials resampled per group.
 
-    NaN (all three) when either group is empty.
+    NaN (all three) when either group is empty; the interval NaN when either group has
+    fewer than ``MIN_INTERVAL_N`` trials (see :func:`interval_text`).
     """
     num, den = np.asarray(num, float), np.asarray(den, float)
     if num.size == 0 or den.size == 0:
         return float("nan"), float("nan"), float("nan")
+    if min(num.size, den.size) < MIN_INTERVAL_N:
+        return float(num.mean() / den.mean()), float("nan"), float("nan")
     rng = np.random.default_rng(seed)
     a = rng.choice(num, (n_boot, num.size)).mean(1)
     b = rng.choice(den, (n_boot, den.size)).mean(1)
@@ -65,6 +72,13 @@ def bootstrap_ratio(num: np.ndarray, den: np.ndarray, n_boot: int = 10_000, seed
         ratios = a / b
     lo, hi = np.nanpercentile(ratios, [50 * (1 - level), 50 * (1 + level)])
     return float(num.mean() / den.mean()), float(lo), float(hi)
+
+
+def interval_text(lo: float, hi: float, n: int, digits: int = 3) -> str:
+    """``[lo, hi]``, or "n too small" where the interval rests on fewer than ``MIN_INTERVAL_N`` trials."""
+    if n < MIN_INTERVAL_N or not (np.isfinite(lo) and np.isfinite(hi)):
+        return f"{TOO_FEW} (n = {n})" if n < MIN_INTERVAL_N else "-"
+    return f"[{lo:.{digits}g}, {hi:.{digits}g}]"
 
 
 def learning_speed(mean_curve: pd.DataFrame, final: float, fraction: float = 0.9) -> float:
@@ -99,5 +113,6 @@ def summary(curves: pd.DataFrame, rewards=REWARDS) -> dict:
         den = conv.loc[conv.reward == b, "value"].to_numpy()
         ratio, lo, hi = bootstrap_ratio(num, den)
         ratios.append({"ratio": f"{label(a)}/{label(b)}", "value": ratio, "ci_low": lo, "ci_high": hi,
+                       "95% interval": interval_text(lo, hi, min(num.size, den.size)),
                        "trials": f"{num.size}/{den.size}"})
     return {"per_reward": pd.DataFrame(per_reward), "ratios": pd.DataFrame(ratios)}

@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from .runs import trial_histories
-from .stats import bootstrap_ratio, tail_mean
+from .stats import MIN_INTERVAL_N, bootstrap_ratio, tail_mean
 
 PARAMS = {"size": "domain.n_rovers", "hidden": "approximator.hidden", "approximator": "approximator.name"}
 # trial columns from run metrics: uniform states (Sec. 5.4) and the trained team's own
@@ -44,6 +44,8 @@ def _mean_ci(x: np.ndarray, n_boot: int, rng) -> tuple[float, float, float]:
     x = np.asarray(x, float)
     if x.size == 0:
         return (np.nan,) * 3
+    if x.size < MIN_INTERVAL_N:  # as bootstrap_ratio: no interval on too few trials
+        return float(x.mean()), np.nan, np.nan
     boots = rng.choice(x, (n_boot, x.size)).mean(1)
     lo, hi = np.percentile(boots, [2.5, 97.5])
     return float(x.mean()), float(lo), float(hi)

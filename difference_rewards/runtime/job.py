@@ -97,15 +97,15 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> JobDone:
                 job.state_path.unlink(missing_ok=True)  # a kill after the run closed left its checkpoint
             return JobDone(_finished_trials(finished), skipped=True, run_id=finished.info.run_id)
         result = Experiment(job.checked, in_worker=multirun, tracker=tracker, state_path=job.state_path).run()
+        if tracker is not None:  # inside the guard: a store that fails here (a full disk) closes the run FAILED
+            state = result.state if job.cfg.checkpoint else {}
+            tracker.finish(OmegaConf.to_yaml(job.composed, resolve=True), state, result.spec)
     except BaseException as e:
         if isinstance(e, KeyboardInterrupt):
             INTERRUPTED.append(_checkpoint_step(job))
         if tracker is not None:  # Ctrl-C, SIGTERM, a dead parent, submitit's requeue (SystemExit): KILLED
             tracker.fail(traceback.format_exc(), "KILLED" if isinstance(e, (KeyboardInterrupt, SystemExit)) else "FAILED")
         raise
-    if tracker is not None:
-        state = result.state if job.cfg.checkpoint else {}
-        tracker.finish(OmegaConf.to_yaml(job.composed, resolve=True), state, result.spec)
     # the MLflow run's start and end are the job's own: its Duration is this, to the millisecond
     seconds = (tracker.ended_at if tracker is not None and tracker.ended_at else time.time()) - started
     if result.resumed_from is not None:

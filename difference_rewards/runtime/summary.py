@@ -8,10 +8,14 @@ the mean G per setting (reward and the other swept options), the failed jobs nam
 from __future__ import annotations
 
 import math
+import shutil
+import sys
 from pathlib import Path
 from urllib.parse import urlparse
 
 import numpy as np
+
+from ..config.tracking import store_uri
 
 UI_PORT = 5000
 # MLflow 3.18's UI opens an experiment by its own GenAI / Model training switch (kept in
@@ -25,16 +29,28 @@ def mean_sem(values) -> tuple[float, float]:
     return float(v.mean()), float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else 0.0
 
 
+def ui_command() -> str:
+    """How to start ``dr-ui`` from here: its name where PATH finds this installation's,
+    else its full path beside this interpreter (a .venv not activated)."""
+    mine = Path(sys.executable).parent / "dr-ui"
+    found = shutil.which("dr-ui")
+    if found and Path(found).resolve() == mine.resolve():
+        return "dr-ui"
+    return str(mine) if mine.exists() else f"{sys.executable} -m difference_rewards.commands.ui"
+
+
 def ui_hint(uri: str, experiment_id: str | None = None, run_id: str | None = None) -> str:
-    """The command that opens ``uri`` in the MLflow UI, and the page of the run."""
-    page = ""
-    if experiment_id is not None:
-        page = f"#/experiments/{experiment_id}" + (f"/runs/{run_id}" if run_id else "") + UI_VIEW
+    """The command that opens ``uri`` in the MLflow UI on the run's page (or the link,
+    for a tracking server)."""
     if urlparse(uri).scheme in ("http", "https"):
+        page = ""
+        if experiment_id is not None:
+            page = f"#/experiments/{experiment_id}" + (f"/runs/{run_id}" if run_id else "/runs") + UI_VIEW
         return f"open {uri.rstrip('/')}/{page}"
     if uri.startswith("sqlite:///"):
         uri = "sqlite:///" + str(Path(uri[len("sqlite:///"):]).resolve())
-    return f"mlflow ui --backend-store-uri {uri} --port {UI_PORT}, then open http://127.0.0.1:{UI_PORT}/{page}"
+    where = "" if uri == store_uri() else f" --tracking-uri {uri}"
+    return f"{ui_command()}{where}" + (f" --run {run_id}" if run_id else "") + " (starts the UI and prints the link)"
 
 
 def run_summary(name: str, run_id: str | None, final: dict[str, np.ndarray], seeds: list[int], seconds: float,

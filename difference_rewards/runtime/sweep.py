@@ -103,7 +103,7 @@ class MlflowSweepCallback(Callback):
         tags = {"kind": "sweep", "overrides": " ".join(overrides), "git_commit": code_version(),
                 "mlflow.note.content": "dr-train -m " + " ".join(overrides),  # the run's description in the UI
                 **process_tags()}  # its pid: a later sweep marks it KILLED once the process is gone
-        parent = earlier_parent(store, exp_id, run_name, tags["overrides"])
+        parent = earlier_parent(store, exp_id, tags["overrides"])
         if parent is not None:  # the same sweep again: its run goes on (finished jobs are SKIPPED)
             for k, v in tags.items():
                 store.set_tag(parent.info.run_id, k, v)
@@ -164,11 +164,12 @@ class MlflowSweepCallback(Callback):
         (jobs / f"{hc.job.num}.json").write_text(json.dumps(record))
 
 
-def earlier_parent(store, experiment_id: str, run_name: str, overrides: str):
-    """The parent run an earlier launch of the same sweep (same name, same overrides) made, if any."""
+def earlier_parent(store, experiment_id: str, overrides: str):
+    """The parent run an earlier launch of the same sweep (the same overrides, in this
+    experiment; its folder may differ: a bare ``-m`` names it by the time) made, if any."""
     runs = store.search_runs([experiment_id], "tags.kind = 'sweep'", order_by=["attributes.start_time DESC"],
-                             max_results=200)
-    return next((r for r in runs if r.info.run_name == run_name and r.data.tags.get("overrides") == overrides), None)
+                             max_results=1000)
+    return next((r for r in runs if r.data.tags.get("overrides") == overrides), None)
 
 
 def _close_dead_children(c, info: dict, wait: float = 10.0) -> None:
