@@ -2,6 +2,7 @@
 jobs SKIPPED, the mean pools every trial, a run's MLflow Duration is the wall time the
 table prints; a misspelt option is refused before anything is recorded; every command
 finds the store the same way; dr-ui serves the real UI on it."""
+import json
 import re
 import signal
 import subprocess
@@ -125,7 +126,12 @@ def test_dr_ui_serves_the_real_ui_on_the_store_and_stops_on_ctrl_c(tmp_path):
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         link = next(line.split()[1] for line in ui.stdout if line.startswith("open "))
-        assert link.startswith("http://127.0.0.1:50") and link.endswith(f"/#/experiments/{exp}/runs?workflowType=machine_learning")
+        assert link.startswith("http://127.0.0.1:50") and link.endswith(
+            f"/#/experiments/{exp}/runs?viewStateShareKey=dr-runs&compareRunsMode=CHART&workflowType=machine_learning")
+        # the shared view it opens: runs grouped by reward, one chart per measured mean metric, G first
+        view = json.loads(c.get_experiment(exp).tags["mlflow.sharedViewState.dr-runs"])
+        assert [ch["metricKey"] for ch in view["compareRunCharts"]] == ["G", "G_greedy", "D_hat_error"]
+        assert view["groupBy"]["groupByKeys"] == [{"mode": "tag", "groupByData": "reward"}]
         base = link.split("/#/")[0]
         with urllib.request.urlopen(f"{base}/ajax-api/2.0/mlflow/experiments/get?experiment_id={exp}", timeout=10) as r:
             assert b"difference-rewards" in r.read()  # the real server, on this store

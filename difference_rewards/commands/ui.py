@@ -31,27 +31,54 @@ from .errors import command
 from .parsers import parser
 
 HOST = "127.0.0.1"
+SWEEP_FIGURE = "learning_curves.png"  # the figure a sweep's run carries (runtime/sweep_figure.py)
 START_TIMEOUT = 60.0  # seconds for mlflow ui to answer (its first start migrates the store)
 
 
+# ports Chromium and Chrome refuse to open (ERR_UNSAFE_PORT): never offered as the UI's
+BROWSER_BLOCKED = {5060, 5061, 6000, 6566, 6665, 6666, 6667, 6668, 6669, 6697, 10080}
+
+
 def free_port(first: int, tries: int = 20) -> int:
-    """``first``, or the next port after it that nothing on this machine listens on."""
+    """``first``, or the next port after it that nothing on this machine listens on
+    (and a browser opens)."""
     for port in range(first, first + tries):
+        if port in BROWSER_BLOCKED:
+            continue
         with socket.socket() as s:
             if s.connect_ex((HOST, port)) != 0:
                 return port
     raise ConfigError("--port", f"ports {first}-{first + tries - 1} are all in use; give another with --port")
 
 
-def page(uri_base: str, experiment_id: str | None, run_id: str | None) -> str:
-    """The link that opens an experiment on its runs (or one run's page)."""
+def page(uri_base: str, experiment_id: str | None, run_id: str | None, view: str | None = None) -> str:
+    """The link that opens an experiment's runs in the chart view of the shared
+    ``view`` (or one run's page)."""
     if experiment_id is None:
         return f"{uri_base}/{UI_VIEW}"
-    return f"{uri_base}/#/experiments/{experiment_id}" + (f"/runs/{run_id}" if run_id else "/runs") + UI_VIEW
+    if run_id:  # a sweep's run opens on its learning curves (the figure among its artifacts)
+        tail = "/artifacts/learning_curves.png" if view == SWEEP_FIGURE else ""
+        return f"{uri_base}/#/experiments/{experiment_id}/runs/{run_id}{tail}{UI_VIEW}"
+    shared = f"viewStateShareKey={view}&compareRunsMode=CHART&" if view else ""
+    return f"{uri_base}/#/experiments/{experiment_id}/runs?{shared}{UI_VIEW.lstrip('?')}"
 
 
-def pick(uri: str, experiment: str | None, run: str | None) -> tuple[str | None, str | None]:
-    """(experiment id, run id) to open; ConfigError naming what the store lacks."""
+def pick(uri: str, experiment: str | None, run: str | None) -> tuple[str | None, str | None, str | None]:
+    """(experiment id, run id, shared view key) to open; ConfigError naming what the store lacks."""
+    exp_id, run_id = _which(uri, experiment, run)
+    if exp_id is None:
+        return None, None, None
+    from ..tracking.mlflow_store import client, share_runs_view  # mlflow, as in _which
+
+    c = client(uri)
+    view = share_runs_view(c, exp_id)  # the view as the runs are now
+    if run_id and c.get_run(run_id).data.tags.get("kind") == "sweep" and \
+            SWEEP_FIGURE in {a.path for a in c.list_artifacts(run_id)}:
+        view = SWEEP_FIGURE
+    return exp_id, run_id, view
+
+
+def _which(uri: str, experiment: str | None, run: str | None) -> tuple[str | None, str | None]:
     from ..tracking.mlflow_store import client  # mlflow: 2.5 s, after the port and store checks
 
     c = client(uri)
@@ -98,12 +125,12 @@ def main(argv: list[str] | None = None) -> int:
     if not 0 < args.port < 65536:
         raise ConfigError("--port", f"must be a TCP port (1-65535), got {args.port}")
     if urlparse(args.uri).scheme in ("http", "https"):  # a server: it serves its own UI
-        exp_id, run_id = pick(args.uri, args.experiment, args.run)
-        print(f"open {page(args.uri.rstrip('/'), exp_id, run_id)}")
+        exp_id, run_id, view = pick(args.uri, args.experiment, args.run)
+        print(f"open {page(args.uri.rstrip('/'), exp_id, run_id, view)}")
         return 0
     require_store(args.uri)
     port = free_port(args.port)
-    exp_id, run_id = pick(args.uri, args.experiment, args.run)
+    exp_id, run_id, view = pick(args.uri, args.experiment, args.run)
     base = f"http://{HOST}:{port}"
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": os.environ.get("MLFLOW_DISABLE_TELEMETRY", "true")}
     # one worker serves one user; mlflow's default starts 4, each importing mlflow
@@ -117,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
             proc.terminate()
             err = (proc.communicate(timeout=10)[1] or "").strip().splitlines()
             raise RuntimeError(f"{e}{': ' + err[-1] if err else ''}") from None
-        print(f"MLflow UI on {args.uri}\nopen {page(base, exp_id, run_id)}\n(Ctrl-C stops it)", flush=True)
+        print(f"MLflow UI on {args.uri}\nopen {page(base, exp_id, run_id, view)}\n(Ctrl-C stops it)", flush=True)
         proc.wait()
         return proc.returncode or 0
     except KeyboardInterrupt:

@@ -400,3 +400,39 @@ def _resumable_run(store, meta, experiment_id: str) -> str | None:
               f"not {experiment_id}); not continuing it there")
         return None
     return run.info.run_id if run.info.status != "FINISHED" else None
+
+
+VIEW_KEY = "dr-runs"  # the shared view dr-ui's links open (?viewStateShareKey=dr-runs)
+FIRST_METRICS = ("G", "G_greedy")  # the result first: the mean G of a job's trials, then its greedy G
+
+
+def share_runs_view(c, experiment_id: str) -> str:
+    """Write the MLflow UI's shared view of an experiment (the tag
+    ``mlflow.sharedViewState.<VIEW_KEY>``, what the UI's own "Share" writes): its runs
+    grouped by reward, the chart view opening on one chart per mean metric, G first,
+    and those metrics and the reward and seeds as table columns. Only what was
+    measured: the metrics the runs hold. Returns the share key."""
+    runs = c.search_runs([experiment_id], max_results=1000)
+    measured = {k for r in runs for k in r.data.metrics if "/" not in k}
+    metrics = [m for m in FIRST_METRICS if m in measured] + sorted(measured - set(FIRST_METRICS))
+
+    def chart(key: str) -> dict:  # a line chart card as the UI 3.18 makes one (LineChartCardConfig)
+        return {"uuid": f"dr-{key}", "type": "LINE", "runsCountToCompare": 10, "metricSectionId": "default",
+                "deleted": False, "isGenerated": True, "displayName": key, "metricKey": key, "lineSmoothness": 0,
+                "xAxisScaleType": "linear", "scaleType": "linear", "range": {}, "xAxisKey": "step",
+                "selectedXAxisMetricKey": "", "yAxisKey": "metric", "yAxisExpressions": [], "ignoreOutliers": False,
+                "useGlobalXaxisKey": True, "useGlobalLineSmoothing": True}
+
+    state = {
+        "searchFilter": "", "orderByKey": "attributes.start_time", "orderByAsc": False, "startTime": "ALL",
+        "lifecycleFilter": "Active", "datasetsFilter": [], "modelVersionFilter": "All Runs",
+        "selectedColumns": [f"metrics.`{m}`" for m in metrics] + ["tags.`reward`", "tags.`seeds`"],
+        "groupBy": {"aggregateFunction": "average", "groupByKeys": [{"mode": "tag", "groupByData": "reward"}]},
+        "groupsExpanded": {}, "useGroupedValuesInCharts": True, "hideEmptyCharts": True,
+        "compareRunCharts": [chart(m) for m in metrics],
+        "compareRunSections": [{"display": True, "name": "Mean over each job's trials", "uuid": "default",
+                                "isReordered": True}],
+        "isAccordionReordered": True,
+    }
+    c.set_experiment_tag(experiment_id, f"mlflow.sharedViewState.{VIEW_KEY}", json.dumps(state))
+    return VIEW_KEY

@@ -59,12 +59,13 @@ def main() -> int:
         link = next(line.split()[1] for line in ui.stdout if line.startswith("open "))
         base = link.split("/#/")[0]
         exp, parent = info["experiment_id"], info["parent_run_id"]
+        table = link.replace("&compareRunsMode=CHART", "")
         pages = {
-            "1-experiment-runs": link,
-            "2-sweep-run": f"{base}/#/experiments/{exp}/runs/{parent}?workflowType=machine_learning",
-            "3-sweep-figure": f"{base}/#/experiments/{exp}/runs/{parent}/artifacts/learning_curves.png"
+            "1-charts": link,  # what dr-ui prints: the chart view
+            "2-runs-table": table,
+            "3-sweep-run": f"{base}/#/experiments/{exp}/runs/{parent}?workflowType=machine_learning",
+            "4-sweep-figure": f"{base}/#/experiments/{exp}/runs/{parent}/artifacts/learning_curves.png"
                               "?workflowType=machine_learning",
-            "4-chart-view": f"{base}/#/experiments/{exp}/runs?workflowType=machine_learning&viewMode=chart",
         }
         profile = work / "chromium-profile"
         for name, url in pages.items():
@@ -73,14 +74,22 @@ def main() -> int:
             text = text_of(chromium(url, profile, "--dump-dom"))
             (args.out / f"{name}.txt").write_text(text)
             print(f"{shot}: {shot.stat().st_size if shot.exists() else 0:,} bytes  <- {url}")
-            if "Send your first trace" in text or "GenAI" in text[:400]:
+            if "Send your first trace" in text:
                 failures.append(f"{name}: opened on MLflow's GenAI page")
-            if name == "1-experiment-runs" and "bar-difference-seed0" not in text:
-                failures.append(f"{name}: the runs are not listed")
-            if name == "2-sweep-run" and "sweep figure2-smoke" not in text:
+            if name in ("1-charts", "2-runs-table") and "bar-difference-seed0" not in text:
+                failures.append(f"{name}: the job runs are not listed")
+            if name == "1-charts":
+                if "No charts in this section" in text:
+                    failures.append(f"{name}: an empty chart section")
+                after = text.split("Mean over each job's trials", 1)[-1].split()
+                if "Mean over each job's trials" not in text or not after[1:3] or "G" not in after[:4]:
+                    failures.append(f"{name}: the mean G is not the first chart")
+            if name == "2-runs-table" and "G_greedy" not in text:
+                failures.append(f"{name}: no metric columns")
+            if name == "3-sweep-run" and "sweep figure2-smoke" not in text:
                 failures.append(f"{name}: not the sweep's run page")
-            if name == "4-chart-view" and "No charts in this section" in text:
-                failures.append(f"{name}: an empty chart section")
+            if name == "4-sweep-figure" and "learning_curves.png" not in text:
+                failures.append(f"{name}: the sweep's figure is not there")
     finally:
         ui.send_signal(signal.SIGINT)
         ui.wait(timeout=30)
