@@ -17,12 +17,12 @@ ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 BLOCK = re.compile(r"(?:<!-- (runnable|not run: [^>]+) -->\n)?```(\w*)\n(.*?)```", re.S)
 COMMANDS = ("dr-", "make ", "mlflow ", "python", "source ", "pip ", "sudo ", "cp ", "mkdir ", ".venv/", "cd ")
-# dr-ui serves until stopped: run it until it prints its link, then Ctrl-C, as a user would
+# dr-ui serves until stopped: run it until it prints its link, then stop it (SIGTERM, as Ctrl-C)
 PRELUDE = """set -euo pipefail
 dr-ui() {
   command dr-ui "$@" > .dr-ui.out 2>&1 & local pid=$!
   for _ in $(seq 180); do grep -q '^open http' .dr-ui.out && break; kill -0 $pid 2>/dev/null || break; sleep 1; done
-  kill -INT $pid 2>/dev/null || true; wait $pid || true
+  kill -TERM $pid 2>/dev/null || true; wait $pid || true  # (a background job ignores SIGINT)
   cat .dr-ui.out; grep -q '^open http://127.0.0.1' .dr-ui.out
 }
 """
@@ -81,6 +81,6 @@ def test_the_runnable_blocks_of_a_page_run_as_written(page, tmp_path):
     for k, body in RUNNABLE[page]:
         script = PRELUDE + at_smoke_scale(body)
         proc = subprocess.run(["bash", "-c", script], cwd=tmp_path / "work", env=env, capture_output=True,
-                              text=True, timeout=900)
+                              text=True, timeout=420)
         assert proc.returncode == 0, f"{page} block {k} failed:\n{script}\n--- stdout\n{proc.stdout[-3000:]}\n" \
             f"--- stderr\n{proc.stderr[-3000:]}"

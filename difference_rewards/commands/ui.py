@@ -15,6 +15,7 @@ again: the link to it is printed.
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -136,12 +137,16 @@ def main(argv: list[str] | None = None) -> int:
     # one worker serves one user; mlflow's default starts 4, each importing mlflow
     proc = subprocess.Popen([sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", args.uri,
                              "--host", HOST, "--port", str(port), "--workers", "1"], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # its own group: stopped whole, server and workers
+    # SIGTERM and SIGHUP (a closed terminal, `kill`) stop it as Ctrl-C does: the server goes too
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _stop)
     try:
         try:
             wait_until_up(base, proc)
         except RuntimeError as e:
-            proc.terminate()
+            _end(proc)
             err = (proc.communicate(timeout=10)[1] or "").strip().splitlines()
             raise RuntimeError(f"{e}{': ' + err[-1] if err else ''}") from None
         print(f"MLflow UI on {args.uri}\nopen {page(base, exp_id, run_id, view)}\n(Ctrl-C stops it)", flush=True)
@@ -150,12 +155,25 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 0
     finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+        _end(proc)
+
+
+def _stop(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _end(proc: subprocess.Popen) -> None:
+    """Stop mlflow ui and everything it started (its process group)."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    except ProcessLookupError:
+        pass
 
 
 if __name__ == "__main__":
