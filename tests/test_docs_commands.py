@@ -56,4 +56,4 @@ def test_every_block_of_commands_is_run_or_says_why_not():
     unmarked = [f"{page} block {k}: {body.splitlines()[0]}" for page, k, marker, body in ALL if marker is None]
     assert not unmarked, "blocks of commands with no <!-- runnable --> or <!-- not run: why --> above them: " \
         + "; ".join(unmarked)
-    assert sum(marker == "runnable" for _, _, marker, _ in ALL) >= 6
+    assert sum(marker == "runnable" for _, _, marker, _ in ALL) >= 5

@@ -212,7 +212,13 @@ def test_a_default_dr_train_interrupted_at_a_random_moment_continues_into_the_sa
     cmd = [sys.executable, "-m", "difference_rewards", *args]
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "CI": "true", "MLFLOW_DISABLE_TELEMETRY": "true"}
     first = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    wait = random.uniform(63, 78)  # it trains for about 90 s here; its first checkpoint comes at ~62 s
+    # it trains for about 90 s on a quiet 2-core machine; the first timed checkpoint comes 60 s
+    # into training (later under load): Ctrl-C at a random moment of the 10 s after it
+    deadline = time.monotonic() + 300
+    while not list((tmp_path / ".dr-state").glob("*.npz")) and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert first.poll() is None, "the run ended before its first timed checkpoint"
+    wait = random.uniform(0, 10)
     time.sleep(wait)
     first.send_signal(signal.SIGINT)
     out, err = first.communicate(timeout=60)
