@@ -66,6 +66,14 @@ def test_a_rerun_adds_no_parent_marks_skipped_and_the_numbers_agree(tmp_path, st
         again.stdout  # status and G; no wall time
     assert "4 of 4 jobs completed (4 SKIPPED" in again.stdout
     assert "n = 4 trials of 2 jobs" in again.stdout
+    # the parent deleted in the UI: the next rerun's new parent holds the skipped jobs
+    c.delete_run(parent.info.run_id)
+    third = dr_train([*SWEEP, f"tracking.uri={store}"], tmp_path)
+    assert third.returncode == 0, third.stderr[-2000:]
+    (new,) = [r for r in c.search_runs([exp]) if r.data.tags.get("kind") == "sweep"]
+    assert new.info.run_id != parent.info.run_id
+    assert sorted(r.data.tags["mlflow.parentRunId"] for r in c.search_runs([exp]) if "mlflow.parentRunId" in r.data.tags) \
+        == [new.info.run_id] * 4
 
 
 def test_a_misspelt_option_in_a_sweep_is_refused_before_anything_is_recorded(tmp_path):

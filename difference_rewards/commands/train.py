@@ -126,8 +126,7 @@ def _rerun_says() -> str:
         return ("Run the same command again to continue: each job continues from its checkpoint "
                 "(one is written every checkpoint_seconds), one without a checkpoint starts from the beginning.")
     if INTERRUPTED[0] is None:
-        return ("No checkpoint was written yet (the first comes after checkpoint_seconds); "
-                "the same command starts again from the beginning.")
+        return "No checkpoint was written yet; the same command starts again from the beginning."
     return f"Run the same command again to continue from its checkpoint at step {INTERRUPTED[0]:,}."
 
 

@@ -14,6 +14,7 @@ again: the link to it is printed.
 """
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import socket
@@ -27,11 +28,12 @@ from urllib.parse import urlparse
 from ..config import ConfigError
 from ..config.tracking import add_uri_option
 from ..runtime.summary import UI_PORT, UI_VIEW
-from ..tracking.preflight import require_store
+from ..tracking.preflight import check_store, require_store
 from .errors import command
 from .parsers import parser
 
 HOST = "127.0.0.1"
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 SWEEP_FIGURE = "learning_curves.png"  # the figure a sweep's run carries (runtime/sweep_figure.py)
 START_TIMEOUT = 60.0  # seconds for mlflow ui to answer (its first start migrates the store)
 
@@ -125,12 +127,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if not 0 < args.port < 65536:
         raise ConfigError("--port", f"must be a TCP port (1-65535), got {args.port}")
+    check_store(args.uri)  # a server that does not answer, a damaged sqlite file: one line, at once
     if urlparse(args.uri).scheme in ("http", "https"):  # a server: it serves its own UI
         exp_id, run_id, view = pick(args.uri, args.experiment, args.run)
         print(f"open {page(args.uri.rstrip('/'), exp_id, run_id, view)}")
         return 0
     require_store(args.uri)
     port = free_port(args.port)
+    if port != args.port:
+        print(f"port {args.port} is in use; the UI takes {port}", file=sys.stderr)
     exp_id, run_id, view = pick(args.uri, args.experiment, args.run)
     base = f"http://{HOST}:{port}"
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": os.environ.get("MLFLOW_DISABLE_TELEMETRY", "true")}
@@ -138,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     proc = subprocess.Popen([sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", args.uri,
                              "--host", HOST, "--port", str(port), "--workers", "1"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # its own group: stopped whole, server and workers
+                            preexec_fn=_own_group_ending_with_us)
     # SIGTERM and SIGHUP (a closed terminal, `kill`) stop it as Ctrl-C does: the server goes too
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _stop)
@@ -156,6 +161,16 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     finally:
         _end(proc)
+
+
+def _own_group_ending_with_us() -> None:
+    """In the child: its own process group (stopped whole: server and workers), and, on
+    Linux, SIGTERM when dr-ui dies, even by SIGKILL (prctl PR_SET_PDEATHSIG)."""
+    os.setsid()
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):  # not Linux: Ctrl-C and SIGTERM still stop it
+        pass
 
 
 def _stop(signum, frame):

@@ -21,6 +21,7 @@ from ..config import Checked, check, option
 from ..experiment import Experiment
 from ..experiment.checkpoints import load_state
 from ..tracking.mlflow_store import RunTracker
+from ..tracking.mlflow_store import client as store_client
 from .lease import LeaseError, lease
 from .summary import run_summary
 from .sweep import JobDone, JobFailure, read_sweep_info
@@ -95,6 +96,7 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> JobDone:
             print(f"skipping: this job already finished as run {finished.info.run_id} (force=true reruns it)")
             if job.resume_meta is not None and job.resume_meta.get("run_id") == finished.info.run_id:
                 job.state_path.unlink(missing_ok=True)  # a kill after the run closed left its checkpoint
+            _adopt(tracker, finished, hydra_cfg, multirun)
             return JobDone(_finished_trials(finished), skipped=True, run_id=finished.info.run_id)
         result = Experiment(job.checked, in_worker=multirun, tracker=tracker, state_path=job.state_path).run()
         if tracker is not None:  # inside the guard: a store that fails here (a full disk) closes the run FAILED
@@ -122,6 +124,22 @@ def _run(job: Job, hydra_cfg, multirun: bool) -> JobDone:
                           result.threads, when), flush=True)
     return JobDone(tuple(float(g) for g in result.final("G").reshape(-1)), seconds=seconds,
                    run_id=getattr(tracker, "run_id", None))
+
+
+def _adopt(tracker: RunTracker, finished, hydra_cfg, multirun: bool) -> None:
+    """A skipped job's run joins this sweep's parent when its own parent is gone (deleted
+    in the UI): the rerun's new parent then holds every job, the skipped ones too."""
+    info = read_sweep_info(str(hydra_cfg.sweep.dir)) if multirun else None
+    old = finished.data.tags.get("mlflow.parentRunId")
+    if not info or not info.get("parent_run_id") or old in (None, info["parent_run_id"]):
+        return
+    c = store_client(tracker.uri)
+    try:
+        gone = c.get_run(old).info.lifecycle_stage == "deleted"
+    except Exception:  # noqa: BLE001 - no such run any more
+        gone = True
+    if gone:
+        c.set_tag(finished.info.run_id, "mlflow.parentRunId", info["parent_run_id"])
 
 
 def _finished_trials(run) -> tuple[float, ...]:
