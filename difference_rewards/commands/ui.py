@@ -28,7 +28,7 @@ from urllib.parse import urlparse
 from ..config import ConfigError
 from ..config.tracking import add_uri_option
 from ..runtime.summary import UI_PORT, UI_VIEW
-from ..tracking.preflight import check_store, require_store
+from ..tracking.preflight import require_store
 from .errors import command
 from .parsers import parser
 
@@ -127,12 +127,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if not 0 < args.port < 65536:
         raise ConfigError("--port", f"must be a TCP port (1-65535), got {args.port}")
-    check_store(args.uri)  # a server that does not answer, a damaged sqlite file: one line, at once
+    # a server that does not answer, a missing or damaged sqlite file: one line, at once
+    require_store(args.uri, thorough=True)
     if urlparse(args.uri).scheme in ("http", "https"):  # a server: it serves its own UI
         exp_id, run_id, view = pick(args.uri, args.experiment, args.run)
         print(f"open {page(args.uri.rstrip('/'), exp_id, run_id, view)}")
         return 0
-    require_store(args.uri)
     port = free_port(args.port)
     if port != args.port:
         print(f"port {args.port} is in use; the UI takes {port}", file=sys.stderr)

@@ -110,10 +110,10 @@ def _check_server(uri: str, timeout: float) -> None:
         raise TrackingStoreError(uri, f"no answer from {url} within {timeout:g} s ({e})") from None
 
 
-def require_store(uri: str) -> None:
+def require_store(uri: str, thorough: bool = False) -> None:
     """For commands that read runs: the store must exist already (a misspelt sqlite
-    path is refused, not created empty)."""
-    check_store(uri, thorough=False)
+    path is refused, not created empty); ``thorough``: as in :func:`check_store`."""
+    check_store(uri, thorough=thorough)
     if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
         raise TrackingStoreError(uri, f"no sqlite database at {uri[len('sqlite:///'):]!r} (nothing has been recorded "
                                  "there; run from the folder of your runs, or give --tracking-uri or $MLFLOW_TRACKING_URI)")
