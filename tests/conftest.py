@@ -86,7 +86,7 @@ def check_figure_outputs(nb, name):
 
 @pytest.fixture(scope="session")
 def trained_bundle(tmp_path_factory):
-    """An exported bundle of a tiny trained 3-rover run (for the DDS push tests), made
+    """An exported bundle (version 1) of a tiny trained 3-rover run of 2 trials (for the DDS push tests), made
     once per test session: pytest-xdist's workers share it through a lock file."""
     import fcntl
 
@@ -107,7 +107,7 @@ def _make_trained_bundle(root: Path):
     shutil.rmtree(root, ignore_errors=True)  # a worker that died half-way
     root.mkdir()
     uri = f"sqlite:///{root / 'mlflow.db'}"
-    proc = dr_train(["domain=rover", "reward=global", "scale=smoke", "domain.n_rovers=3", "domain.n_pois=4",
+    proc = dr_train(["domain=rover", "reward=global", "scale=smoke", "domain.n_rovers=3", "domain.n_pois=4", "trials=2",
                      f"tracking.uri={uri}", "tracking.experiment=b"], root)
     assert proc.returncode == 0, proc.stderr[-2000:]
     from dr_deploy.export import export

@@ -13,9 +13,10 @@ from conftest import trusted_key
 from dr_deploy.registry import DeployError
 from dr_deploy.signing import PRIVATE, PUBLIC, keygen, load_key, signer
 from dr_robot import bundle as B
-from dr_robot.bundle import MANIFEST, Limits, PolicySlot, pack
+from dr_robot.bundle import MANIFEST, Limits, pack
 from dr_robot.policy import GoalPlanner, OnnxPolicy
 from dr_robot.signing import SIGNATURE
+from dr_robot.slot import PolicySlot
 
 pytestmark = pytest.mark.slow
 
@@ -159,7 +160,7 @@ def test_offer_never_raises_and_swaps_only_a_whole_bundle(signed):
     d, slot, key = signed
     edit_manifest(d, lambda m: m.update(model=None), key=key)  # metadata of an odd shape is not fatal
     status = slot.offer(pack(d))
-    assert status.state == "accepted" and status.model_version == ""
+    assert status.state == "accepted" and slot.running["model"] == {"name": None, "version": None, "run_id": None}
     for junk in ("a string", None, 42):
         assert slot.offer(junk).state == "rejected"
     edit_manifest(d, lambda m: m.update(observation="not a section"), key=key)

@@ -16,10 +16,11 @@ from difference_rewards.nets import MLPShape, forward
 from dr_deploy.export import export, load_policy
 from dr_deploy.registry import DeployError, history, promote, resolve
 from dr_deploy.signing import PRIVATE, keygen, load_key
-from dr_robot.bundle import MANIFEST, PolicySlot, pack, sha256
+from dr_robot.bundle import MANIFEST, pack, sha256
 from dr_robot.signing import SIGNATURE
 from dr_robot.hub import QuadrantHub
 from dr_robot.policy import GoalPlanner, OnnxPolicy
+from dr_robot.slot import PolicySlot
 
 pytestmark = pytest.mark.slow
 
@@ -228,6 +229,9 @@ def test_push_refuses_bad_arguments_and_a_python_without_rclpy(trained, monkeypa
     from dr_deploy.cli import main
 
     b = str(trained["bundle"])
+    keys = trained["root"] / "robot-keys"
+    keygen(keys, "robot1")
+    monkeypatch.setenv("DR_ROBOT_KEYS", str(keys))
     for robots, timeout, needle in [("robot 1", "5", "'robot 1'"), ("1robot", "5", "'1robot'"), (",", "5", "no robot"),
                                     ("r\u00e9bot", "5", "r\u00e9bot"), ("robot1", "nan", "--timeout"),
                                     ("robot1", "-1", "--timeout"), ("robot1", "inf", "--timeout"),
@@ -240,6 +244,14 @@ def test_push_refuses_bad_arguments_and_a_python_without_rclpy(trained, monkeypa
         assert "--domain-id must be a ROS 2 domain" in capsys.readouterr().err
     assert main(["push", str(trained["root"] / "nothing"), "--robots", "robot1"]) == 2
     assert "does not exist" in capsys.readouterr().err
+    # push believes only signed answers: without the robots' public keys it does not start
+    assert main(["push", b, "--robots", "robot1,robot2", "--timeout", "5"]) == 2
+    err = capsys.readouterr().err
+    assert "no public key for robot2 in" in err and "dr-deploy keygen --robot robot2" in err, err
+    monkeypatch.delenv("DR_ROBOT_KEYS")
+    assert main(["status", "--robots", "robot1"]) == 2
+    assert "give --robot-keys" in capsys.readouterr().err
+    monkeypatch.setenv("DR_ROBOT_KEYS", str(keys))
     monkeypatch.setitem(sys.modules, "rclpy", None)  # what `import rclpy` meets where ROS 2 is absent
     assert main(["push", b, "--robots", "robot1"]) == 2
     err = capsys.readouterr().err

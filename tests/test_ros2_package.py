@@ -39,9 +39,9 @@ def test_colcon_build_installs_nodes_launch_and_parameter_files(tmp_path):
 
 
 def test_node_modules_are_thin_wrappers_over_the_tested_logic():
-    from dr_robot import bundle, hub, hub_node, policy, policy_node
+    from dr_robot import hub, hub_node, policy, policy_node, slot
 
-    assert policy_node.PolicySlot is bundle.PolicySlot and policy_node.OnnxPolicy is policy.OnnxPolicy
+    assert policy_node.PolicySlot is slot.PolicySlot and policy_node.OnnxPolicy is policy.OnnxPolicy
     assert policy_node.GoalPlanner is policy.GoalPlanner and hub_node.QuadrantHub is hub.QuadrantHub
 
 

@@ -159,7 +159,7 @@ sys.modules["torch"] = None  # any `import torch` now raises ImportError
 import numpy as np
 import dr_robot.hub_node, dr_robot.policy_node  # the nodes' modules import without ROS 2 or torch
 import cryptography  # signature checks: the one package beside numpy and onnxruntime
-from dr_robot.bundle import PolicySlot
+from dr_robot.slot import PolicySlot
 from dr_robot.hub import QuadrantHub
 from dr_robot.policy import GoalPlanner, OnnxPolicy
 

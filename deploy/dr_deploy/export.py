@@ -102,19 +102,34 @@ def parity(model: bytes, flat: np.ndarray, spec: dict, obs: np.ndarray) -> float
     return float(np.abs(got - ref).max())
 
 
+def bundle_version(version: int | None, model_version) -> int:
+    """The bundle's version: the one given, else the model version it comes from."""
+    if version is None:
+        if model_version is None:
+            raise DeployError("a bundle of a plain run needs --version N (robots take only a version above the one "
+                              "they run); or promote the run and export its alias, whose model version it takes")
+        version = int(model_version.version)
+    if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version < 2**53:
+        raise DeployError(f"--version must be a whole number >= 1, got {version!r}")
+    return version
+
+
 def export(uri: str, out: Path, key: Path, name: str = "rover-policy", alias: str | None = "hardware",
            run_id: str | None = None, trial: int | None = None, metres_per_unit: float = 1.0, samples: int = 10_000,
-           tolerance: float = 1e-5, limits: Limits = Limits()) -> dict:
+           tolerance: float = 1e-5, limits: Limits = Limits(), version: int | None = None) -> dict:
     """Write the bundle folder ``out``, its manifest signed with the private ``key``
     (``dr-deploy keygen``); return the manifest. ``limits``: the robots' own (metres);
-    a bundle they would refuse is not written."""
+    a bundle they would refuse is not written. ``version``: the bundle's signed
+    version, which robots take only above the one they run; by default the model
+    version behind ``alias`` (each promotion is a higher one, so a roll-back is too)."""
     out = Path(out)
     signing_key = load_key(key)
     if not (math.isfinite(metres_per_unit) and metres_per_unit > 0):
         raise DeployError(f"metres_per_unit must be a finite number > 0, got {metres_per_unit!r}")
     if out.exists():
         raise DeployError(f"{out} exists; export to a new folder (bundles are immutable)")
-    rid, version = resolve(uri, name, alias, run_id)
+    rid, model_version = resolve(uri, name, alias, run_id)
+    version = bundle_version(version, model_version)
     p = load_policy(uri, rid)
     spec, champion, cfg = p["spec"], p["champion"], p["cfg"]
     check_spec(spec)
@@ -141,8 +156,10 @@ def export(uri: str, out: Path, key: Path, name: str = "rover-policy", alias: st
         manifest = {
             "format": FORMAT,
             "created_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "model": {"name": name if version else None, "version": version.version if version else None,
-                      "alias": alias if version else None, "run_id": rid},
+            "version": version,
+            "model": {"name": name if model_version else None,
+                      "version": model_version.version if model_version else None,
+                      "alias": alias if model_version else None, "run_id": rid},
             "config_digest": p["run"].data.tags.get("config_digest", ""),
             "trial": trial, "seed": p["seeds"][trial],
             "observation": {"layout": rover_core.SENSOR_LAYOUT, "definition": spec["observation_definition"],
@@ -157,6 +174,7 @@ def export(uri: str, out: Path, key: Path, name: str = "rover-policy", alias: st
             "files": files,
         }
         manifest["signature"] = signer(signing_key)
+        manifest["signed_at"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
         try:
             check_action(manifest["action"], limits)
         except BundleError as e:

@@ -1,26 +1,22 @@
-"""Deliver a bundle to robots as a ROS 2 node (rclpy) and collect their answers.
+"""Deliver a bundle to robots, each through its own ``load_bundle`` service, and read
+their signed answers (``fleet``); ``status`` asks them what they run.
 
-The bundle archive goes out as ``std_msgs/msg/UInt8MultiArray`` on
-``/<robot>/dr_policy/bundle`` (reliable, transient local: a robot that starts while
-the push waits still gets it); each robot answers on ``/<robot>/dr_policy/status``
-with a JSON Status naming the bundle's sha256. rclpy comes from a sourced ROS 2 or
-from the ``ros`` extra (the ``ros-*`` wheels on PyPI).
+The bundle is checked here first, as any robot would check it whatever its keys and
+limits, so a broken bundle never leaves. A robot's answer counts only if it is
+sealed with that robot's key, names this request's nonce and this bundle's sha256.
 """
 from __future__ import annotations
 
-import array
 import json
-import time
 from pathlib import Path
 
 from dr_robot import topics
-from dr_robot.bundle import MANIFEST, SENSOR_LAYOUT, BundleError, Status, pack, sha256, unpack, verify
+from dr_robot.answer import Answer
+from dr_robot.bundle import MANIFEST, BundleError, pack, sha256, unpack, verify
+from dr_robot.rover_core import SENSOR_LAYOUT
 
+from .fleet import NO_RCLPY, Asked, Question, ask
 from .registry import DeployError
-
-NO_RCLPY = ("dr-deploy push speaks ROS 2 through rclpy, which this Python cannot import: source a ROS 2 "
-            "installation (`source /opt/ros/$ROS_DISTRO/setup.bash`) or `pip install 'difference-rewards[ros]'` "
-            "(Python 3.11 on Linux)")
 
 
 def checked_archive(bundle: Path) -> bytes:
@@ -41,60 +37,42 @@ def checked_archive(bundle: Path) -> bytes:
     return data
 
 
-def push(bundle: Path, robots: list[str], timeout: float = 30.0, domain_id: int | None = None,
-         on_status=None) -> dict[str, Status | None]:
-    """Publish ``bundle`` to every robot; wait up to ``timeout`` s for their answers.
-
-    Returns robot -> Status (accepted or rejected with a reason), or None if the robot
-    did not answer. ``domain_id`` None: ``$ROS_DOMAIN_ID``, as any ROS 2 node."""
-    data = checked_archive(bundle)
+def push(data: bytes, robots: list[str], keys: dict[str, str], timeout: float = 30.0,
+         domain_id: int | None = None, on_answer=None, on_refused=None) -> dict[str, Asked]:
+    """Offer the archive ``data`` (``checked_archive``) to every robot; wait up to
+    ``timeout`` s for their answers (accepted, or rejected with the reason).
+    ``keys``: each robot's public key."""
     bundle_id = sha256(data)
+    wire = _wire()
+
+    def about_this_bundle(answer: Answer) -> str:
+        if answer.state not in ("accepted", "rejected"):
+            return f"a signed answer of {answer.robot} that is not about a bundle (state {answer.state})"
+        if answer.bundle_id != bundle_id:
+            return f"a signed answer of {answer.robot} about another bundle ({answer.bundle_id[:12] or 'none'})"
+        return ""
+
+    question = Question(topics.LOAD_BUNDLE, wire.LoadBundle,
+                        lambda nonce: wire.load_request(data, nonce), wire.sealed_of_load, about_this_bundle)
+    return ask(question, robots, keys, timeout, domain_id, on_answer, on_refused)
+
+
+def status(robots: list[str], keys: dict[str, str], timeout: float = 10.0, domain_id: int | None = None,
+           on_refused=None) -> dict[str, Asked]:
+    """Each robot's signed report: what it runs (version, sha256, since) and its last refusal."""
+    wire = _wire()
+
+    def a_report(answer: Answer) -> str:
+        return "" if answer.state == "report" else f"a signed answer of {answer.robot} that is not a report"
+
+    question = Question(topics.STATUS, wire.Status, wire.status_request, wire.sealed_of_status, a_report)
+    return ask(question, robots, keys, timeout, domain_id, on_refused=on_refused)
+
+
+def _wire():
+    """``dr_robot.wire``, which needs ROS 2's message packages."""
     try:
-        import rclpy
-        from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-        from std_msgs.msg import String, UInt8MultiArray
+        from dr_robot import wire
     except ImportError as e:
         raise DeployError(f"{NO_RCLPY} ({e})") from None
-    from dr_robot.ros import latched_qos
-
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    answers: dict[str, Status | None] = {r: None for r in robots}
-
-    def on_answer(robot, msg):
-        try:
-            status = Status.from_json(msg.data)
-        except (ValueError, TypeError):
-            return  # not ours
-        # an older bundle's answer is not this one's, nor another robot's (a status is not authenticated:
-        # any participant could publish one; SROS2 closes that, see deploy/README.md)
-        if status.bundle_id == bundle_id and status.robot == robot and answers[robot] is None:
-            answers[robot] = status
-            if on_status:
-                on_status(status)
-
-    try:
-        node = rclpy.create_node("dr_deploy_push", context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        msg = UInt8MultiArray()
-        msg.data = array.array("B", data)  # one buffer, not a Python int per byte
-        pubs = [node.create_publisher(UInt8MultiArray, topics.scoped(r, topics.BUNDLE), latched_qos()) for r in robots]
-        for r in robots:
-            node.create_subscription(String, topics.scoped(r, topics.STATUS),
-                                     lambda m, r=r: on_answer(r, m), latched_qos())
-        for pub in pubs:
-            pub.publish(msg)
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and any(a is None for a in answers.values()):
-            try:
-                executor.spin_once(timeout_sec=min(0.1, max(0.0, deadline - time.monotonic())))
-            except ExternalShutdownException:
-                pass
-            if not context.ok():  # shut down from outside
-                raise KeyboardInterrupt
-        executor.shutdown()
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
-    return answers
+    return wire

@@ -1,15 +1,25 @@
-"""The workstation's bundle signing key: ``dr-deploy keygen`` makes it, export signs with it.
+"""The keys of a deployment: ``dr-deploy keygen`` makes them.
 
-The private key is an unencrypted PKCS#8 PEM file readable by its owner only (keep it
-out of the repository, like any credential); the public key, 64 hex digits, goes into
-each robot's ``trusted_keys`` parameter.
+- The bundle signing key (``bundle-signing.pem`` / ``.pub``): export signs each
+  bundle's manifest with it; its public key goes into each robot's ``trusted_keys``.
+- A robot's own key (``keygen --robot robot1``: ``robot1.pem`` / ``robot1.pub``): the
+  private key goes onto that robot (its ``robot_key`` parameter) and signs every
+  answer it gives; push and status keep the public key (``--robot-keys``) and believe
+  only answers it verifies.
+
+Private keys are unencrypted PKCS#8 PEM files readable by their owner only (keep
+them out of the repository, like any credential); one that others can read is
+refused where it is used.
 """
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
-from dr_robot.signing import ALGORITHM, key_id
+from cryptography.hazmat.primitives import serialization
+from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+
+from dr_robot.signing import ALGORITHM, SignatureError, key_id, load_private_key, normalise_key, public_hex
 
 from .registry import DeployError
 
@@ -17,18 +27,24 @@ PRIVATE = "bundle-signing.pem"
 PUBLIC = "bundle-signing.pub"
 
 
-def keygen(folder: Path) -> str:
-    """Write a new key pair into ``folder`` (never over an existing one); its public key."""
-    from cryptography.hazmat.primitives import serialization
-    from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+def robot_key_files(robot: str) -> tuple[str, str]:
+    """The file names of a robot's key pair (a namespace's / becomes a dot)."""
+    stem = robot.strip("/").replace("/", ".")
+    return f"{stem}.pem", f"{stem}.pub"
 
+
+def keygen(folder: Path, robot: str | None = None) -> str:
+    """Write a new key pair into ``folder`` (never over an existing one): the bundle
+    signing key, or ``robot``'s own key. Returns its public key (hex)."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise DeployError(f"--out {folder} is a file; give a folder for the key pair")
     folder.mkdir(parents=True, exist_ok=True)
-    private, public = folder / PRIVATE, folder / PUBLIC
+    names = robot_key_files(robot) if robot else (PRIVATE, PUBLIC)
+    private, public = (folder / n for n in names)
     if private.exists() or public.exists():
-        raise DeployError(f"{folder} already holds a signing key; refusing to replace it")
+        raise DeployError(f"{folder} already holds {'a key of ' + robot if robot else 'a signing key'}; "
+                          "refusing to replace it")
     key = Ed25519PrivateKey.generate()
     pem = key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
                             serialization.NoEncryption())
@@ -42,22 +58,36 @@ def keygen(folder: Path) -> str:
 
 def load_key(path: Path):
     """The Ed25519 private key in ``path`` (a file from keygen), or DeployError."""
-    from cryptography.hazmat.primitives import serialization
-    from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
-
     try:
-        key = serialization.load_pem_private_key(Path(path).read_bytes(), password=None)
-    except (OSError, ValueError, TypeError) as e:
-        raise DeployError(f"cannot read the signing key {path}: {e}") from None
-    if not isinstance(key, Ed25519PrivateKey):
-        raise DeployError(f"{path} is not an Ed25519 key (make one with dr-deploy keygen)")
-    return key
+        return load_private_key(path, "the signing key")
+    except SignatureError as e:
+        raise DeployError(str(e)) from None
 
 
-def public_hex(key) -> str:
-    from cryptography.hazmat.primitives import serialization
-
-    return key.public_key().public_bytes(serialization.Encoding.Raw, serialization.PublicFormat.Raw).hex()
+def robot_keys(folder: Path | None, robots: list[str]) -> dict[str, str]:
+    """Each robot's public key (hex) from ``folder`` (``<robot>.pub`` files from
+    ``keygen --robot``); DeployError naming every robot without one."""
+    if folder is None:
+        raise DeployError("push and status believe only answers the robots sign: give --robot-keys (the folder "
+                          "of `dr-deploy keygen --robot <name>` public keys) or set $DR_ROBOT_KEYS")
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DeployError(f"--robot-keys {folder} is not a folder")
+    keys, missing = {}, []
+    for robot in robots:
+        path = folder / robot_key_files(robot)[1]
+        try:
+            if path.stat().st_size > 1024:
+                raise DeployError(f"{path} is not a public key file ({path.stat().st_size} bytes)")
+            keys[robot] = normalise_key(path.read_text(errors="replace"))
+        except FileNotFoundError:
+            missing.append(robot)
+        except (OSError, SignatureError) as e:
+            raise DeployError(f"{path}: {e}") from None
+    if missing:
+        raise DeployError(f"no public key for {', '.join(missing)} in {folder} (make one with "
+                          f"`dr-deploy keygen --robot {missing[0]} --out {folder}` and put its .pem on the robot)")
+    return keys
 
 
 def signer(key) -> dict:

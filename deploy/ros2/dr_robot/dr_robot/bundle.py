@@ -1,4 +1,4 @@
-"""Policy bundles: pack, unpack, verify; the robot's active policy slot.
+"""Policy bundles: pack, unpack, verify.
 
 A bundle is a directory (or its zip archive, as pushed): ``manifest.json``, its
 Ed25519 signature ``manifest.sig`` (see ``signing``) and one ONNX model per rover of
@@ -7,7 +7,8 @@ bundle only if the archive is within the size bounds below, the manifest is sign
 by a key the robot trusts, every file is complete and untampered, the format is this
 one, the observation layout equals the robot's sensor layout, it holds a policy for
 the robot's rover slot, and every action value is a finite positive number within the
-robot's own limits (step and arena, in metres). Until then the old policy stays.
+robot's own limits (step and arena, in metres), and it carries a signed version.
+Which versions a robot takes is the slot's rule (``slot``).
 """
 from __future__ import annotations
 
@@ -15,16 +16,13 @@ import hashlib
 import io
 import json
 import math
-import threading
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
-from .rover_core import SENSOR_LAYOUT
-from .signing import SIGNATURE, SignatureError, normalise_key, verify_signature
+from .signing import SIGNATURE, SignatureError, verify_signature
 
-FORMAT = "difference-rewards/bundle/v2"
+FORMAT = "difference-rewards/bundle/v3"  # v3: a signed, monotonic version
 MANIFEST = "manifest.json"
 _EPOCH = (1980, 1, 1, 0, 0, 0)  # fixed zip timestamps: the same bundle packs to the same bytes
 # Bounds checked before anything is decompressed (a 100-rover bundle is about 0.5 MB).
@@ -183,70 +181,16 @@ def _check_contents(files, manifest, sensor_layout, rover_index, limits) -> dict
     if not isinstance(policies[rover_index], dict) or policies[rover_index].get("file") not in listed:
         raise BundleError(f"the policy of rover slot {rover_index} names no file of the manifest")
     check_action(manifest.get("action"), limits)
+    check_version(manifest)
     return manifest
 
 
-@dataclass
-class Status:
-    robot: str
-    bundle_id: str
-    state: str  # "accepted" | "rejected"
-    reason: str = ""
-    model_version: str = ""
-
-    def to_json(self) -> str:
-        return json.dumps(self.__dict__, sort_keys=True)
-
-    @classmethod
-    def from_json(cls, text: str) -> "Status":
-        return cls(**json.loads(text))
-
-
-class PolicySlot:
-    """The robot's active policy. A new bundle replaces it only once it is verified
-    and its model loads; any failure keeps the old one and says why."""
-
-    def __init__(self, robot: str, rover_index: int, loader: Callable[[bytes, dict], object],
-                 sensor_layout: list[str] = SENSOR_LAYOUT, store: Path | None = None, trusted_keys=(),
-                 limits: Limits = Limits()):
-        self.robot, self.rover_index, self.loader = robot, rover_index, loader
-        self.trusted_keys = [normalise_key(k) for k in trusted_keys]  # a malformed key fails here, not per bundle
-        self.limits = limits
-        self.sensor_layout = list(sensor_layout)
-        self.store = Path(store) if store else None  # accepted archives persist here
-        self._lock = threading.Lock()
-        self.policy, self.manifest, self.bundle_id = None, None, ""
-
-    def offer(self, data: bytes) -> Status:
-        """Verify and load ``data``; swap it in only if all of that succeeds. Never raises."""
-        try:
-            data = bytes(data)
-        except (TypeError, ValueError):
-            return Status(self.robot, "", "rejected", f"not a bundle archive (got {type(data).__name__})")
-        bundle_id = sha256(data)
-        try:
-            files = unpack(data)
-            manifest = verify(files, self.sensor_layout, self.rover_index, self.trusted_keys, self.limits)
-            model = manifest.get("model")
-            version = str(model.get("version", "")) if isinstance(model, dict) else ""
-            entry = manifest["policies"][self.rover_index]
-        except BundleError as e:
-            return Status(self.robot, bundle_id, "rejected", str(e))
-        except Exception as e:  # a manifest shape verify() did not foresee
-            return Status(self.robot, bundle_id, "rejected", f"malformed manifest ({type(e).__name__}: {e})")
-        try:
-            policy = self.loader(files[entry["file"]], manifest)
-        except Exception as e:  # the model itself does not load or run
-            return Status(self.robot, bundle_id, "rejected", f"model {self.rover_index} does not load: {e}")
-        if self.store is not None:
-            self.store.mkdir(parents=True, exist_ok=True)
-            tmp = self.store / "active.zip.tmp"
-            tmp.write_bytes(data)
-            tmp.replace(self.store / "active.zip")  # atomic on one filesystem
-        with self._lock:  # readers see the old policy or the new one, never a mix
-            self.policy, self.manifest, self.bundle_id = policy, manifest, bundle_id
-        return Status(self.robot, bundle_id, "accepted", "", version)
-
-    def active(self):
-        with self._lock:
-            return self.policy, self.manifest
+def check_version(manifest: dict) -> int:
+    """The manifest's signed version: a whole number >= 1, which a robot compares with
+    the version it runs (anti-rollback, ``slot``), with the time it was signed."""
+    v = manifest.get("version")
+    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v < 2**53:
+        raise BundleError(f"manifest version must be a whole number >= 1, got {v!r}")
+    if not isinstance(manifest.get("signed_at"), str):
+        raise BundleError("the manifest does not say when it was signed (signed_at)")
+    return v

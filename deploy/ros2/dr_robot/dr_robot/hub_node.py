@@ -1,7 +1,7 @@
 """rclpy node: the quadrant-sensor hub (paper Sec. 6's central hub).
 
 Subscribes every robot's ``odom`` and the POIs/people (``/dr_pois``, map frame);
-publishes each robot's 8 sensor values on ``/<robot>/quadrant_sensors`` at ``rate``
+publishes each robot's 8 sensor values (every POI or person counting ``poi_value``) on ``/<robot>/quadrant_sensors`` at ``rate``
 Hz. The values come from :class:`~dr_robot.hub.QuadrantHub`, i.e. from the
 simulator's own sensor function.
 """
@@ -25,11 +25,11 @@ def main(args=None) -> None:
             super().__init__("dr_quadrant_hub")
             try:
                 p = read_parameters(self, {"robots": ["robot1"], "metres_per_unit": 1.0, "delta_min": 1.0,
-                                           "sensor_radius": 0.0, "rate": 2.0})
+                                           "sensor_radius": 0.0, "rate": 2.0, "poi_value": 1.0})
                 robots = [topics.check_robot(r) for r in p["robots"]]
                 if not robots:
                     raise ValueError("parameter robots: name at least one robot")
-                for key in ("metres_per_unit", "delta_min", "rate"):
+                for key in ("metres_per_unit", "delta_min", "rate", "poi_value"):
                     if not p[key] > 0:
                         raise ValueError(f"parameter {key}: must be > 0, got {p[key]}")
                 if p["sensor_radius"] < 0:
@@ -37,7 +37,7 @@ def main(args=None) -> None:
             except ValueError as e:
                 raise refuse(self, f"dr_quadrant_hub: {e}") from None
             radius = p["sensor_radius"]
-            self.hub = QuadrantHub(robots, p["metres_per_unit"], p["delta_min"], radius or None)
+            self.hub = QuadrantHub(robots, p["metres_per_unit"], p["delta_min"], radius or None, p["poi_value"])
             self.pubs = {r: self.create_publisher(Float32MultiArray, topics.scoped(r, topics.SENSORS), 10)
                          for r in robots}
             for r in robots:

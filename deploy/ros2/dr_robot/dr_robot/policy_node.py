@@ -1,20 +1,24 @@
 """rclpy node: run the active bundle's policy and send each step to Nav2.
 
 Subscribes ``quadrant_sensors`` (from the hub) and ``odom``; for each sensor vector
-sends a ``NavigateToPose`` goal in ``base_frame`` (a new one replaces the last);
-takes bundles on ``dr_policy/bundle`` and answers on ``dr_policy/status``. All the
-decisions are in :class:`~dr_robot.bundle.PolicySlot` and
-:class:`~dr_robot.policy.GoalPlanner`; this file only moves messages.
+sends a ``NavigateToPose`` goal in ``base_frame`` (a new one replaces the last).
+Serves ``/<robot>/dr_policy/load_bundle`` (a bundle in, the robot's signed answer out)
+and ``/<robot>/dr_policy/status`` (its signed report), as ``wire`` lays them out. At
+start it takes up the stored bundle, if one passes today's checks. All the decisions
+are in :class:`~dr_robot.slot.PolicySlot` and :class:`~dr_robot.policy.GoalPlanner`;
+this file only moves messages.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
 from . import topics
-from .bundle import MAX_ARCHIVE, Limits, PolicySlot, Status, sha256
-from .signing import SignatureError
+from .answer import Answer, clean_nonce, seal, utc_now
+from .bundle import Limits
 from .policy import GoalPlanner, OnnxPolicy, quaternion_from_yaw
-from .ros import latched_qos, pose_from_odometry, read_parameters, refuse, spin
+from .ros import Throttled, pose_from_odometry, read_parameters, refuse, service_qos, spin
+from .signing import SignatureError, key_id, load_private_key, public_hex
+from .slot import PolicySlot, StoreError
 
 
 def main(args=None) -> None:
@@ -22,8 +26,9 @@ def main(args=None) -> None:
     from rclpy.node import Node
     from nav2_msgs.action import NavigateToPose
     from nav_msgs.msg import Odometry
-    from rclpy.serialization import deserialize_message
-    from std_msgs.msg import Float32MultiArray, String, UInt8MultiArray
+    from std_msgs.msg import Float32MultiArray
+
+    from . import wire
 
     class PolicyNode(Node):
         def __init__(self):
@@ -31,39 +36,65 @@ def main(args=None) -> None:
             try:
                 p = read_parameters(self, {"robot": self.get_namespace().strip("/") or "robot", "rover_index": 0,
                                            "base_frame": "base_link", "max_step": 1.0, "max_arena": 50.0,
-                                           "bundle_dir": "", "trusted_keys": [""]})
+                                           "bundle_dir": "", "trusted_keys": [""], "robot_key": ""})
                 self.robot = topics.check_robot(p["robot"])
                 if p["rover_index"] < 0:
                     raise ValueError(f"parameter rover_index: must be >= 0, got {p['rover_index']}")
+                if not p["robot_key"]:
+                    raise ValueError(f"parameter robot_key: give the file of this robot's private key, which signs "
+                                     f"its answers (dr-deploy keygen --robot {self.robot})")
+                self.key = load_private_key(p["robot_key"], "parameter robot_key:")
+                self.key_id = key_id(public_hex(self.key))
                 self.base_frame = p["base_frame"]
                 # this robot's own limits (metres): a bundle asking more is refused, goals never exceed them
                 self.limits = Limits(max_step=p["max_step"], max_arena=p["max_arena"])
                 trusted = p["trusted_keys"]  # Ed25519 public keys (hex) of signers
                 self.slot = PolicySlot(self.robot, p["rover_index"], OnnxPolicy, store=Path(p["bundle_dir"]) if
                                        p["bundle_dir"] else None, trusted_keys=trusted, limits=self.limits)
-            except (ValueError, SignatureError) as e:
+                restored = self.slot.restore()
+            except (ValueError, SignatureError, StoreError) as e:
                 raise refuse(self, f"dr_policy: {e}") from None
+            log = self.get_logger()
+            self.warn = Throttled(log.warning)
             if not trusted:
-                self.get_logger().warning("no trusted_keys: every bundle will be refused")
+                log.warning("no trusted_keys: every bundle will be refused")
+            if restored is not None and restored.state == "rejected":
+                log.warning(restored.reason)
             self.pose = None
-            self.status = self.create_publisher(String, topics.STATUS, latched_qos())
-            # raw: the message's size is checked before rclpy builds it, so a huge one costs one copy
-            self.create_subscription(UInt8MultiArray, topics.BUNDLE, self.on_bundle, latched_qos(), raw=True)
+            load = topics.scoped(self.robot, topics.LOAD_BUNDLE)
+            self.create_service(wire.LoadBundle, load, self.on_load, qos_profile=service_qos())
+            self.create_service(wire.Status, topics.scoped(self.robot, topics.STATUS), self.on_status,
+                                qos_profile=service_qos())
             self.create_subscription(Odometry, topics.ODOM, self.on_odom, 10)
             self.create_subscription(Float32MultiArray, topics.SENSORS, self.on_sensors, 10)
             self.nav = ActionClient(self, NavigateToPose, topics.NAVIGATE)
-            self.get_logger().info(f"ready: robot {self.robot}, rover {p['rover_index']}, max_step "
-                                   f"{self.limits.max_step} m; waiting for a bundle on "
-                                   f"{self.resolve_topic_name(topics.BUNDLE)}")
+            running = self.slot.running
+            now = (f"running the stored bundle version {running['version']} ({running['sha256'][:12]}, since "
+                   f"{running['since']})" if running else "no policy yet")
+            log.info(f"ready: robot {self.robot}, rover {p['rover_index']}, max_step {self.limits.max_step} m, "
+                     f"key {self.key_id}; {now}; bundles on {load}")
 
-        def on_bundle(self, raw: bytes):
-            if len(raw) > MAX_ARCHIVE + 4096:  # the CDR header and layout take a few bytes more
-                status = Status(self.robot, sha256(raw), "rejected",
-                                f"a {len(raw)}-byte message, over the {MAX_ARCHIVE}-byte bound of an archive")
+        def answer(self, nonce: str, state: str, outcome=None) -> str:
+            fields = {"bundle_id": outcome.bundle_id, "reason": outcome.reason, "version": outcome.version} \
+                if outcome else {}
+            return seal(Answer(robot=self.robot, nonce=clean_nonce(nonce), state=state, **fields,
+                               **self.slot.report(), at=utc_now(), key_id=self.key_id), self.key)
+
+        def on_load(self, request, response):
+            nonce = wire.load_nonce(request)
+            try:
+                outcome = self.slot.offer(wire.load_archive(request))
+            except wire.WireError as e:
+                outcome = self.slot.refuse("", str(e))
+            if outcome.state == "accepted":
+                self.get_logger().info(f"bundle {outcome.bundle_id[:12]} version {outcome.version}: accepted "
+                                       f"{outcome.reason}".rstrip())
             else:
-                status = self.slot.offer(bytes(deserialize_message(raw, UInt8MultiArray).data))
-            self.get_logger().info(f"bundle {status.bundle_id[:12]}: {status.state} {status.reason}")
-            self.status.publish(String(data=status.to_json()))
+                self.warn(f"bundle {outcome.bundle_id[:12] or '-'}: rejected: {outcome.reason}")
+            return wire.load_response(self.answer(nonce, outcome.state, outcome), outcome.state == "accepted")
+
+        def on_status(self, request, response):
+            return wire.status_response(self.answer(wire.read_status_request(request), "report"))
 
         def on_odom(self, msg):
             self.pose = pose_from_odometry(msg)

@@ -1,17 +1,39 @@
-"""What the rclpy nodes (the robot's two, the workstation's push) share: the latched
-QoS, reading a pose from odometry, and running a node until Ctrl-C."""
+"""What the rclpy nodes (the robot's two, the workstation's push and status) share: the
+services' QoS, parameters, reading a pose from odometry, rate-limited warnings, and
+running a node until Ctrl-C."""
 from __future__ import annotations
+
+import time
 
 from .policy import yaw_from_quaternion
 
+SERVICE_DEPTH = 100  # requests queued per service: a burst of junk does not push a real one out
 
-def latched_qos():
-    """ROS 2's 'latched' profile: reliable, transient local, keep last 1, so a
-    subscriber that starts late still gets the last message."""
+
+def service_qos():
+    """Reliable, volatile, a deep queue (ROS 2's services default keeps 10)."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    return QoSProfile(depth=SERVICE_DEPTH, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+class Throttled:
+    """Lines at most one per ``every`` seconds; the ones held back are counted in the
+    next, so a flood of junk requests does not flood the robot's log."""
+
+    def __init__(self, write, every: float = 1.0, clock=time.monotonic):
+        self.write, self.every, self.clock = write, every, clock
+        self.last, self.held = -float("inf"), 0
+
+    def __call__(self, line: str) -> None:
+        now = self.clock()
+        if now - self.last < self.every:
+            self.held += 1
+            return
+        more = f" (and {self.held} more refused in the last {now - self.last:.0f} s)" if self.held else ""
+        self.write(line + more)
+        self.last, self.held = now, 0
 
 
 def read_parameters(node, defaults: dict) -> dict:

@@ -1,0 +1,118 @@
+"""Ask robots over ROS 2 and believe only their signed answers (push and status).
+
+Each robot serves its own request/response services (``dr_robot.wire``); a request
+carries a fresh nonce and the answer must be sealed with that robot's key, name it,
+and name that nonce. A request is sent once the robot's service is discovered and
+sent again, with a new nonce, while no answer has come (a request can be lost right
+after discovery, a robot can boot late), until ``timeout``. An answer that fails
+those checks is refused, said once, and the asking goes on. rclpy comes from a
+sourced ROS 2 or from the ``ros`` extra (the ``ros-*`` wheels on PyPI).
+"""
+from __future__ import annotations
+
+import secrets
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+from dr_robot.answer import Answer, AnswerError, open_sealed
+
+from .registry import DeployError
+
+NO_RCLPY = ("dr-deploy speaks ROS 2 through rclpy, which this Python cannot import: source a ROS 2 "
+            "installation (`source /opt/ros/$ROS_DISTRO/setup.bash`) or `pip install 'difference-rewards[ros]'` "
+            "(Python 3.11 on Linux)")
+FIRST_RETRY = 2.0  # seconds before a request is sent again; each wait is 1.5x the last, up to MAX_RETRY
+MAX_RETRY = 10.0
+MAX_OUTSTANDING = 4  # requests per robot awaiting an answer; older ones are dropped
+
+
+@dataclass
+class Asked:
+    """One robot's side of an asking: its answer (None: none came) and every answer refused."""
+
+    answer: Answer | None = None
+    refused: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Question:
+    """What to ask: the service (relative to the robot), its type, a request for a
+    nonce, the sealed text of a response, and whether a believed answer settles it
+    (else the reason it is refused)."""
+
+    service: str
+    srv_type: object
+    request: Callable[[str], object]
+    sealed: Callable[[object], str]
+    settles: Callable[[Answer], str] = lambda a: ""
+
+
+def ask(question: Question, robots: list[str], keys: dict[str, str], timeout: float, domain_id: int | None = None,
+        on_answer=None, on_refused=None) -> dict[str, Asked]:
+    """Ask every robot; return robot -> Asked once all answered or ``timeout`` s passed."""
+    try:
+        import rclpy
+        from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    except ImportError as e:
+        raise DeployError(f"{NO_RCLPY} ({e})") from None
+    from dr_robot import topics
+    from dr_robot.ros import service_qos
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    asked = {r: Asked() for r in robots}
+    try:
+        node = rclpy.create_node("dr_deploy", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        clients = {r: node.create_client(question.srv_type, topics.scoped(r, question.service), qos_profile=service_qos())
+                   for r in robots}
+        pending: dict[str, list] = {r: [] for r in robots}  # (future, nonce) per outstanding request
+        next_send = {r: 0.0 for r in robots}
+        wait = {r: FIRST_RETRY for r in robots}
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and any(a.answer is None for a in asked.values()):
+            now = time.monotonic()
+            for r in robots:
+                if asked[r].answer is not None:
+                    continue
+                for fut, nonce in [p for p in pending[r] if p[0].done()]:
+                    pending[r].remove((fut, nonce))
+                    _settle(question, r, keys[r], fut, nonce, asked[r], on_answer, on_refused)
+                if asked[r].answer is None and now >= next_send[r] and clients[r].service_is_ready():
+                    nonce = secrets.token_hex(16)
+                    pending[r].append((clients[r].call_async(question.request(nonce)), nonce))
+                    while len(pending[r]) > MAX_OUTSTANDING:
+                        clients[r].remove_pending_request(pending[r].pop(0)[0])
+                    next_send[r], wait[r] = now + wait[r], min(MAX_RETRY, wait[r] * 1.5)
+            try:
+                executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
+            except ExternalShutdownException:
+                pass
+            if not context.ok():  # shut down from outside
+                raise KeyboardInterrupt
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    return asked
+
+
+def _settle(question: Question, robot: str, key: str, fut, nonce: str, asked: Asked, on_answer, on_refused) -> None:
+    try:
+        answer = open_sealed(question.sealed(fut.result()), robot, key, nonce)
+        why = question.settles(answer)
+        if why:
+            raise AnswerError(why)
+    except AnswerError as e:
+        if str(e) not in asked.refused and on_refused:
+            on_refused(robot, str(e))
+        asked.refused.append(str(e))
+        return
+    except Exception as e:  # a response of an unexpected shape
+        asked.refused.append(f"an answer that is not one ({type(e).__name__}: {e})")
+        return
+    asked.answer = answer
+    if on_answer:
+        on_answer(answer)
