@@ -259,7 +259,9 @@ def scenario(trained_bundle, ros_env, tmp_path_factory):
         rss_before = _peak_rss_mib(robot1.p.pid)
         r["junk"] = _offer(env, tmp / "robots", os.urandom(2**20))
         r["junk_rss_mib"] = (rss_before, _peak_rss_mib(robot1.p.pid))
+        rss_before = _peak_rss_mib(robot1.p.pid)
         r["huge"] = _offer(env, tmp / "robots", text="A" * (45 * 2**20))  # over the bound: refused before decoding
+        r["huge_rss_mib"] = (rss_before, _peak_rss_mib(robot1.p.pid))
         r["before_v2"] = time.monotonic()
         r["push_v2"] = _push(env, tmp, bundles[2], "robot1", 30).finish(60)
         r["after_v2"] = time.monotonic()
@@ -271,7 +273,11 @@ def scenario(trained_bundle, ros_env, tmp_path_factory):
         flood = _attacker(env, "flood", "--robot", "robot1", "--burst", 50, "--period", 0.05)
         assert flood.wait_for(lambda: any('"ready"' in line for line in flood.out), 30), flood.err
         time.sleep(1)
-        r["flood_pushes"] = [_push(env, tmp, bundles[v], "robot1", 60).finish(90) for v in range(3, 8)]
+        r["flood_pushes"], r["flood_push_seconds"] = [], []
+        for v in range(3, 8):
+            t = time.monotonic()
+            r["flood_pushes"].append(_push(env, tmp, bundles[v], "robot1", 60).finish(90))
+            r["flood_push_seconds"].append(time.monotonic() - t)
         r["flood"] = flood.interrupt()
         r["promote"] = rollback.finish(120)
         export_v8 = _deploy(env, "--tracking-uri", uri, "export", "--out", tmp / "v8", "--key", sign,
@@ -356,6 +362,8 @@ def test_a_hostile_message_is_rejected_without_growing_the_robot(scenario):
     huge = scenario["huge"]
     assert huge is not None and huge["state"] == "rejected", huge
     assert "-character archive, over the 33554432-byte bound" in huge["reason"], huge
+    before, after = scenario["huge_rss_mib"]
+    print(f"peak RSS of robot1 {before:.0f} -> {after:.0f} MiB on a 45 MiB request")
 
 
 def test_five_pushes_under_a_junk_flood_are_all_accepted_and_reported(scenario):
@@ -363,7 +371,8 @@ def test_five_pushes_under_a_junk_flood_are_all_accepted_and_reported(scenario):
         assert rc == 0 and "robot1: accepted" in out, (v, out, err)
     rc, out, err = scenario["flood"]
     counts = json.loads(out.strip().splitlines()[-1])
-    print(f"flood: {counts['requests']} junk requests and {counts['messages']} junk topic messages")
+    print(f"flood: {counts['requests']} junk requests and {counts['messages']} junk topic messages; the pushes took "
+          + ", ".join(f"{t:.1f}" for t in scenario["flood_push_seconds"]) + " s (the command's whole run)")
     assert counts["requests"] >= 1000 and counts["messages"] >= 1000, counts
 
 
