@@ -58,6 +58,9 @@ def main(args=None) -> None:
             self.warn = Throttled(log.warning)
             if not trusted:
                 log.warning("no trusted_keys: every bundle will be refused")
+            if not p["bundle_dir"]:
+                log.warning("no bundle_dir: an accepted bundle is not stored, so it is gone after a restart, and so "
+                            "is the version floor that refuses older bundles")
             if restored is not None and restored.state == "rejected":
                 log.warning(restored.reason)
             self.pose = None
