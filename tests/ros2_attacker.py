@@ -6,8 +6,8 @@ in deploy/README.md with rclpy alone (nothing of dr_robot or dr_deploy).
     python tests/ros2_attacker.py impostor --robot robot9 --key mallory.pem
 
 flood: every ``period`` seconds, ``burst`` junk load requests to the robot's
-``load_bundle`` service and ``burst`` junk messages on its old bundle topic, until
-SIGINT; prints one JSON line of counts. replay: offers a saved archive (e.g. a
+``load_bundle`` service, ``burst`` junk messages on its old bundle topic and two sensor
+messages of the wrong length (3 values, none), until SIGINT; prints one JSON line of counts. replay: offers a saved archive (e.g. a
 genuine older bundle) as any node could, and prints the robot's answer. impostor:
 serves ``/<robot>/dr_policy/load_bundle`` and ``status`` itself and answers
 "accepted" to everything, signed with its own key.
@@ -39,11 +39,12 @@ def _load_request(archive_b64, nonce):
 def flood(node, args):
     import rclpy
     from rcl_interfaces.srv import SetParametersAtomically
-    from std_msgs.msg import UInt8MultiArray
+    from std_msgs.msg import Float32MultiArray, UInt8MultiArray
 
     client = node.create_client(SetParametersAtomically, f"/{args.robot}/dr_policy/load_bundle")
     topic = node.create_publisher(UInt8MultiArray, f"/{args.robot}/dr_policy/bundle", 10)
-    counts = {"requests": 0, "messages": 0}
+    sensors = node.create_publisher(Float32MultiArray, f"/{args.robot}/quadrant_sensors", 10)
+    counts = {"requests": 0, "messages": 0, "sensor_messages": 0}
 
     def burst():
         try:
@@ -53,6 +54,9 @@ def flood(node, args):
                 raise  # a real failure, not a Ctrl-C that shut the context down during this burst
 
     def send_burst():
+        for values in ([0.1, 0.2, 0.3], []):  # sensor messages of the wrong length
+            sensors.publish(Float32MultiArray(data=values))
+            counts["sensor_messages"] += 1
         for _ in range(args.burst):
             junk = os.urandom(secrets.randbelow(4096) + 1)
             if client.service_is_ready():

@@ -103,7 +103,7 @@ def test_tampered_bundles_are_rejected_and_the_old_policy_stays(trained, tmp_pat
     good = slot.offer(pack(b))
     assert good.state == "accepted" and good.bundle_id == sha256(pack(b))
     active, manifest = slot.active()
-    kept = (tmp_path / "store" / "active.zip").read_bytes()
+    kept = slot.stored(good.bundle_id).read_bytes()
 
     def flip_byte(d):
         data = bytearray((d / "rover_1.onnx").read_bytes())
@@ -141,7 +141,7 @@ def test_tampered_bundles_are_rejected_and_the_old_policy_stays(trained, tmp_pat
     assert slot.offer(b"not a zip").reason.startswith("not a bundle archive")
     assert (PolicySlot("robot9", 7, OnnxPolicy, trusted_keys=trained["trusted"]).offer(pack(b)).reason
             == "no policy for rover slot 7: the bundle has 3")
-    assert (tmp_path / "store" / "active.zip").read_bytes() == kept
+    assert slot.stored(good.bundle_id).read_bytes() == kept and len(list((tmp_path / "store").glob("*.zip"))) == 1
 
 
 def test_hub_sensors_equal_the_simulator_on_random_scenes():
@@ -248,6 +248,10 @@ def test_push_refuses_bad_arguments_and_a_python_without_rclpy(trained, monkeypa
     assert main(["push", b, "--robots", "robot1,robot2", "--timeout", "5"]) == 2
     err = capsys.readouterr().err
     assert "no public key for robot2 in" in err and "dr-deploy keygen --robot robot2" in err, err
+    monkeypatch.setenv("ROS_DOMAIN_ID", "300")  # the middleware would print its own errors for this one
+    assert main(["push", b, "--robots", "robot1", "--timeout", "5"]) == 2
+    assert "$ROS_DOMAIN_ID ('300') must be a ROS 2 domain" in capsys.readouterr().err
+    monkeypatch.delenv("ROS_DOMAIN_ID")
     monkeypatch.delenv("DR_ROBOT_KEYS")
     assert main(["status", "--robots", "robot1"]) == 2
     assert "give --robot-keys" in capsys.readouterr().err

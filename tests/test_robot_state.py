@@ -17,7 +17,8 @@ from dr_robot.bundle import MANIFEST, pack
 from dr_robot.policy import OnnxPolicy
 from dr_robot.ros import Throttled
 from dr_robot.signing import SIGNATURE, SignatureError, load_private_key, public_hex
-from dr_robot.slot import RECORD, STORED, PolicySlot, StoreError
+from dr_robot import slot as slot_module
+from dr_robot.slot import RECORD, PolicySlot, StoreError
 
 pytestmark = pytest.mark.slow
 
@@ -99,15 +100,21 @@ def test_a_restarted_robot_takes_up_its_stored_bundle_and_keeps_its_floor(versio
     assert again.offer(archives[1]).reason == "bundle version 1 is older than the running version 2"
 
 
+def _stored(store):
+    (archive,) = store.glob("*.zip")  # the one archive the record names, under its sha256
+    return archive
+
+
 def test_a_tampered_stored_bundle_is_refused_and_the_floor_still_holds(versions):
     archives, robot, store = versions
     assert robot().offer(archives[2]).state == "accepted"
-    data = bytearray((store / STORED).read_bytes())
+    data = bytearray(_stored(store).read_bytes())
     data[len(data) // 2] ^= 0xFF
-    (store / STORED).write_bytes(bytes(data))
+    _stored(store).write_bytes(bytes(data))
     slot = robot()
     out = slot.restore()
-    assert out.state == "rejected" and out.reason.startswith("the stored bundle is refused: ")
+    assert out.state == "rejected", out
+    assert out.reason == "the stored bundle is refused: its sha256 is not the one its record names (the file was changed)"
     assert slot.active() == (None, None) and slot.report()["running"] is None
     assert slot.report()["last_refusal"]["reason"] == out.reason
     # the record still holds version 2: an older bundle stays refused, the recorded one is taken again
@@ -115,15 +122,43 @@ def test_a_tampered_stored_bundle_is_refused_and_the_floor_still_holds(versions)
     assert slot.offer(archives[2]).state == "accepted"
 
 
-def test_a_stored_bundle_older_than_the_record_is_refused(versions):
+def test_a_genuine_older_archive_put_in_place_of_the_stored_one_is_refused(versions):
+    archives, robot, store = versions
+    robot().offer(archives[2])
+    _stored(store).write_bytes(archives[1])  # someone put the genuine version 1 back
+    out = robot().restore()
+    assert out.state == "rejected" and "its sha256 is not the one its record names" in out.reason
+
+
+def test_a_missing_stored_bundle_is_said_and_the_floor_kept(versions):
+    archives, robot, store = versions
+    robot().offer(archives[2])
+    _stored(store).unlink()
+    slot = robot()
+    out = slot.restore()
+    assert out.state == "rejected" and out.reason.startswith("the stored bundle ") and out.reason.endswith(" is missing")
+    assert slot.offer(archives[1]).state == "rejected"
+
+
+def test_a_failed_record_write_keeps_the_old_bundle_on_disk_and_running(versions, monkeypatch):
     archives, robot, store = versions
     slot = robot()
     slot.offer(archives[1])
-    kept = (store / STORED).read_bytes()
-    slot.offer(archives[2])
-    (store / STORED).write_bytes(kept)  # someone put the genuine version 1 back
-    out = robot().restore()
-    assert out.state == "rejected" and "bundle version 1 is older than version 2" in out.reason
+    real = slot_module.write_atomically
+
+    def record_fails(path, data):
+        if path.name == RECORD:
+            raise OSError(28, "No space left on device")
+        real(path, data)
+
+    monkeypatch.setattr(slot_module, "write_atomically", record_fails)
+    out = slot.offer(archives[2])
+    assert out.state == "rejected" and "No space left on device" in out.reason and "the old policy stays" in out.reason
+    assert slot.running["version"] == 1
+    monkeypatch.undo()
+    again = robot()  # after a restart the old bundle, not the refused one, drives
+    assert again.restore().state == "accepted" and again.running["version"] == 1
+    assert len(list(store.glob("*.zip"))) == 1
 
 
 def test_a_stored_bundle_is_checked_against_todays_keys(versions, trained_bundle, tmp_path):
@@ -145,23 +180,34 @@ def test_a_damaged_record_stops_the_robot_with_its_path(versions):
             robot().restore()
 
 
-def test_a_fifo_or_a_huge_file_in_the_store_is_refused_without_hanging(versions):
+def test_a_fifo_a_folder_a_link_or_a_huge_file_in_the_store_is_refused_without_hanging(versions):
     archives, robot, store = versions
-    store.mkdir()
-    os.mkfifo(store / STORED)
-    out = robot().restore()
-    assert out.state == "rejected" and "is not a regular file" in out.reason
-    (store / STORED).unlink()
-    with open(store / STORED, "wb") as f:
+    robot().offer(archives[1])
+    archive = _stored(store)
+    archive.unlink()
+    os.mkfifo(archive)
+    assert "is not a regular file" in robot().restore().reason
+    archive.unlink()
+    archive.mkdir()
+    assert "is a folder" in robot().restore().reason
+    archive.rmdir()
+    with open(archive, "wb") as f:
         f.truncate(40 * 2**20)
     assert "over the 33554432-byte bound" in robot().restore().reason
+    archive.unlink()
+    archive.symlink_to("/dev/zero")
+    assert "is a symbolic link" in robot().restore().reason
+    (store / RECORD).rename(store / "record")
+    (store / RECORD).mkdir()
+    with pytest.raises(StoreError, match="state.json is not this robot's record .*is a folder"):
+        robot().restore()
 
 
 def test_a_full_disk_refuses_the_bundle_keeps_the_old_one_and_leaves_no_partial_file(versions):
     archives, robot, store = versions
     slot = robot()
     assert slot.offer(archives[1]).state == "accepted"
-    kept = (store / STORED).read_bytes()
+    kept = _stored(store).read_bytes()
     limit = resource.getrlimit(resource.RLIMIT_FSIZE)
     handler = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG, as on a full disk
     resource.setrlimit(resource.RLIMIT_FSIZE, (1000, limit[1]))
@@ -172,7 +218,8 @@ def test_a_full_disk_refuses_the_bundle_keeps_the_old_one_and_leaves_no_partial_
         signal.signal(signal.SIGXFSZ, handler)
     assert out.state == "rejected" and out.reason.startswith(f"cannot store the bundle in {store}"), out.reason
     assert "the old policy stays" in out.reason and slot.running["version"] == 1
-    assert sorted(p.name for p in store.iterdir()) == sorted([STORED, RECORD]) and (store / STORED).read_bytes() == kept
+    assert sorted(p.name for p in store.iterdir()) == sorted([_stored(store).name, RECORD])
+    assert _stored(store).read_bytes() == kept
 
 
 def test_an_answer_counts_only_signed_by_its_robot_for_this_nonce(tmp_path):
@@ -210,6 +257,8 @@ def test_a_private_key_others_can_read_is_refused(tmp_path):
     os.mkfifo(tmp_path / "fifo")
     with pytest.raises(SignatureError, match="not a regular file"):
         load_private_key(tmp_path / "fifo")
+    with pytest.raises(SignatureError, match="is a folder"):
+        load_private_key(tmp_path)
     (tmp_path / "junk.pem").write_text("junk")
     (tmp_path / "junk.pem").chmod(0o600)
     with pytest.raises(SignatureError, match="not a PEM private key"):
@@ -224,3 +273,6 @@ def test_refusals_are_written_at_most_once_a_second_with_a_count():
         now[0] = k * 0.002
         warn(f"refused {k}")
     assert lines == ["refused 0", "refused 500 (and 499 more refused in the last 1 s)"]
+    now[0] = 2.5
+    warn.flush()  # the flood ended: its last count is written by the node's timer
+    assert lines[-1] == "499 more refused in the last 2 s"

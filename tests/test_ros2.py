@@ -270,6 +270,7 @@ def scenario(trained_bundle, ros_env, tmp_path_factory):
         # the explicit roll-back, made meanwhile: trial A's weights again, as a new, higher version
         rollback = _deploy(env, "--tracking-uri", uri, "promote", "--run", rid, "--reason", "roll back")
         # 50 junk requests and 50 junk topic messages every 50 ms while five new versions go out
+        r["flood_start"] = time.monotonic()
         flood = _attacker(env, "flood", "--robot", "robot1", "--burst", 50, "--period", 0.05)
         assert flood.wait_for(lambda: any('"ready"' in line for line in flood.out), 30), flood.err
         time.sleep(1)
@@ -299,7 +300,8 @@ def scenario(trained_bundle, ros_env, tmp_path_factory):
         r["replay_v7"] = _attacker(env, "replay", "--robot", "robot1", "--archive", _archive(tmp, bundles[7])).finish(60)
         # reboot with the stored bundle tampered: refused in one line, no goals, until the recorded bundle comes again
         ended["robot1 (second run)"] = robot1.interrupt()
-        _flip_middle_byte(tmp / "store" / "robot1" / "active.zip")
+        (stored,) = (tmp / "store" / "robot1").glob("*.zip")  # the archive its record names, under its sha256
+        _flip_middle_byte(stored)
         nodes["robot1"] = robot1 = _policy(env, tmp, "robot1", 0, key)
         assert robot1.wait_for(lambda: any("ready: robot robot1" in line for line in robot1.err), 30), robot1.err
         r["tampered_start"] = time.monotonic()
@@ -371,6 +373,11 @@ def test_five_pushes_under_a_junk_flood_are_all_accepted_and_reported(scenario):
         assert rc == 0 and "robot1: accepted" in out, (v, out, err)
     rc, out, err = scenario["flood"]
     counts = json.loads(out.strip().splitlines()[-1])
+    # sensor messages of the wrong length are dropped, said at WARN, and the robot drives on
+    assert counts["sensor_messages"] >= 100
+    log = scenario["exits"]["robot1 (first run)"][2]
+    assert "a sensor message of 3 values dropped (the policy reads 8)" in log and "Traceback" not in log
+    assert _between(scenario, "after_v2", "before_v8")
     print(f"flood: {counts['requests']} junk requests and {counts['messages']} junk topic messages; the pushes took "
           + ", ".join(f"{t:.1f}" for t in scenario["flood_push_seconds"]) + " s (the command's whole run)")
     assert counts["requests"] >= 1000 and counts["messages"] >= 1000, counts
@@ -479,9 +486,10 @@ def test_the_goal_for_published_odometry_and_sensors_is_the_simulators_step_in_m
 
 def test_the_hub_publishes_the_simulators_sensor_values(scenario):
     want, _ = _simulator(scenario, scenario["trials"][0])
-    assert scenario["sensors"], "the hub published nothing"
+    hubs = [msg for msg in scenario["sensors"] if msg["t"] < scenario["flood_start"]]  # the flood sends its own
+    assert hubs, "the hub published nothing"
     assert want.any()
-    for msg in scenario["sensors"]:
+    for msg in hubs:
         np.testing.assert_allclose(msg["values"], want, rtol=1e-5, atol=1e-6)
 
 

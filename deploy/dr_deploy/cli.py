@@ -171,8 +171,15 @@ def _asking(args) -> tuple[list[str], dict[str, str]]:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if not 0 < args.timeout < float("inf"):
         raise DeployError(f"--timeout must be a finite number of seconds > 0, not {args.timeout}")
+    if args.domain_id is None and os.environ.get("ROS_DOMAIN_ID", "").strip():
+        text = os.environ["ROS_DOMAIN_ID"].strip()
+        args.domain_id = int(text) if text.isdigit() else -1
+        where = f"$ROS_DOMAIN_ID ({text!r})"
+    else:
+        where = "--domain-id"
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-        raise DeployError(f"--domain-id must be a ROS 2 domain, 0 to 232 (0 to 101 on most Linux hosts), not {args.domain_id}")
+        raise DeployError(f"{where} must be a ROS 2 domain, 0 to 232 (0 to 101 on most Linux hosts), "
+                          f"not {args.domain_id if where == '--domain-id' else 'that'}")
     robots = _robots(args.robots)
     keys = robot_keys(args.robot_keys, robots)
     signal.signal(signal.SIGTERM, _interrupt)  # the command's own rclpy context installs no SIGTERM handler

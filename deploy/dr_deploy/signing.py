@@ -19,6 +19,7 @@ from pathlib import Path
 from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
+from dr_robot.files import FileError, read_regular
 from dr_robot.signing import ALGORITHM, SignatureError, key_id, load_private_key, normalise_key, public_hex
 
 from .registry import DeployError
@@ -77,12 +78,12 @@ def robot_keys(folder: Path | None, robots: list[str]) -> dict[str, str]:
     for robot in robots:
         path = folder / robot_key_files(robot)[1]
         try:
-            if path.stat().st_size > 1024:
-                raise DeployError(f"{path} is not a public key file ({path.stat().st_size} bytes)")
-            keys[robot] = normalise_key(path.read_text(errors="replace"))
+            keys[robot] = normalise_key(read_regular(path, 1024, "the public key").decode(errors="replace"))
         except FileNotFoundError:
             missing.append(robot)
-        except (OSError, SignatureError) as e:
+        except FileError as e:
+            raise DeployError(str(e)) from None
+        except SignatureError as e:
             raise DeployError(f"{path}: {e}") from None
     if missing:
         raise DeployError(f"no public key for {', '.join(missing)} in {folder} (make one with "

@@ -55,7 +55,9 @@ def main(args=None) -> None:
             except (ValueError, SignatureError, StoreError) as e:
                 raise refuse(self, f"dr_policy: {e}") from None
             log = self.get_logger()
-            self.warn = Throttled(log.warning)
+            self.warn, self.again = Throttled(log.warning), Throttled(log.info, what="answered")
+            self.odd_sensors = Throttled(log.warning, what="dropped")
+            self.create_timer(1.0, self.flush_logs)  # a flood's last count is written too
             if not trusted:
                 log.warning("no trusted_keys: every bundle will be refused")
             if not p["bundle_dir"]:
@@ -89,12 +91,17 @@ def main(args=None) -> None:
                 outcome = self.slot.offer(wire.load_archive(request))
             except wire.WireError as e:
                 outcome = self.slot.refuse("", str(e))
-            if outcome.state == "accepted":
-                self.get_logger().info(f"bundle {outcome.bundle_id[:12]} version {outcome.version}: accepted "
-                                       f"{outcome.reason}".rstrip())
+            if outcome.reason == "already running":  # anyone holding the archive can send it again and again
+                self.again(f"bundle {outcome.bundle_id[:12]} version {outcome.version}: already running")
+            elif outcome.state == "accepted":
+                self.get_logger().info(f"bundle {outcome.bundle_id[:12]} version {outcome.version}: accepted")
             else:
                 self.warn(f"bundle {outcome.bundle_id[:12] or '-'}: rejected: {outcome.reason}")
             return wire.load_response(self.answer(nonce, outcome.state, outcome), outcome.state == "accepted")
+
+        def flush_logs(self):
+            for log in (self.warn, self.again, self.odd_sensors):
+                log.flush()
 
         def on_status(self, request, response):
             return wire.status_response(self.answer(wire.read_status_request(request), "report"))
@@ -105,6 +112,10 @@ def main(args=None) -> None:
         def on_sensors(self, msg):
             policy, manifest = self.slot.active()
             if policy is None or self.pose is None:
+                return
+            if len(msg.data) != len(self.slot.sensor_layout):  # any node can publish here: drop, do not crash
+                self.odd_sensors(f"a sensor message of {len(msg.data)} values dropped (the policy reads "
+                                 f"{len(self.slot.sensor_layout)})")
                 return
             action = manifest["action"]
             step = min(self.limits.max_step, action["move_limit"] * action["metres_per_unit"])

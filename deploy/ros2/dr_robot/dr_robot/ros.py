@@ -20,10 +20,11 @@ def service_qos():
 
 class Throttled:
     """Lines at most one per ``every`` seconds; the ones held back are counted in the
-    next, so a flood of junk requests does not flood the robot's log."""
+    next (or by ``flush``, called on a timer), so a flood of junk requests does not
+    flood the robot's log and its last count is not lost."""
 
-    def __init__(self, write, every: float = 1.0, clock=time.monotonic):
-        self.write, self.every, self.clock = write, every, clock
+    def __init__(self, write, every: float = 1.0, clock=time.monotonic, what: str = "refused"):
+        self.write, self.every, self.clock, self.what = write, every, clock, what
         self.last, self.held = -float("inf"), 0
 
     def __call__(self, line: str) -> None:
@@ -31,9 +32,17 @@ class Throttled:
         if now - self.last < self.every:
             self.held += 1
             return
-        more = f" (and {self.held} more refused in the last {now - self.last:.0f} s)" if self.held else ""
-        self.write(line + more)
+        self.write(line + self._more(now))
         self.last, self.held = now, 0
+
+    def flush(self) -> None:
+        now = self.clock()
+        if self.held and now - self.last >= self.every:
+            self.write(f"{self.held} more {self.what} in the last {now - self.last:.0f} s")
+            self.last, self.held = now, 0
+
+    def _more(self, now: float) -> str:
+        return f" (and {self.held} more {self.what} in the last {now - self.last:.0f} s)" if self.held else ""
 
 
 def read_parameters(node, defaults: dict) -> dict:

@@ -10,13 +10,14 @@ it gives, so the workstation believes only what the robot itself said (``answer`
 from __future__ import annotations
 
 import hashlib
-import os
 import stat
 from pathlib import Path
 
 from cryptography.exceptions import InvalidSignature
 from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
+
+from .files import FileError, read_regular
 
 ALGORITHM = "ed25519"
 SIGNATURE = "manifest.sig"
@@ -74,19 +75,14 @@ def load_private_key(path, what: str = "the signing key") -> Ed25519PrivateKey:
     problem. A key that others may read is refused, as ssh refuses one."""
     path = Path(path)
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # a FIFO in its place does not hang us
-    except OSError as e:
-        raise SignatureError(f"cannot read {what} {path}: {e.strerror}") from None
-    with os.fdopen(fd, "rb") as f:
-        st = os.fstat(f.fileno())
-        if not stat.S_ISREG(st.st_mode):
-            raise SignatureError(f"{what} {path} is not a regular file")
-        if st.st_mode & 0o077:
-            raise SignatureError(f"{what} {path} can be read by others (mode {stat.S_IMODE(st.st_mode):04o}): "
-                                 f"chmod 600 {path}")
-        if st.st_size > MAX_KEY_FILE:
-            raise SignatureError(f"{what} {path} is {st.st_size} bytes: not a key file")
-        data = f.read(MAX_KEY_FILE + 1)
+        data = read_regular(path, MAX_KEY_FILE, what)
+        mode = stat.S_IMODE(path.stat().st_mode)
+    except FileNotFoundError:
+        raise SignatureError(f"cannot read {what} {path}: No such file or directory") from None
+    except (FileError, OSError) as e:
+        raise SignatureError(str(e)) from None
+    if mode & 0o077:
+        raise SignatureError(f"{what} {path} can be read by others (mode {mode:04o}): chmod 600 {path}")
     try:
         key = serialization.load_pem_private_key(data, password=None)
     except (ValueError, TypeError) as e:

@@ -5,18 +5,18 @@ signed version is above every version this robot accepted before (anti-rollback;
 same bundle offered again is accepted as already running), its model loads and runs,
 and it is stored. Any failure keeps the old policy and says why.
 
-The store (``bundle_dir``) holds the accepted archive (``active.zip``) and the record
-of it (``state.json``: version, sha256, since). At start the robot checks the stored
-archive exactly as a pushed one, against today's trusted keys and limits, and drives
-it, or refuses it in one line and waits for a push. The recorded version stays the
-floor either way, so an older bundle stays refused across restarts. Going back to old
+The store (``bundle_dir``) holds the accepted archive under its sha256
+(``<sha256>.zip``) and the record of it (``state.json``: version, sha256, since). The
+record is written last and is the commit: a failure before it leaves the old archive
+and record as they were. At start the robot checks the archive the record names
+exactly as a pushed one, against today's trusted keys and limits, and drives it, or
+refuses it in one line and waits for a push. The recorded version stays the floor
+either way, so an older bundle stays refused across restarts. Going back to old
 weights is a new, higher version (``dr-deploy promote`` then ``export``).
 """
 from __future__ import annotations
 
 import json
-import os
-import stat
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,10 +24,10 @@ from typing import Callable
 
 from .answer import short_reason, utc_now
 from .bundle import MAX_ARCHIVE, BundleError, Limits, sha256, unpack, verify
+from .files import FileError, read_regular, write_atomically
 from .rover_core import SENSOR_LAYOUT
 from .signing import normalise_key
 
-STORED = "active.zip"
 RECORD = "state.json"
 RECORD_FORMAT = "dr_robot/state/v1"
 
@@ -75,6 +75,10 @@ class PolicySlot:
             return {"running": dict(self.running) if self.running else None,
                     "last_refusal": dict(self.last_refusal) if self.last_refusal else None}
 
+    def stored(self, sha: str) -> Path:
+        """Where the store keeps the archive of sha256 ``sha``."""
+        return self.store / f"{sha}.zip"
+
     def restore(self) -> Outcome | None:
         """Take up the stored bundle, checked as a pushed one; None if none is stored.
         StoreError if the record is there but unreadable (the floor would be lost)."""
@@ -82,19 +86,20 @@ class PolicySlot:
             return None
         with self._offering:
             record = self._read_record()
-            if record:
-                self.floor, self.floor_sha = record["version"], record["sha256"]
-            try:
-                data = _read_regular(self.store / STORED, MAX_ARCHIVE)
-            except FileNotFoundError:
+            if record is None:
                 return None
-            except StoreError as e:
-                return self.refuse("", f"the stored bundle is refused: {e}")
-            since = record["since"] if record and record["sha256"] == sha256(data) else None
-            outcome = self._consider(data, since=since)
+            self.floor, self.floor_sha = record["version"], record["sha256"]
+            path = self.stored(record["sha256"])
+            try:
+                data = read_regular(path, MAX_ARCHIVE, "the stored bundle")
+            except FileNotFoundError:
+                return self.refuse(record["sha256"], f"the stored bundle {path} is missing", record["version"])
+            except FileError as e:
+                return self.refuse(record["sha256"], f"the stored bundle is refused: {e}", record["version"])
+            outcome = self._consider(data, since=record["since"])
             if outcome.state == "rejected":
                 return self.refuse(outcome.bundle_id, f"the stored bundle is refused: {outcome.reason}",
-                                    outcome.version)
+                                   outcome.version)
             return outcome
 
     def offer(self, data) -> Outcome:
@@ -105,10 +110,15 @@ class PolicySlot:
         except (TypeError, ValueError):
             return self.refuse("", f"not a bundle archive (got {type(data).__name__})")
         with self._offering:
+            if self.running and sha256(data) == self.running["sha256"]:  # a retried push: no work, no log
+                return Outcome("accepted", self.running["sha256"], "already running", self.running["version"])
             return self._consider(data)
 
     def _consider(self, data: bytes, since: str | None = None) -> Outcome:
+        """``since``: the record's time, when this is the stored bundle at start."""
         bundle_id = sha256(data)
+        if since is not None and bundle_id != self.floor_sha:
+            return self.refuse(bundle_id, "its sha256 is not the one its record names (the file was changed)")
         version = None
         try:
             files = unpack(data)
@@ -120,8 +130,6 @@ class PolicySlot:
             return self.refuse(bundle_id, str(e), version)
         except Exception as e:  # a manifest shape verify() did not foresee
             return self.refuse(bundle_id, f"malformed manifest ({type(e).__name__}: {e})", version)
-        if bundle_id == self.bundle_id:  # a retried push, or the same bundle pushed again
-            return Outcome("accepted", bundle_id, "already running", version)
         too_old = self._too_old(version, bundle_id)
         if too_old:
             return self.refuse(bundle_id, too_old, version)
@@ -164,15 +172,16 @@ class PolicySlot:
     def _read_record(self) -> dict | None:
         path = self.store / RECORD
         try:
-            record = json.loads(_read_regular(path, 64 * 1024))
+            record = json.loads(read_regular(path, 64 * 1024))
         except FileNotFoundError:
             return None
-        except (StoreError, ValueError) as e:
+        except (FileError, ValueError) as e:
             raise StoreError(f"{path} is not this robot's record ({e}); move it away to start over "
                              "(the robot then takes any signed version)") from None
         ok = (isinstance(record, dict) and record.get("format") == RECORD_FORMAT
               and isinstance(record.get("version"), int) and not isinstance(record.get("version"), bool)
               and record["version"] >= 1 and isinstance(record.get("sha256"), str)
+              and len(record["sha256"]) == 64 and all(c in "0123456789abcdef" for c in record["sha256"])
               and isinstance(record.get("since"), str))
         if not ok:
             raise StoreError(f"{path} is not this robot's record (format {RECORD_FORMAT}: version, sha256, since); "
@@ -180,46 +189,21 @@ class PolicySlot:
         return record
 
     def _write(self, data: bytes, running: dict) -> None:
-        """The archive, then its record, each written whole or not at all: a crash
-        between the two leaves a newer archive over an older record, which the
-        next start takes up (its version is above the recorded one)."""
-        self.store.mkdir(parents=True, exist_ok=True)
-        _write_atomically(self.store / STORED, data)
+        """The archive under its sha256, then the record naming it: the record is the
+        commit, so a failure or a crash before it leaves the old pair as it was."""
+        try:
+            self.store.mkdir(parents=True, exist_ok=True)
+        except FileExistsError:
+            raise NotADirectoryError(f"bundle_dir {self.store} is not a folder") from None
+        archive = self.stored(running["sha256"])
+        write_atomically(archive, data)
         record = {"format": RECORD_FORMAT, **{k: running[k] for k in ("version", "sha256", "since")}}
-        _write_atomically(self.store / RECORD, json.dumps(record, sort_keys=True).encode())
-
-
-def _read_regular(path: Path, limit: int) -> bytes:
-    """The bytes of the regular file ``path`` (at most ``limit``); FileNotFoundError if
-    absent, StoreError if it is something else (a FIFO would hang a plain read)."""
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
-    except FileNotFoundError:
-        raise
-    except OSError as e:
-        raise StoreError(f"cannot read {path} ({e.strerror})") from None
-    with os.fdopen(fd, "rb") as f:
-        st = os.fstat(f.fileno())
-        if not stat.S_ISREG(st.st_mode):
-            raise StoreError(f"{path} is not a regular file")
-        if st.st_size > limit:
-            raise StoreError(f"{path} is {st.st_size} bytes, over the {limit}-byte bound")
-        return f.read(limit + 1)
-
-
-def _write_atomically(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)  # a full disk leaves nothing half-written behind
-        raise
-    fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(fd)  # the rename itself survives a power cut
-    finally:
-        os.close(fd)
+        try:
+            write_atomically(self.store / RECORD, json.dumps(record, sort_keys=True).encode())
+        except BaseException:
+            if running["sha256"] != self.floor_sha:
+                archive.unlink(missing_ok=True)
+            raise
+        for old in self.store.glob("*.zip"):  # what the record no longer names
+            if old != archive:
+                old.unlink(missing_ok=True)
