@@ -129,8 +129,8 @@ def export(uri: str, out: Path, key: Path, name: str = "rover-policy", alias: st
     if out.exists():
         raise DeployError(f"{out} exists; export to a new folder (bundles are immutable)")
     rid, model_version = resolve(uri, name, alias, run_id)
+    p = load_policy(uri, rid)  # an unknown run or one without a policy is named first
     version = bundle_version(version, model_version)
-    p = load_policy(uri, rid)
     spec, champion, cfg = p["spec"], p["champion"], p["cfg"]
     check_spec(spec)
     if trial is None:  # the trial whose champion team scored best

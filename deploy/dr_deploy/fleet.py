@@ -11,6 +11,7 @@ sourced ROS 2 or from the ``ros`` extra (the ``ros-*`` wheels on PyPI).
 from __future__ import annotations
 
 import secrets
+import signal
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -60,7 +61,10 @@ def ask(question: Question, robots: list[str], keys: dict[str, str], timeout: fl
     from dr_robot.ros import service_qos
 
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
+    stop = []
+    handlers = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))  # noted, acted on between calls
+                for sig in (signal.SIGINT, signal.SIGTERM)}  # (a KeyboardInterrupt inside an rclpy call garbles it)
+    rclpy.init(context=context, domain_id=domain_id)  # a context of our own: rclpy installs no signal handlers
     asked = {r: Asked() for r in robots}
     try:
         node = rclpy.create_node("dr_deploy", context=context)
@@ -90,12 +94,14 @@ def ask(question: Question, robots: list[str], keys: dict[str, str], timeout: fl
                 executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
             except ExternalShutdownException:
                 pass
-            if not context.ok():  # shut down from outside
+            if stop or not context.ok():  # Ctrl-C, SIGTERM, or shut down from outside
                 raise KeyboardInterrupt
         executor.shutdown()
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
     return asked
 
 

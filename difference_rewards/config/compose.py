@@ -13,7 +13,7 @@ from hydra.core.config_store import ConfigStore
 from hydra.core.global_hydra import GlobalHydra
 
 from ..base.errors import first_line
-from ..options import AXES, ConfigError, schemas
+from ..options import AXES, ConfigError, options, schemas
 from .reference import help_text
 from .resources import conf_dir
 from .schema import Config
@@ -84,7 +84,10 @@ def composition_error(e: BaseException) -> str:
     """One line for Hydra's composition errors: the override and, for a misspelt
     key, the nearest setting; for an unknown option, the options there are."""
     text = str(e)
-    cause = e.__cause__
+    cause = e.__cause__ or e.__context__  # Hydra chains some of its reasons implicitly
+    mismatch = _option_mismatch(text, cause)
+    if mismatch:
+        return mismatch
     key = getattr(cause, "full_key", None)
     kind = getattr(cause, "object_type", None)
     if text.startswith("Could not override") and key:
@@ -105,3 +108,21 @@ def composition_error(e: BaseException) -> str:
         return f"invalid override: no config {found.group(1)!r}" + (f"; available: {', '.join(options)}" if options else "")
     because = f": {first_line(cause)}" if cause is not None and first_line(cause) else ""
     return f"invalid override: {first_line(e)}{because}"
+
+
+def _option_mismatch(text: str, cause) -> str:
+    """For a domain's preset that sets a key the chosen learner or approximator lacks
+    (``domain=rover learner=value_table``): which option does not serve the domain,
+    and which do."""
+    preset = re.match(r"In 'preset/([A-Za-z0-9]+)_[A-Za-z0-9]+'", text)
+    kind = getattr(cause, "object_type", None)
+    if not preset or kind is None:
+        return ""
+    domain = preset.group(1)
+    for axis in ("learner", "approximator"):
+        for name, opt in options(axis).items():
+            if opt.schema is kind and not opt.serves(domain):
+                fits = [n for n, o in options(axis).items() if o.serves(domain)]
+                return (f"invalid override: {axis}={name} does not serve domain={domain}; "
+                        f"use {' or '.join(f'{axis}={n}' for n in fits) or f'no {axis} registered serves it'}")
+    return ""

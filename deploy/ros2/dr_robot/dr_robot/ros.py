@@ -3,6 +3,7 @@ services' QoS, parameters, reading a pose from odometry, rate-limited warnings, 
 running a node until Ctrl-C."""
 from __future__ import annotations
 
+import signal
 import time
 
 from .policy import yaw_from_quaternion
@@ -95,6 +96,19 @@ def refuse(node, message: str):
     return SystemExit(message)
 
 
+def _ignore(signum, frame):
+    pass
+
+
+def quiet_python_handlers() -> None:
+    """Before ``rclpy.init``: Python's own SIGINT/SIGTERM handlers do nothing, so
+    rclpy's handlers (installed by init, chaining to these) shut the context down and
+    ``spin`` returns, and no KeyboardInterrupt is raised in the middle of an rclpy call
+    (seen: one inside an action client's take, which rclpy turned into a TypeError)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _ignore)
+
+
 def spin(make_node, args=None) -> None:
     """rclpy.init, spin the node ``make_node()`` builds until shutdown, clean up.
 
@@ -103,6 +117,7 @@ def spin(make_node, args=None) -> None:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
+    quiet_python_handlers()
     rclpy.init(args=args)
     node = None
     try:
@@ -110,6 +125,10 @@ def spin(make_node, args=None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a signal shut the context down while the node was being built: end as quietly
     finally:
         if node is not None:
             node.destroy_node()
