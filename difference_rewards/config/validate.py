@@ -108,6 +108,7 @@ def available_devices(backend: str) -> list[str]:
 
 
 MAX_INT = 2**31 - 1  # counts and sizes: more would not finish, or overflows the arrays' indices
+FLOAT32_TINY, FLOAT32_MAX = 1.1754943508222875e-38, 3.4028234663852886e38  # float32's smallest normal and largest
 
 
 def check_fields(obj, path: str = "", values: bool = True) -> None:
@@ -127,6 +128,11 @@ def check_fields(obj, path: str = "", values: bool = True) -> None:
             continue
         elif isinstance(value, float) and not math.isfinite(value):
             raise ConfigError(where, f"must be a finite number, got {value}")
+        elif isinstance(value, float) and value != 0 and not FLOAT32_TINY <= abs(value) <= FLOAT32_MAX:
+            # the engines compute in float32: 1e-300 would be 0 there, 1e300 infinite
+            raise ConfigError(where, f"{value:g} does not survive float32, the engines' precision (it would be "
+                                     f"{'0' if abs(value) < FLOAT32_TINY else 'inf'}); give a value of magnitude "
+                                     f"{FLOAT32_TINY:.3g} to {FLOAT32_MAX:.3g}, or 0")
         elif isinstance(value, int) and abs(value) > MAX_INT:
             raise ConfigError(where, f"{value} is over the bound of {MAX_INT:,}")
 

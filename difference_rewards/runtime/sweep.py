@@ -26,11 +26,13 @@ from hydra.core.utils import JobStatus
 from hydra.errors import HydraException
 from hydra.experimental.callback import Callback
 from hydra.types import RunMode
-from omegaconf import DictConfig
+from mlflow.exceptions import MlflowException
+from omegaconf import DictConfig, open_dict
 
 from ..base.errors import first_line
 from ..base.progress import progress_bar
 from ..config.compose import composition_error
+from ..config.digest import check
 from ..config.tracking import store_uri
 from ..options import ConfigError
 from ..tracking.mlflow_store import client, code_version, ensure_experiment
@@ -88,6 +90,9 @@ class MlflowSweepCallback(Callback):
             raise SystemExit(2) from None
         except HydraException as e:  # a job that does not compose: refused before the store or a worker
             print(f"error: {composition_error(e)}", file=sys.stderr)
+            raise SystemExit(2) from None
+        except MlflowException as e:  # the store refused the sweep's experiment or run
+            print(f"error: the tracking store refused the sweep: {first_line(e)}", file=sys.stderr)
             raise SystemExit(2) from None
 
     def _start_sweep(self, config: DictConfig) -> None:
@@ -237,11 +242,16 @@ def _check_launcher(launcher) -> None:
         raise ConfigError("hydra.launcher.n_jobs", f"must be a whole number of workers >= 1 (or -1: one per core), got {n!r}")
 
 
+MAX_PRECHECKED = 24  # jobs composed in the parent: a 5000-seed sweep must not wait for 5000 compositions
+
+
 def compose_each(config: DictConfig) -> None:
-    """Compose, as the launcher will, one job for each value of each swept key (a
-    misspelt option or key, a value of the wrong type): the first bad one raises
-    HydraException here, in the parent, in about the time a single run takes to
-    refuse it, before the store is touched or a worker starts."""
+    """Compose and validate, as the launcher and the job will, one job for each value
+    of each swept key (a misspelt option or key, a value of the wrong type or out of
+    its range), at most MAX_PRECHECKED of them. One that does not compose raises
+    HydraException here, in the parent, before the store is touched or a worker
+    starts; so does ConfigError when every one is invalid (an empty experiment name).
+    A value that is invalid alone fails alone, in its own job, and the others run."""
     try:
         jobs = expand_sweep(list(config.hydra.overrides.task))
     except HydraException:  # a sweeper plugin's sweep: its jobs compose as it makes them
@@ -252,8 +262,17 @@ def compose_each(config: DictConfig) -> None:
             chosen.append(job)
             seen.update(job)
     loader = GlobalHydra.instance().config_loader()
-    for job in chosen:
-        loader.load_sweep_config(config, list(job))
+    refused = []
+    for job in chosen[:MAX_PRECHECKED]:
+        job_cfg = loader.load_sweep_config(config, list(job))
+        with open_dict(job_cfg):
+            del job_cfg["hydra"]  # as the job gets it: the typed schema kept
+        try:
+            check(job_cfg)  # validated as the job will
+        except ConfigError as e:
+            refused.append(e)
+    if refused and len(refused) == len(chosen[:MAX_PRECHECKED]):
+        raise refused[0]  # no job would run: the sweep is refused in the parent (a bad value alone fails alone)
 
 
 def expand_sweep(overrides: list[str]) -> list[list[str]]:

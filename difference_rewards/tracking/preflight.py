@@ -1,7 +1,6 @@
 """Fail fast, before any compute, when the tracking store cannot be used."""
 from __future__ import annotations
 
-import importlib.util
 import os
 import sqlite3
 from pathlib import Path
@@ -21,9 +20,10 @@ class TrackingStoreError(BadInput, RuntimeError):
         super().__init__(f"tracking store {uri!r} cannot be used: {problem}", uri, problem)
 
 
-# database URI schemes and the module SQLAlchemy needs for each (MLflow's database stores)
-DRIVERS = {"postgresql": "psycopg2", "postgresql+psycopg2": "psycopg2", "mysql": "MySQLdb", "mysql+pymysql": "pymysql",
-           "mssql": "pyodbc", "mssql+pyodbc": "pyodbc"}
+# database URI schemes of MLflow's database stores (SQLAlchemy's dialects); which module each
+# needs is SQLAlchemy's to say (its default PostgreSQL driver is psycopg 3 since 2.1)
+DATABASES = ("postgresql", "mysql", "mssql")
+PIP = {"psycopg": "'psycopg[binary]'", "psycopg2": "psycopg2-binary", "MySQLdb": "mysqlclient"}
 OTHER_SCHEMES = ("sqlite", "http", "https", "databricks")
 
 
@@ -38,16 +38,48 @@ def check_store(uri: str, timeout: float = 5.0, thorough: bool = True) -> None:
     if scheme == "sqlite" and not uri.startswith("sqlite:///"):
         raise TrackingStoreError(uri, "a sqlite URI has three slashes before a relative path, four before an "
                                  "absolute one: sqlite:///mlflow.db, sqlite:////abs/path/mlflow.db")
-    if scheme not in DRIVERS and scheme not in OTHER_SCHEMES:
+    database = scheme.split("+")[0] in DATABASES
+    if not database and scheme not in OTHER_SCHEMES:
         raise TrackingStoreError(uri, "not a tracking URI MLflow can use; give sqlite:///path/to/mlflow.db, "
                                  "http(s)://host:port (a tracking server) or postgresql://user@host/db")
-    if scheme in DRIVERS and importlib.util.find_spec(DRIVERS[scheme]) is None:
-        raise TrackingStoreError(uri, f"a {scheme} store needs the Python module {DRIVERS[scheme]!r}, which is "
-                                 "not installed (PostgreSQL: pip install psycopg2-binary)")
+    if database:
+        _check_driver(uri, scheme)
     if scheme == "sqlite":
         _check_sqlite(uri, thorough)
     elif scheme in ("http", "https"):
         _check_server(uri, timeout)
+
+
+def _check_driver(uri: str, scheme: str) -> None:
+    """The database driver SQLAlchemy will load for ``uri`` is installed."""
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError, NoSuchModuleError
+
+    try:
+        dialect = make_url(uri).get_dialect()
+    except (ArgumentError, NoSuchModuleError, ValueError) as e:
+        raise TrackingStoreError(uri, f"not a database URI SQLAlchemy can use ({e})") from None
+    try:
+        dialect.import_dbapi()
+    except ImportError as e:
+        module = e.name or str(e)
+        raise TrackingStoreError(uri, f"a {scheme} store needs the Python module {module!r} (SQLAlchemy's "
+                                 f"{dialect.driver} driver), which is not installed: pip install "
+                                 f"{PIP.get(module, module)}, or name an installed driver in the URI "
+                                 f"(e.g. postgresql+psycopg2://...)") from None
+    if dialect.name == "postgresql":  # a server that is down is said now, not after MLflow's minutes of retries
+        from sqlalchemy import create_engine
+        from sqlalchemy.exc import SQLAlchemyError
+
+        engine = create_engine(uri, connect_args={"connect_timeout": 5})
+        try:
+            with engine.connect():
+                pass
+        except SQLAlchemyError as e:
+            reason = str(getattr(e, "orig", None) or e).strip().splitlines()[0]
+            raise TrackingStoreError(uri, f"cannot connect to the database ({reason})") from None
+        finally:
+            engine.dispose()
 
 
 def _check_sqlite(uri: str, thorough: bool) -> None:
