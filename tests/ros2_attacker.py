@@ -18,6 +18,7 @@ import hashlib
 import json
 import os
 import secrets
+import signal
 import sys
 import time
 
@@ -134,6 +135,8 @@ def main() -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
+    for sig in (signal.SIGINT, signal.SIGTERM):  # rclpy's own handlers end spin: no KeyboardInterrupt
+        signal.signal(sig, lambda signum, frame: None)  # inside one of its calls (it garbles them)
     rclpy.init()
     node = rclpy.create_node(f"dr_test_{args.mode}")
     try:

@@ -11,6 +11,7 @@ with the shared monotonic clock, until SIGINT.
 import argparse
 import json
 import math
+import signal
 import sys
 import time
 
@@ -35,6 +36,8 @@ def main() -> int:
     def emit(kind, **fields):
         print(json.dumps({"kind": kind, "t": time.monotonic(), **fields}), flush=True)
 
+    for sig in (signal.SIGINT, signal.SIGTERM):  # rclpy's own handlers end spin: no KeyboardInterrupt
+        signal.signal(sig, lambda signum, frame: None)  # inside one of its calls (it garbles them)
     rclpy.init()
     node = rclpy.create_node("dr_test_world")
     ns = f"/{args.robot}"

@@ -206,14 +206,15 @@ def test_points_sent_before_a_kill_saved_their_checkpoint_are_not_sent_twice(tmp
 
 @pytest.mark.slow
 def test_a_default_dr_train_interrupted_at_a_random_moment_continues_into_the_same_run(tmp_path, store):
-    """A long run with every default: Ctrl-C at a random moment after the
-    first timed checkpoint (checkpoint_seconds=60), then the same command again."""
-    args = ["seed=31", "learner.steps=5500000", f"tracking.uri={store}"]
+    """A long run with every default but a shorter checkpoint_seconds (15, for CI's
+    minutes; the path is the default's): Ctrl-C at a random moment after the first
+    timed checkpoint, then the same command again."""
+    args = ["seed=31", "learner.steps=2500000", "checkpoint_seconds=15", f"tracking.uri={store}"]
     cmd = [sys.executable, "-m", "difference_rewards", *args]
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "CI": "true", "MLFLOW_DISABLE_TELEMETRY": "true"}
     first = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    # it trains for 85-100 s on a quiet 2-core machine (longer under load); the first timed
-    # checkpoint comes 60 s into training: Ctrl-C at a random moment of the 5 s after it
+    # it trains for about 40 s on a quiet 2-core machine (longer under load); the first timed
+    # checkpoint comes 15 s into training: Ctrl-C at a random moment of the 5 s after it
     deadline = time.monotonic() + 300
     while not list((tmp_path / ".dr-state").glob("*.npz")) and first.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -232,7 +233,7 @@ def test_a_default_dr_train_interrupted_at_a_random_moment_continues_into_the_sa
     assert run.info.status == "FINISHED"
     for name in ("G", "G_greedy"):
         steps = [m.step for m in c.get_metric_history(run.info.run_id, name)]
-        assert sorted(steps) == list(range(1000, 5_500_001, 1000)), name  # every logged step, exactly once
+        assert sorted(steps) == list(range(1000, 2_500_001, 1000)), name  # every logged step, exactly once
 
 
 @pytest.mark.slow

@@ -293,7 +293,9 @@ def test_unusable_store_uris_are_named(uri, needle, tmp_path):
 def test_a_store_deleted_mid_sweep_fails_each_job_in_one_line(tmp_path, store):
     # long enough that neither job can finish before the store goes: under CI's load one
     # worker started so late that the other had finished (20,000 steps), and failed alone
-    parent = _start(["-m", "scale=smoke", "seed=0,1", "learner.steps=400000", "learner.engine=eager", "log_every=1000", "tracking.flush_every=3",
+    # checkpoint_seconds=2: each job checks, at each timed checkpoint, that its store is the file it opened
+    parent = _start(["-m", "scale=smoke", "seed=0,1", "learner.steps=400000", "learner.engine=eager", "log_every=1000",
+                     "tracking.flush_every=3", "checkpoint_seconds=2",
                      f"tracking.uri={store}", "tracking.experiment=gone", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
                     tmp_path)
     _wait_running(store, "gone", 2, parent)

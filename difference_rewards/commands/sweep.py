@@ -73,6 +73,9 @@ def dr_train_args(name: str, scale: str, extra: list[str] = (), trials: int | No
     return out
 
 
+MAX_TRIALS = 100_000  # per setting: more is no study, and a billion seeds would not fit in memory
+
+
 @command("dr-sweep")
 def main(argv: list[str] | None = None) -> int:
     ap = parser("dr-sweep", __doc__)
@@ -82,8 +85,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dry-run", action="store_true", help="print the command only")
     ap.add_argument("overrides", nargs="*", help="extra dr-train overrides, e.g. tracking.uri=...")
     args = ap.parse_intermixed_args(argv)  # overrides may follow --scale
-    if args.trials is not None and args.trials < 1:
-        raise ConfigError("--trials", f"must be >= 1, got {args.trials}")
+    if args.trials is not None and not 1 <= args.trials <= MAX_TRIALS:
+        raise ConfigError("--trials", f"must be from 1 to {MAX_TRIALS:,} trials per setting, got {args.trials:,}")
     code = 0
     for multirun in dr_train_args(args.name, args.scale, args.overrides, args.trials):
         print("dr-train " + " ".join(multirun), flush=True)

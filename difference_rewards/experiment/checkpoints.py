@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import os
+import stat
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -30,17 +32,31 @@ class CheckpointError(BadInput, ValueError):
 
 def save_state(path: Path, state: dict[str, np.ndarray], meta: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, **state, meta=np.array(json.dumps({"format": FORMAT, **meta})))
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **state, meta=np.array(json.dumps({"format": FORMAT, **meta})))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)  # a full disk leaves no partial file behind
+        raise
 
 
 def load_state(path: Path, digest: str) -> tuple[dict[str, np.ndarray], dict]:
-    """The arrays and meta of checkpoint ``path``, checked to belong to ``digest``."""
+    """The arrays and meta of checkpoint ``path``, checked to belong to ``digest``.
+    What sits at ``path`` is checked before anything is read: a FIFO would block, and
+    an array whose header declares more bytes than its file holds is refused before
+    it is inflated."""
     try:
+        st = os.stat(path)
+    except OSError as e:
+        raise CheckpointError(path, f"cannot be read ({e.strerror})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise CheckpointError(path, "is not a regular file")
+    try:
+        _check_declared_sizes(path)
         with np.load(path, allow_pickle=False) as z:
             state = {k: z[k] for k in z.files}
     except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as e:
@@ -57,7 +73,31 @@ def load_state(path: Path, digest: str) -> tuple[dict[str, np.ndarray], dict]:
         raise CheckpointError(
             path, f"made for config {meta.get('config_digest')!r}, not this job's {digest!r}"
         )
+    step = meta.get("step", 0)
+    if isinstance(step, bool) or not isinstance(step, int) or step < 0:
+        raise CheckpointError(path, f"its step must be a whole number >= 0, got {step!r}")
     return state, meta
+
+
+def _check_declared_sizes(path: Path) -> None:
+    """Each array's header (shape, dtype) against the bytes its member holds: np.savez
+    stores arrays uncompressed, so the two agree in every checkpoint this code wrote."""
+    with zipfile.ZipFile(path) as z:
+        for info in z.infolist():
+            if not info.filename.endswith(".npy"):
+                continue
+            with z.open(info) as f:
+                version = np.lib.format.read_magic(f)
+                if version not in ((1, 0), (2, 0)):
+                    raise CheckpointError(path, f"array {info.filename[:-4]!r} is in .npy format {version}, "
+                                                "which this code does not write")
+                read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+                shape, _, dtype = read(f)
+                header = f.tell()
+            declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if declared != info.file_size - header:
+                raise CheckpointError(path, f"array {info.filename[:-4]!r} declares {declared:,} bytes "
+                                            f"{tuple(shape)} {dtype} but holds {info.file_size - header:,}")
 
 
 def check_shapes(path, state: dict[str, np.ndarray], expected: dict[str, np.ndarray]) -> None:
@@ -67,3 +107,6 @@ def check_shapes(path, state: dict[str, np.ndarray], expected: dict[str, np.ndar
             raise CheckpointError(path, f"missing array {key!r}")
         if np.shape(state[key]) != np.shape(ref):
             raise CheckpointError(path, f"{key!r} has shape {np.shape(state[key])}, expected {np.shape(ref)}")
+        want = np.asarray(ref).dtype
+        if not np.can_cast(state[key].dtype, want, casting="same_kind"):
+            raise CheckpointError(path, f"{key!r} holds {state[key].dtype} values, expected {want}")

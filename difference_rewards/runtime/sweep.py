@@ -12,7 +12,9 @@ from __future__ import annotations
 import csv
 import itertools
 import json
+import os
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -27,7 +29,7 @@ from hydra.errors import HydraException
 from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from mlflow.exceptions import MlflowException
-from omegaconf import DictConfig, open_dict
+from omegaconf import DictConfig, open_dict, read_write
 
 from ..base.errors import first_line
 from ..base.progress import progress_bar
@@ -81,7 +83,8 @@ class MlflowSweepCallback(Callback):
         """Refuse a bad launcher setting or store in one line, exit 2 (SystemExit passes
         Hydra's callback wrapper, which turns any Exception into a warning and goes on)."""
         try:
-            _check_launcher(config.hydra.launcher)
+            _check_launcher(config)
+            _check_sweep_dir(Path(str(config.hydra.sweep.dir)))
             compose_each(config)
             if config.tracking.enabled:
                 self._start_sweep(config)
@@ -235,11 +238,40 @@ class SweepProgress:
         self.bar.close()
 
 
-def _check_launcher(launcher) -> None:
-    """joblib's ``n_jobs``: a whole number, not 0 (-1: one per core)."""
+def _check_sweep_dir(folder: Path) -> None:
+    """The sweep's folder can be made and written (Hydra would fail inside its launcher)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test."):
+            pass
+    except OSError as e:
+        raise ConfigError("hydra.sweep.dir", f"cannot write the sweep's folder {str(folder)!r} "
+                                             f"({e.strerror or e})") from None
+
+
+def _check_launcher(config: DictConfig) -> None:
+    """joblib's ``n_jobs``: a whole number, not 0 (-1: one per core); never more
+    workers than jobs (each is an interpreter of its own), and a warning above the
+    machine's cores."""
+    launcher = config.hydra.get("launcher")
     n = launcher.get("n_jobs") if launcher is not None else None
-    if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n == 0):
+    if n is None:
+        return
+    if isinstance(n, bool) or not isinstance(n, int) or n == 0:
         raise ConfigError("hydra.launcher.n_jobs", f"must be a whole number of workers >= 1 (or -1: one per core), got {n!r}")
+    try:
+        jobs = len(expand_sweep(list(config.hydra.overrides.task)))
+    except HydraException:  # a sweeper plugin's sweep: its size is its own
+        return
+    cores = os.cpu_count() or 1
+    want = cores if n < 0 else n
+    if want > jobs:
+        with read_write(config.hydra), open_dict(config.hydra):  # the launcher is made from it after this callback
+            config.hydra.launcher.n_jobs = jobs
+        want = jobs
+    if want > cores:
+        print(f"warning: hydra.launcher.n_jobs={n} starts {want} workers on {cores} cores; each job then runs "
+              f"slower, the sweep no faster", file=sys.stderr)
 
 
 MAX_PRECHECKED = 24  # jobs composed in the parent: a 5000-seed sweep must not wait for 5000 compositions
@@ -293,6 +325,24 @@ def expand_sweep(overrides: list[str]) -> list[list[str]]:
     return [list(job) for job in itertools.product(*by_key.values())]
 
 
+MAX_PRINTED = 20  # rows of a sweep's table and failures printed; summary.md holds them all
+
+
+def _job_record(path: Path) -> dict | None:
+    """A job's record; one that is empty or damaged (a full disk) is a failed job."""
+    try:
+        record = json.loads(path.read_text())
+        if isinstance(record, dict) and isinstance(record.get("num"), int) and "status" in record:
+            return record
+        problem = "it is not a job record"
+    except (OSError, ValueError) as e:
+        problem = f"{type(e).__name__}: {first_line(e) or 'empty'}"
+    if not path.stem.isdigit():
+        return None
+    return {"num": int(path.stem), "overrides": [], "status": "FAILED",
+            "error": f"its record {path} cannot be read ({problem}; a full disk?)"}
+
+
 def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = False) -> list[dict]:
     """Print the sweep's table (every job: overrides, status, final G, wall time; the
     mean per reward) and which jobs failed or never finished (a killed worker stops
@@ -303,15 +353,20 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = F
     progress = _PROGRESS.pop(sweep_dir, None)
     if progress is not None:
         progress.close()
-    records = {
-        r["num"]: r for r in (json.loads(p.read_text()) for p in (Path(sweep_dir) / JOBS_DIR).glob("*.json"))
-    }
-    info = read_sweep_info(sweep_dir) or {}
+    records = {r["num"]: r for r in map(_job_record, (Path(sweep_dir) / JOBS_DIR).glob("*.json")) if r}
+    try:
+        info = read_sweep_info(sweep_dir) or {}
+    except (OSError, ValueError) as e:
+        print(f"warning: the sweep's own record in {sweep_dir} cannot be read ({e}); its run is left as it is",
+              file=sys.stderr)
+        info = {}
     expected = info.get("jobs") or [records[n]["overrides"] for n in sorted(records)]
     bad, table = [], []
     for num, overrides in enumerate(expected):
         rec = records.get(num, {"num": num, "overrides": overrides, "status": "NOT FINISHED",
                                 "error": "the job did not finish (its worker died, or the sweep stopped)"})
+        if not rec.get("overrides"):
+            rec = {**rec, "overrides": overrides}
         table.append(rec)
         if rec["status"] not in ("COMPLETED", "SKIPPED"):
             bad.append(rec)
@@ -320,7 +375,10 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = F
     if not refused:
         done = f"{len(table) - len(bad)} of {len(table)} jobs completed" + (
             f" ({skipped} SKIPPED: finished before; force=true reruns them)" if skipped else "")
-        print(f"\nsweep {sweep_dir}: {done}\n{text}", flush=True)
+        shown = text if len(table) <= MAX_PRINTED else (
+            sweep_table(table[:MAX_PRINTED]) + f"\n... {len(table) - MAX_PRINTED:,} more jobs: every row is in "
+                                               f"{Path(sweep_dir) / 'summary.md'}")
+        print(f"\nsweep {sweep_dir}: {done}\n{shown}", flush=True)
     _write_table(Path(sweep_dir), table, text)
     if info.get("parent_run_id"):
         status = "KILLED" if interrupted else "FAILED" if bad else "FINISHED"
@@ -342,7 +400,13 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = F
               flush=True)
     if bad and not refused:
         lines = [f"{len(bad)} of {len(expected)} jobs failed or did not finish (sweep {sweep_dir}):"]
-        lines += [f"  #{j['num']} {' '.join(j['overrides'])}: {j['status']}: {j['error']}" for j in bad]
+        lines += [f"  #{j['num']} {' '.join(j['overrides'])}: {j['status']}: {j['error']}" for j in bad[:MAX_PRINTED]]
+        if len(bad) > MAX_PRINTED:
+            counts = {}
+            for j in bad:
+                counts[j["status"]] = counts.get(j["status"], 0) + 1
+            lines.append(f"  ... and {len(bad) - MAX_PRINTED:,} more ("
+                         + ", ".join(f"{n:,} {k}" for k, n in sorted(counts.items())) + " in all)")
         lines.append("Run the same command again to run just these (finished jobs are skipped).")
         print("\n".join(lines), file=sys.stderr)
     return bad

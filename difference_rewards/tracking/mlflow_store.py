@@ -24,10 +24,16 @@ from ..base import __version__
 from ..base.interrupts import atomic
 from ..config import Checked, from_yaml, trial_seeds
 from ..experiment.checkpoints import CheckpointError
-from .preflight import check_store, require_store, sqlite_has_run
+from .preflight import TrackingStoreError, check_store, file_identity, require_store, sqlite_file, sqlite_has_run
 from .resume import finished_run, process_tags
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+# A tracking server that is gone is said within about a minute, not after MLflow's default
+# of 7 retries with doubling waits and a 120 s timeout per try (minutes per call); a user's
+# own settings of these win.
+for _name, _value in (("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "3"), ("MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR", "1"),
+                      ("MLFLOW_HTTP_REQUEST_TIMEOUT", "15")):
+    os.environ.setdefault(_name, _value)
 
 PARAM_LIMIT = 6000  # MLflow's longest param value; longer ones live in config.yaml
 
@@ -238,6 +244,7 @@ class RunTracker:
         # Duration is the job's wall time, as dr-train prints it
         self.started_at = time.time()
         self.ended_at: float | None = None
+        self._identity: tuple[int, int] | None = None  # the sqlite file's (device, inode) once the run is open
 
     @classmethod
     def for_job(cls, checked: Checked, checkpointed: bool) -> "RunTracker":
@@ -256,6 +263,11 @@ class RunTracker:
         ``params`` (a nested config, flattened here) and :func:`job_tags` of ``choices``
         and ``overrides``; ``on_orphaned()`` is called first when ``resume`` names a run
         that cannot be continued."""
+        db = sqlite_file(self.uri)
+        if parent_run_id and db is not None and (not db.exists() or sqlite_has_run(self.uri, parent_run_id) is False):
+            # a deleted store would be made again, empty, by MLflow: the job's run would name a parent no store holds
+            raise TrackingStoreError(self.uri, f"it no longer holds the sweep's run {parent_run_id}: the store was "
+                                               "deleted or replaced while the sweep ran")
         check_store(self.uri, thorough=thorough)
         store = client(self.uri)
         experiment_id = ensure_experiment(self.uri, self.experiment)
@@ -267,10 +279,12 @@ class RunTracker:
         if old_run is not None:
             print(f"resuming run {old_run} from its checkpoint at step {resume['step']}")
             self.reopen(old_run, resume["rows"], process_tags())
+            self._identity = file_identity(self.uri)
             return Opened(resumed=True)
         if resume is not None and on_orphaned is not None:
             on_orphaned()
         self.start(flatten(params), job_tags(checked, choices, overrides), parent_run_id)
+        self._identity = file_identity(self.uri)
         return Opened()
 
     def start(self, params: dict[str, str], tags: dict[str, str], parent_run_id: str | None = None) -> str:
@@ -336,7 +350,15 @@ class RunTracker:
         if len(self._buffer) >= self.flush_every:
             self.flush()
 
+    def _same_store(self) -> None:
+        """The store is still the file the run was opened in: sqlite keeps writing into
+        a deleted file through an open connection, and a new one makes a fresh file."""
+        if self._identity is not None and file_identity(self.uri) != self._identity:
+            raise TrackingStoreError(self.uri, "the store was deleted or replaced while the job ran; its points "
+                                               "would be lost")
+
     def flush(self) -> None:
+        self._same_store()
         for i in range(0, len(self._buffer), 1000):  # log_batch takes at most 1000 metrics
             self._client.log_batch(self.run_id, metrics=self._buffer[i : i + 1000])
         self._buffer = []

@@ -7,6 +7,10 @@ from pathlib import Path
 from contextlib import closing
 from urllib.parse import urlparse
 
+from sqlalchemy import create_engine
+from sqlalchemy.engine import make_url
+from sqlalchemy.exc import ArgumentError, NoSuchModuleError, SQLAlchemyError
+
 from ..base.errors import BadInput
 
 SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -52,9 +56,6 @@ def check_store(uri: str, timeout: float = 5.0, thorough: bool = True) -> None:
 
 def _check_driver(uri: str, scheme: str) -> None:
     """The database driver SQLAlchemy will load for ``uri`` is installed."""
-    from sqlalchemy.engine import make_url
-    from sqlalchemy.exc import ArgumentError, NoSuchModuleError
-
     try:
         dialect = make_url(uri).get_dialect()
     except (ArgumentError, NoSuchModuleError, ValueError) as e:
@@ -68,9 +69,6 @@ def _check_driver(uri: str, scheme: str) -> None:
                                  f"{PIP.get(module, module)}, or name an installed driver in the URI "
                                  f"(e.g. postgresql+psycopg2://...)") from None
     if dialect.name == "postgresql":  # a server that is down is said now, not after MLflow's minutes of retries
-        from sqlalchemy import create_engine
-        from sqlalchemy.exc import SQLAlchemyError
-
         engine = create_engine(uri, connect_args={"connect_timeout": 5})
         try:
             with engine.connect():
@@ -163,3 +161,21 @@ def sqlite_has_run(uri: str, run_id: str) -> bool | None:
             return con.execute("SELECT 1 FROM runs WHERE run_uuid = ?", (run_id,)).fetchone() is not None
     except sqlite3.Error:
         return None
+
+
+def sqlite_file(uri: str) -> Path | None:
+    """The file of a sqlite store URI (None for another kind of store)."""
+    return Path(uri[len("sqlite:///"):]) if uri.startswith("sqlite:///") else None
+
+
+def file_identity(uri: str) -> tuple[int, int] | None:
+    """(device, inode) of a sqlite store's file: another file (or none) after a delete
+    or a replace. None for another kind of store; (0, 0) if the file is gone."""
+    db = sqlite_file(uri)
+    if db is None:
+        return None
+    try:
+        st = os.stat(db)
+    except OSError:
+        return (0, 0)
+    return (st.st_dev, st.st_ino)

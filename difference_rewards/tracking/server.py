@@ -160,8 +160,18 @@ def stop(folder: Path, timeout: float = 30) -> None:
     folder = Path(folder)
     if not (folder / "pids.json").exists():
         raise ServerError(f"no {folder / 'pids.json'}: nothing recorded to stop")
-    pids = json.loads((folder / "pids.json").read_text())
-    started = pids.get("start", {})
+    try:
+        pids = json.loads((folder / "pids.json").read_text())
+        started = pids.get("start", {}) if isinstance(pids, dict) else None
+        if not isinstance(started, dict):
+            raise ValueError("no start times")
+    except (OSError, ValueError) as e:
+        raise ServerError(f"{folder / 'pids.json'} is not a record this command wrote ({e})") from None
+    for key in ("mlflow", "postgres"):
+        if pids.get(key) and not isinstance(started.get(key), str) and alive(pids[key]):
+            # without the start time a recorded pid may be any process now: never signal it
+            raise ServerError(f"{folder / 'pids.json'} records {key} pid {pids[key]} without its start time, so "
+                              "the process with that pid cannot be told to be ours; stop the server by hand")
     for key, sig in (("mlflow", signal.SIGTERM), ("postgres", signal.SIGINT)):  # SIGINT: fast shutdown
         pid = pids.get(key)
         if not pid or not alive(pid, started.get(key)):  # gone, or its pid now another process's
