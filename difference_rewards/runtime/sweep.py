@@ -14,7 +14,6 @@ import itertools
 import json
 import os
 import sys
-import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -84,8 +83,8 @@ class MlflowSweepCallback(Callback):
         Hydra's callback wrapper, which turns any Exception into a warning and goes on)."""
         try:
             _check_launcher(config)
-            _check_sweep_dir(Path(str(config.hydra.sweep.dir)))
             compose_each(config)
+            _check_sweep_dir(Path(str(config.hydra.sweep.dir)))
             if config.tracking.enabled:
                 self._start_sweep(config)
         except (ConfigError, TrackingStoreError) as e:
@@ -239,14 +238,16 @@ class SweepProgress:
 
 
 def _check_sweep_dir(folder: Path) -> None:
-    """The sweep's folder can be made and written (Hydra would fail inside its launcher)."""
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test."):
-            pass
-    except OSError as e:
-        raise ConfigError("hydra.sweep.dir", f"cannot write the sweep's folder {str(folder)!r} "
-                                             f"({e.strerror or e})") from None
+    """The sweep's folder can be made and written (Hydra would fail inside its
+    launcher), found out without making anything: a refused sweep leaves no folder."""
+    existing = next(p for p in [folder, *folder.parents] if p.exists())
+    if not existing.is_dir():
+        raise ConfigError("hydra.sweep.dir", f"cannot make the sweep's folder {str(folder)!r}: {str(existing)!r} "
+                                             "is a file")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        why = "read-only file system" if os.statvfs(existing).f_flag & os.ST_RDONLY else "permission denied"
+        raise ConfigError("hydra.sweep.dir", f"cannot write the sweep's folder {str(folder)!r} ({why} at "
+                                             f"{str(existing)!r})")
 
 
 def _check_launcher(config: DictConfig) -> None:
