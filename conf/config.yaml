@@ -16,6 +16,7 @@ defaults:
   # `experiment=rover100_paper scale=quick` runs that setting on the quick budget
   - preset@_global_: ${domain}_${scale}
   - override hydra/launcher: cores   # joblib, 2 jobs; conf/hydra/launcher/ has slurm too
+  - override hydra/sweeper: checked  # the basic sweeper, checking its jobs compose in seconds
   - _self_
 
 hydra:

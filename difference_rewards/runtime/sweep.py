@@ -34,6 +34,7 @@ from ..base.errors import first_line
 from ..base.progress import progress_bar
 from ..config.compose import composition_error
 from ..config.digest import check
+from ..config.jobs import JobConfigs
 from ..config.tracking import store_uri
 from ..options import ConfigError
 from ..tracking.mlflow_store import client, code_version, ensure_experiment
@@ -294,14 +295,11 @@ def compose_each(config: DictConfig) -> None:
         if not seen.issuperset(job):
             chosen.append(job)
             seen.update(job)
-    loader = GlobalHydra.instance().config_loader()
+    configs = JobConfigs(GlobalHydra.instance().config_loader(), config)
     refused = []
     for job in chosen[:MAX_PRECHECKED]:
-        job_cfg = loader.load_sweep_config(config, list(job))
-        with open_dict(job_cfg):
-            del job_cfg["hydra"]  # as the job gets it: the typed schema kept
         try:
-            check(job_cfg)  # validated as the job will
+            check(configs(job))  # validated as the job will
         except ConfigError as e:
             refused.append(e)
     if refused and len(refused) == len(chosen[:MAX_PRECHECKED]):
