@@ -1,6 +1,8 @@
 """Scaling out: a real PostgreSQL + mlflow server, and Hydra's submitit launchers."""
+import json
 import os
 import secrets
+import signal
 import shutil
 import subprocess
 import sys
@@ -93,10 +95,58 @@ def test_sweep_on_postgres_backed_mlflow_server(tracking_server, tmp_path):
         (w, "0") for w in ("global", "difference", "approx_difference")}
     _check_points_against_postgres(c, jobs, tracking_server, tmp_path)
     # (a rerun against the server skips every finished job: the SLURM test below)
+    _server_killed_and_restarted_mid_sweep(tracking_server, tmp_path)
     stop = _server_cli(["stop", "--dir", str(tracking_server["folder"])], tracking_server["env"])
     assert stop.returncode == 0, stop.stderr
     time.sleep(0.5)
     assert not _alive(tracking_server["pids"]["mlflow"]) and not _alive(tracking_server["pids"]["postgres"])
+
+
+def _sweep_until_reported(args, cwd, sweep, n):
+    """A dr-train sweep in its own process group, once ``n`` of its jobs have reported."""
+    env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "CI": "true"}
+    proc = subprocess.Popen([sys.executable, "-m", "difference_rewards", *args, f"hydra.sweep.dir={sweep}"], cwd=cwd,
+                            env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    _wait(f"{n} jobs of {sweep.name} to report", lambda: len(list((sweep / "jobs").glob("*.json"))) >= n)
+    return proc
+
+
+def _kill_server(tracking_server):
+    pid = json.loads((tracking_server["folder"] / "pids.json").read_text())["mlflow"]
+    os.killpg(os.getpgid(pid), signal.SIGKILL)
+
+
+def _server_killed_and_restarted_mid_sweep(tracking_server, tmp_path):
+    """The server SIGKILLed mid-sweep: the sweep names its failed jobs and exits 1 in a
+    bounded time (it retried for minutes and ignored SIGTERM); restarted, the same
+    command runs just those; killed again, a SIGTERM ends the sweep at once."""
+    uri, folder, env = tracking_server["uri"], tracking_server["folder"], tracking_server["env"]
+    args = ["-m", "tracking=server", f"tracking.uri={uri}", "tracking.experiment=killed", "scale=smoke",
+            "domain=rover", "seed=range(0,6)"]
+    proc = _sweep_until_reported(args, tmp_path, tmp_path / "killed", 2)
+    _kill_server(tracking_server)
+    out, err = proc.communicate(timeout=120)  # (a hang guard: each store call gives up after 3 retries)
+    failed = [ln for ln in err.splitlines() if ln.startswith("  #")]
+    assert proc.returncode == 1 and "Traceback" not in err and failed, err[-3000:]
+    assert "could not close the sweep's run" in err and "no answer from" in err, err[-3000:]
+    assert _server_cli(["stop", "--dir", str(folder)], env).returncode == 0
+    restart = _server_cli(["start", "--dir", str(folder), "--port", uri.rsplit(":", 1)[1],
+                           "--pg-port", str(tracking_server["pg_port"])], env)
+    assert restart.returncode == 0, restart.stdout + restart.stderr
+    again = dr_train(args + [f"hydra.sweep.dir={tmp_path / 'killed'}"], tmp_path)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert again.stdout.count("SKIPPED") >= 6 - len(failed), again.stdout[-3000:]  # only the failed ones ran again
+    c = MlflowClient(uri)
+    runs = [r for r in c.search_runs([c.get_experiment_by_name("killed").experiment_id])
+            if r.data.tags.get("kind") != "sweep" and r.info.status == "FINISHED"]
+    assert sorted(int(r.data.tags["seed"]) for r in runs) == list(range(6))
+    proc = _sweep_until_reported([*args[:-1], "seed=range(6,12)"], tmp_path, tmp_path / "termed", 2)
+    _kill_server(tracking_server)
+    time.sleep(0.5)
+    os.kill(proc.pid, signal.SIGTERM)  # the parent alone, as `timeout` or a service manager sends it
+    out, err = proc.communicate(timeout=30)  # (a hang guard: an interrupt does not wait for a store call's retries)
+    assert proc.returncode == 130 and "Traceback" not in err, err[-3000:]
+    assert "the store could not be reached to close its runs" in err, err[-3000:]
 
 
 def _check_points_against_postgres(c, jobs, tracking_server, tmp_path) -> None:

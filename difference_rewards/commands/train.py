@@ -25,7 +25,7 @@ from ..config import ConfigError, register_configs
 from ..config.resources import conf_dir, shadowed
 from ..runtime.job import INTERRUPTED, JobFailure, LeaseError, run_job
 from ..runtime.orphans import PARENT_GONE, watch_parent
-from ..runtime.sweep import ACTIVE_SWEEPS, summarize_sweep
+from ..runtime.sweep import ACTIVE_SWEEPS, UNCLOSED, summarize_sweep
 from .errors import hydra_one_line, is_bad_input, one_line
 
 PARENT_ENV = "DR_TRAIN_PID"  # the dr-train process, as its workers see it
@@ -111,9 +111,16 @@ def main() -> None:
         code = run_hydra(_task)
     except KeyboardInterrupt:
         code, interrupted = 130, True
-    failed = [f for sweep in ACTIVE_SWEEPS for f in summarize_sweep(sweep, interrupted, refused=code == 2)]
+    try:
+        failed = [f for sweep in ACTIVE_SWEEPS for f in summarize_sweep(sweep, interrupted, refused=code == 2)]
+    except KeyboardInterrupt:  # a second Ctrl-C or SIGTERM: stop summarizing (summary.md may be missing)
+        print("dr-train: interrupted while summarizing the sweep; its runs may be left RUNNING (the next sweep on "
+              "the store marks them KILLED)", file=sys.stderr)
+        sys.exit(130)
     if interrupted and not LEFT_RUNNING:  # (a SLURM sweep's jobs go on: the launcher said so)
-        print(f"dr-train: interrupted; the runs it had open are closed KILLED. {_rerun_says()}", file=sys.stderr)
+        closed = ("the store could not be reached to close its runs (the next sweep on it marks them KILLED)"
+                  if UNCLOSED else "the runs it had open are closed KILLED")
+        print(f"dr-train: interrupted; {closed}. {_rerun_says()}", file=sys.stderr)
     if failed and not code:
         code = 1
     sys.exit(code)

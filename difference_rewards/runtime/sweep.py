@@ -46,6 +46,7 @@ from .sweep_figure import learning_curves
 SWEEP_FILE = "mlflow_sweep.json"
 JOBS_DIR = "jobs"  # one record per finished job: <num>.json with its status
 ACTIVE_SWEEPS: list[str] = []  # sweep dirs started in this process (for the summary)
+UNCLOSED: list[str] = []  # sweeps whose run the store could not be reached to close
 _PROGRESS: dict[str, "SweepProgress"] = {}  # sweep dir -> its progress bar, in the parent
 _JOB_START: list[float | None] = [None]  # when this worker's current job started
 
@@ -382,6 +383,8 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = F
     if info.get("parent_run_id"):
         status = "KILLED" if interrupted else "FAILED" if bad else "FINISHED"
         try:
+            if info["tracking_uri"].startswith(("http://", "https://")):
+                check_store(info["tracking_uri"], timeout=2.0)  # a server that is gone: said at once, not after retries
             c = client(info["tracking_uri"])
             if interrupted:
                 _close_dead_children(c, info)
@@ -392,6 +395,7 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = F
                 c.log_artifact(info["parent_run_id"], str(figure))
             c.set_terminated(info["parent_run_id"], status)
         except Exception as e:  # the store went away during the sweep: say so, report the jobs anyway
+            UNCLOSED.append(sweep_dir)
             print(f"warning: could not close the sweep's run {info['parent_run_id']} as {status}: "
                   f"{type(e).__name__}: {first_line(e)}", file=sys.stderr)
     if info.get("parent_run_id") and not refused:

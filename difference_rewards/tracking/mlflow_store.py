@@ -50,6 +50,8 @@ def client(uri: str):
     # MLflow's store logs each database error with its traceback before raising it: every
     # command reports it in one line (a job's FAILED run keeps the traceback)
     logging.getLogger("mlflow.store.db.utils").setLevel(logging.CRITICAL)
+    if uri.startswith(("http://", "https://")):  # a request cut short leaves the server's store whole
+        return MlflowClient(tracking_uri=uri)
     if not uri.startswith("sqlite:///") or uri in _READY:
         return AtomicClient(MlflowClient(tracking_uri=uri))
     db = uri[len("sqlite:///"):]
@@ -65,7 +67,9 @@ def client(uri: str):
 
 class AtomicClient:
     """An MlflowClient whose calls an interrupt waits for: one raised inside a store call
-    can leave the sqlite file locked, and the run then cannot be closed (base/interrupts.py)."""
+    can leave the sqlite file locked, and the run then cannot be closed (base/interrupts.py).
+    A tracking server's client is not held: an interrupt then ends a call to a server
+    that does not answer at once, instead of after its retries."""
 
     def __init__(self, inner):
         self._inner = inner
