@@ -87,7 +87,7 @@ def test_a_job_past_the_first_thousands_that_does_not_compose_refuses_the_sweep_
     lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
     assert proc.returncode == 2 and len(lines) == 1 and "learner.steps takes a whole number" in lines[0], err[-3000:]
     assert "'fifty'" in lines[0]
-    assert not (sweep / "0").exists()  # no job started
+    assert not sweep.exists() and not (tmp_path / "mlflow.db").exists()  # no job, no sweep folder, no store
 
 
 @pytest.mark.slow

@@ -1,5 +1,8 @@
 """The last hostile inputs, each a real command as a user runs it, each ending in one
 line with the right exit code and nothing created (docs/faults.md lists them)."""
+import json
+
+import numpy as np
 import pytest
 
 from conftest import dr_train
@@ -120,8 +123,35 @@ def _negative_step(arrays, meta):
     arrays["meta"] = np.array(json.dumps({**meta, "step": -15000}))
 
 
-@pytest.mark.parametrize("change,needle", [(_string_array, "values, expected float"),
-                                           (_negative_step, "its step must be a whole number >= 0, got -15000")])
+def _meta(**changes):
+    def change(arrays, meta):
+        arrays["meta"] = np.array(json.dumps(changes.pop("whole", None) or {**meta, **changes}))
+    return change
+
+
+def _set(key, value):
+    def change(arrays, meta):
+        arrays[key] = np.full_like(arrays[key], value) if not isinstance(value, str) else np.array(value)
+    return change
+
+
+def _both_steps(step):
+    def change(arrays, meta):
+        arrays["learner/step"] = np.array(step)
+        arrays["meta"] = np.array(json.dumps({**meta, "step": step}))
+    return change
+
+
+@pytest.mark.parametrize("change,needle", [
+    (_string_array, "values, expected float"),
+    (_negative_step, "its step must be a whole number >= 0, got -15000"),
+    (_meta(whole=[1, 2]), "its meta record is a JSON list, not an object"),
+    (_meta(rows={"a": 1}), "its learning-curve rows are not a list of"),
+    (_meta(step=150), "its meta record says step 150, its learner's state "),
+    (_both_steps(10**12), "its step 1,000,000,000,000 is beyond this job's"),
+    (_set("learner/V", np.nan), "array 'learner/V' holds NaN or infinite values"),
+    (_set("learner/rng_states", "garbage!"), "its state cannot be restored (JSONDecodeError"),
+])
 def test_a_checkpoint_that_lies_about_its_contents_is_refused_by_name(tmp_path, killed, change, needle):
     args, state = _killed_checkpoint(tmp_path, killed)
     _rewrite(state, change)

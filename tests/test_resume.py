@@ -246,3 +246,20 @@ def test_an_interrupt_before_any_checkpoint_says_the_rerun_starts_over(tmp_path,
     _, err = first.communicate(timeout=60)
     assert first.returncode == 130
     assert "No checkpoint was written yet" in err and "starts again from the beginning" in err, err[-2000:]
+
+
+def test_a_run_closed_after_the_clock_was_set_back_does_not_end_before_it_started(tmp_path, monkeypatch):
+    """A resumed run, killed after the clock went back 3 days (a clock jump, faketime):
+    its end is its start at the earliest, never a negative duration."""
+    from difference_rewards.tracking import mlflow_store
+    from difference_rewards.tracking.mlflow_store import RunTracker
+
+    uri = f"sqlite:///{tmp_path}/mlflow.db"
+    run_id = RunTracker(uri, "clock", "job").start({}, {})
+    later = RunTracker(uri, "clock", "job")
+    later.reopen(run_id, [], {})
+    real = mlflow_store.time.time
+    monkeypatch.setattr(mlflow_store.time, "time", lambda: real() - 3 * 86400)
+    later.fail("killed", "KILLED")
+    info = MlflowClient(uri).get_run(run_id).info
+    assert info.status == "KILLED" and info.end_time >= info.start_time

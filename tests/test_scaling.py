@@ -103,10 +103,12 @@ def test_sweep_on_postgres_backed_mlflow_server(tracking_server, tmp_path):
 
 
 def _sweep_until_reported(args, cwd, sweep, n):
-    """A dr-train sweep in its own process group, once ``n`` of its jobs have reported."""
+    """A dr-train sweep in its own process group (its stderr in ``<sweep>.err``), once
+    ``n`` of its jobs have reported."""
     env = {**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true", "CI": "true"}
+    err = open(f"{sweep}.err", "w")
     proc = subprocess.Popen([sys.executable, "-m", "difference_rewards", *args, f"hydra.sweep.dir={sweep}"], cwd=cwd,
-                            env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+                            env=env, text=True, stdout=subprocess.PIPE, stderr=err, start_new_session=True)
     _wait(f"{n} jobs of {sweep.name} to report", lambda: len(list((sweep / "jobs").glob("*.json"))) >= n)
     return proc
 
@@ -117,36 +119,57 @@ def _kill_server(tracking_server):
 
 
 def _server_killed_and_restarted_mid_sweep(tracking_server, tmp_path):
-    """The server SIGKILLed mid-sweep: the sweep names its failed jobs and exits 1 in a
-    bounded time (it retried for minutes and ignored SIGTERM); restarted, the same
-    command runs just those; killed again, a SIGTERM ends the sweep at once."""
+    """The server SIGKILLed mid-sweep (the sweep retried for minutes and ignored
+    SIGTERM): the jobs it fails are named, the sweep's end waits for the server's
+    restart to close its run, and exits 1; the same command then runs just those jobs.
+    Killed again, a SIGTERM ends the sweep at once, saying its run is left open; a
+    store reached by its PostgreSQL URI keeps and prints no password."""
     uri, folder, env = tracking_server["uri"], tracking_server["folder"], tracking_server["env"]
     args = ["-m", "tracking=server", f"tracking.uri={uri}", "tracking.experiment=killed", "scale=smoke",
             "domain=rover", "seed=range(0,6)"]
-    proc = _sweep_until_reported(args, tmp_path, tmp_path / "killed", 2)
+    killed = tmp_path / "killed"
+    proc = _sweep_until_reported(args, tmp_path, killed, 2)
     _kill_server(tracking_server)
-    out, err = proc.communicate(timeout=120)  # (a hang guard: each store call gives up after 3 retries)
-    failed = [ln for ln in err.splitlines() if ln.startswith("  #")]
-    assert proc.returncode == 1 and "Traceback" not in err and failed, err[-3000:]
-    assert "could not close the sweep's run" in err and "no answer from" in err, err[-3000:]
+    _wait("the sweep to wait for its server", lambda: "does not answer; waiting" in Path(f"{killed}.err").read_text(),
+          timeout=120)  # (a hang guard: each store call gives up after 3 retries)
     assert _server_cli(["stop", "--dir", str(folder)], env).returncode == 0
     restart = _server_cli(["start", "--dir", str(folder), "--port", uri.rsplit(":", 1)[1],
                            "--pg-port", str(tracking_server["pg_port"])], env)
     assert restart.returncode == 0, restart.stdout + restart.stderr
-    again = dr_train(args + [f"hydra.sweep.dir={tmp_path / 'killed'}"], tmp_path)
+    out, _ = proc.communicate(timeout=60)
+    err = Path(f"{killed}.err").read_text()
+    failed = [ln for ln in err.splitlines() if ln.startswith("  #")]
+    assert proc.returncode == 1 and "Traceback" not in err and failed, err[-3000:]
+    assert "could not close" not in err, err[-3000:]
+    c = MlflowClient(uri)
+    runs = c.search_runs([c.get_experiment_by_name("killed").experiment_id])
+    assert [r.info.status for r in runs if r.data.tags.get("kind") == "sweep"] == ["FAILED"]
+    again = dr_train(args + [f"hydra.sweep.dir={killed}"], tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
     assert again.stdout.count("SKIPPED") >= 6 - len(failed), again.stdout[-3000:]  # only the failed ones ran again
-    c = MlflowClient(uri)
     runs = [r for r in c.search_runs([c.get_experiment_by_name("killed").experiment_id])
             if r.data.tags.get("kind") != "sweep" and r.info.status == "FINISHED"]
     assert sorted(int(r.data.tags["seed"]) for r in runs) == list(range(6))
-    proc = _sweep_until_reported([*args[:-1], "seed=range(6,12)"], tmp_path, tmp_path / "termed", 2)
+
+    termed = tmp_path / "termed"
+    proc = _sweep_until_reported([*args[:-1], "seed=range(6,12)"], tmp_path, termed, 2)
     _kill_server(tracking_server)
     time.sleep(0.5)
     os.kill(proc.pid, signal.SIGTERM)  # the parent alone, as `timeout` or a service manager sends it
-    out, err = proc.communicate(timeout=30)  # (a hang guard: an interrupt does not wait for a store call's retries)
+    proc.communicate(timeout=30)  # (a hang guard: an interrupt does not wait for a store call's retries)
+    err = Path(f"{termed}.err").read_text()
     assert proc.returncode == 130 and "Traceback" not in err, err[-3000:]
     assert "the store could not be reached to close its runs" in err, err[-3000:]
+
+    password = env["DR_TRACKING_DB_PASSWORD"]
+    pg = f"postgresql+psycopg2://{env['DR_TRACKING_DB_USER']}:{password}@127.0.0.1:{tracking_server['pg_port']}/mlflow"
+    direct = dr_train(["-m", f"tracking.uri={pg}", "tracking.experiment=direct", "scale=smoke", "seed=0,1",
+                       f"hydra.sweep.dir={tmp_path / 'direct'}"], tmp_path)
+    assert direct.returncode == 0, direct.stderr[-3000:]
+    assert password not in direct.stdout + direct.stderr and ":***@" in direct.stdout
+    c = MlflowClient(pg)
+    for r in c.search_runs([c.get_experiment_by_name("direct").experiment_id]):
+        assert password not in json.dumps([r.data.params, r.data.tags]), r.info.run_name
 
 
 def _check_points_against_postgres(c, jobs, tracking_server, tmp_path) -> None:

@@ -23,6 +23,7 @@ from ..base.interrupts import hold_ctrl_c, interrupt
 from ..cluster.launch import LEFT_RUNNING
 from ..config import ConfigError, register_configs
 from ..config.resources import conf_dir, shadowed
+from ..config.tracking import without_password
 from ..runtime.job import INTERRUPTED, JobFailure, LeaseError, run_job
 from ..runtime.orphans import PARENT_GONE, watch_parent
 from ..runtime.sweep import ACTIVE_SWEEPS, UNCLOSED, summarize_sweep
@@ -73,7 +74,7 @@ def _task(cfg: DictConfig):
         sys.exit(code)
     # returned, not raised: Hydra's sweeper re-raises a failed job's exception once its
     # batch ends, which stops the sweep with a traceback and loses the later batches
-    print(f"job #{hc.job.num} ({' '.join(hc.overrides.task)}): error: {message}", file=sys.stderr)
+    print(f"job #{hc.job.num} ({without_password(' '.join(hc.overrides.task))}): error: {message}", file=sys.stderr)
     return JobFailure(message)
 
 

@@ -65,8 +65,16 @@ class JobConfigs:
         return not self._loader.repository.group_exists(o.key_or_group)
 
 
+_checked: list[tuple] = []  # the last jobs found to compose: the sweeper's batch, checked before the store
+
+
 def check_jobs_compose(loader: ConfigLoaderImpl, master: DictConfig, jobs: Sequence[Sequence[str]]) -> None:
-    """Raise what Hydra raises for the first of ``jobs`` that does not compose."""
+    """Raise what Hydra raises for the first of ``jobs`` that does not compose; the same
+    jobs found to compose before (by the sweep's callback) are not checked again."""
+    key = (id(loader), tuple(map(tuple, jobs)))
+    if key in _checked:
+        return
     configs = JobConfigs(loader, master)
     for job in jobs:
         configs(job)
+    _checked[:] = [key]

@@ -3,6 +3,7 @@ job's runs are recorded. The store itself is the ``tracking`` package, above."""
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,6 +16,14 @@ STORE_FILE = "mlflow.db"
 PROJECT_MARKERS = (".git", "pyproject.toml")  # the search for mlflow.db stops at a project's root
 LOCAL_SERVER = "http://127.0.0.1:5000"  # tracking=server without $MLFLOW_TRACKING_URI
 NAME_LIMIT = 250  # characters of an experiment or run name that MLflow's stores keep
+# scheme://user:password@host, also as Hydra escapes it in overrides (postgresql\://u\:pw@h)
+_PASSWORD = re.compile(r"(://[^:@/\s\\]*\\?:)[^@\s]+@")
+
+
+def without_password(text: str) -> str:
+    """``text`` with the password of every URL in it shown as ``***``: what is printed
+    or recorded of a store's URI (a PostgreSQL one holds its password)."""
+    return _PASSWORD.sub(r"\1***@", text)
 
 
 @dataclass

@@ -67,6 +67,8 @@ def load_state(path: Path, digest: str) -> tuple[dict[str, np.ndarray], dict]:
         meta = json.loads(str(state.pop("meta")))
     except json.JSONDecodeError:
         raise CheckpointError(path, "its meta record is not valid JSON") from None
+    if not isinstance(meta, dict):
+        raise CheckpointError(path, f"its meta record is a JSON {type(meta).__name__}, not an object")
     if meta.get("format") != FORMAT:
         raise CheckpointError(path, f"foreign format {meta.get('format')!r}, expected {FORMAT!r}")
     if meta.get("config_digest") != digest:
@@ -76,7 +78,18 @@ def load_state(path: Path, digest: str) -> tuple[dict[str, np.ndarray], dict]:
     step = meta.get("step", 0)
     if isinstance(step, bool) or not isinstance(step, int) or step < 0:
         raise CheckpointError(path, f"its step must be a whole number >= 0, got {step!r}")
+    rows = meta.get("rows", [])
+    if not isinstance(rows, list) or not all(_is_row(r) for r in rows):
+        raise CheckpointError(path, "its learning-curve rows are not a list of {step, seed, metric, value} records")
+    for key, a in state.items():
+        if a.dtype.kind in "fc" and not np.isfinite(a).all():
+            raise CheckpointError(path, f"array {key!r} holds NaN or infinite values")
     return state, meta
+
+
+def _is_row(r) -> bool:
+    return (isinstance(r, dict) and isinstance(r.get("metric"), str) and isinstance(r.get("value"), (int, float))
+            and isinstance(r.get("step"), int) and not isinstance(r.get("step"), bool) and "seed" in r)
 
 
 def _check_declared_sizes(path: Path) -> None:

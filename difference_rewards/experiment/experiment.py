@@ -13,10 +13,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from omegaconf import DictConfig
 
+from ..base.errors import first_line
 from ..base.heap import frozen_heap
 from ..base.progress import progress_bar
 from ..config import Checked, Config, check, option, trial_seeds
-from .checkpoints import check_shapes, load_state, save_state
+from .checkpoints import CheckpointError, check_shapes, load_state, save_state
 from .faults import inject, injected_fault
 
 
@@ -188,10 +189,21 @@ class Experiment:
     def _resume(self, learner, approximator, result) -> None:
         state, meta = load_state(self.state_path, self.digest)
         check_shapes(self.state_path, state, self._full_state(learner, approximator))
-        learner.load_full_state(state)
-        if approximator is not None:
-            approximator.load_state_dict(state)
-        result.resumed_from = int(meta["step"])
+        step = int(meta["step"])
+        if step > learner.budget:
+            raise CheckpointError(self.state_path, f"its step {step:,} is beyond this job's {learner.budget:,}")
+        try:
+            learner.load_full_state(state)
+            if approximator is not None:
+                approximator.load_state_dict(state)
+        except (ValueError, TypeError, KeyError, IndexError, RuntimeError) as e:  # an RNG state, a table that does not load
+            raise CheckpointError(self.state_path, f"its state cannot be restored ({type(e).__name__}: "
+                                                   f"{first_line(e)})") from None
+        own = learner.steps_done
+        if own != step:
+            raise CheckpointError(self.state_path, f"its meta record says step {step:,}, its learner's state "
+                                                   f"{own:,}")
+        result.resumed_from = step
 
 
 def numpy_state(x):

@@ -77,6 +77,11 @@ class CCEALearner:
     def budget(self) -> int:
         return self.cfg.generations
 
+    @property
+    def steps_done(self) -> int:
+        """The generations run so far: what a checkpoint's step counts."""
+        return self.generation
+
     # -- per-trial random draws (each trial its own stream) -----------------------
     def _uniform(self, *shape) -> torch.Tensor:
         if self._rand is not None:

@@ -83,6 +83,11 @@ class ValueTableLearner:
     def budget(self) -> int:
         return self.cfg.steps
 
+    @property
+    def steps_done(self) -> int:
+        """The steps run so far: what a checkpoint's step counts."""
+        return self.step
+
     # -- acting ------------------------------------------------------------------
     def greedy_actions(self) -> np.ndarray:
         """argmax_a V_i(a) for every agent, ``[T, N]`` (ties: the lowest action)."""

@@ -15,7 +15,7 @@ from urllib.parse import urlparse
 
 import numpy as np
 
-from ..config.tracking import store_uri
+from ..config.tracking import store_uri, without_password
 
 UI_PORT = 5000
 # MLflow 3.18's UI opens an experiment by its own GenAI / Model training switch (kept in
@@ -42,6 +42,7 @@ def ui_command() -> str:
 def ui_hint(uri: str, experiment_id: str | None = None, run_id: str | None = None) -> str:
     """The command that opens ``uri`` in the MLflow UI on the run's page (or the link,
     for a tracking server)."""
+    uri = without_password(uri)
     if urlparse(uri).scheme in ("http", "https"):
         page = ""
         if experiment_id is not None:
@@ -87,6 +88,7 @@ def sweep_table(jobs: list[dict]) -> str:
     """A fixed-width table of a sweep's jobs (each: num, overrides, status, G, seconds),
     then the mean final G of each setting (jobs that differ only in their seed) over the
     jobs that completed. The overrides every job shares are named once, above the table."""
+    jobs = [{**j, "overrides": [without_password(o) for o in j["overrides"]]} for j in jobs]
     common = set.intersection(*(set(j["overrides"]) for j in jobs)) if len(jobs) > 1 else set()
     rows = [(f"#{j['num']}", " ".join(o for o in j["overrides"] if o not in common) or "-", j["status"],
              "" if j.get("G") is None else f"{j['G']:.4g}", "" if j.get("seconds") is None else f"{j['seconds']:.1f}")

@@ -34,8 +34,8 @@ from ..base.errors import first_line
 from ..base.progress import progress_bar
 from ..config.compose import composition_error
 from ..config.digest import check
-from ..config.jobs import JobConfigs
-from ..config.tracking import store_uri
+from ..config.jobs import JobConfigs, check_jobs_compose
+from ..config.tracking import store_uri, without_password
 from ..options import ConfigError
 from ..tracking.mlflow_store import client, code_version, ensure_experiment
 from ..tracking.preflight import TrackingStoreError, check_store
@@ -109,8 +109,9 @@ class MlflowSweepCallback(Callback):
             print(f"marked {killed} run(s) KILLED: their processes are gone", file=sys.stderr)
         overrides = list(config.hydra.overrides.task)
         run_name = f"sweep {Path(str(config.hydra.sweep.dir)).name}"
-        tags = {"kind": "sweep", "overrides": " ".join(overrides), "git_commit": code_version(),
-                "mlflow.note.content": "dr-train -m " + " ".join(overrides),  # the run's description in the UI
+        shown = without_password(" ".join(overrides))  # what the store keeps of a PostgreSQL URI
+        tags = {"kind": "sweep", "overrides": shown, "git_commit": code_version(),
+                "mlflow.note.content": "dr-train -m " + shown,  # the run's description in the UI
                 **process_tags()}  # its pid: a later sweep marks it KILLED once the process is gone
         parent = earlier_parent(store, exp_id, tags["overrides"])
         if parent is not None:  # the same sweep again: its run goes on (finished jobs are SKIPPED)
@@ -192,6 +193,26 @@ def _close_dead_children(c, info: dict, wait: float = 10.0) -> None:
             return
         mark_dead_runs(c, running)
         time.sleep(0.3)
+
+
+SERVER_WAIT_S = 30.0  # how long a sweep's end waits for its tracking server to answer again (a restart)
+
+
+def _server_back(uri: str, wait: float) -> None:
+    """Return once the tracking server answers its health check; raise TrackingStoreError
+    after ``wait`` seconds (at once after an interrupt), not after every call's retries."""
+    deadline, said = time.monotonic() + wait, False
+    while True:
+        try:
+            return check_store(uri, timeout=2.0)
+        except TrackingStoreError:
+            if time.monotonic() >= deadline:
+                raise
+            if not said:
+                print(f"the tracking server {uri} does not answer; waiting up to {wait:.0f} s for it to close "
+                      "the sweep's run", file=sys.stderr, flush=True)
+                said = True
+            time.sleep(1.0)
 
 
 def _write_table(sweep_dir: Path, table: list[dict], text: str) -> None:
@@ -281,12 +302,13 @@ MAX_PRECHECKED = 24  # jobs composed in the parent: a 5000-seed sweep must not w
 
 
 def compose_each(config: DictConfig) -> None:
-    """Compose and validate, as the launcher and the job will, one job for each value
-    of each swept key (a misspelt option or key, a value of the wrong type or out of
-    its range), at most MAX_PRECHECKED of them. One that does not compose raises
-    HydraException here, in the parent, before the store is touched or a worker
-    starts; so does ConfigError when every one is invalid (an empty experiment name).
-    A value that is invalid alone fails alone, in its own job, and the others run."""
+    """Check, as the launcher and the job will, that every job composes (a misspelt
+    option or key, a value of the wrong type: config/jobs.py), and validate one job for
+    each value of each swept key (a value out of its range), at most MAX_PRECHECKED of
+    them. A job that does not compose raises HydraException here, in the parent, before
+    the store is touched or a worker starts; so does ConfigError when every validated
+    one is invalid (an empty experiment name). A value that is invalid alone fails
+    alone, in its own job, and the others run."""
     try:
         jobs = expand_sweep(list(config.hydra.overrides.task))
     except HydraException:  # a sweeper plugin's sweep: its jobs compose as it makes them
@@ -296,7 +318,9 @@ def compose_each(config: DictConfig) -> None:
         if not seen.issuperset(job):
             chosen.append(job)
             seen.update(job)
-    configs = JobConfigs(GlobalHydra.instance().config_loader(), config)
+    loader = GlobalHydra.instance().config_loader()
+    check_jobs_compose(loader, config, jobs)  # every job, before the store is touched
+    configs = JobConfigs(loader, config)
     refused = []
     for job in chosen[:MAX_PRECHECKED]:
         try:
@@ -384,7 +408,7 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = F
         status = "KILLED" if interrupted else "FAILED" if bad else "FINISHED"
         try:
             if info["tracking_uri"].startswith(("http://", "https://")):
-                check_store(info["tracking_uri"], timeout=2.0)  # a server that is gone: said at once, not after retries
+                _server_back(info["tracking_uri"], 0.0 if interrupted else SERVER_WAIT_S)
             c = client(info["tracking_uri"])
             if interrupted:
                 _close_dead_children(c, info)
@@ -403,7 +427,8 @@ def summarize_sweep(sweep_dir: str, interrupted: bool = False, refused: bool = F
               flush=True)
     if bad and not refused:
         lines = [f"{len(bad)} of {len(expected)} jobs failed or did not finish (sweep {sweep_dir}):"]
-        lines += [f"  #{j['num']} {' '.join(j['overrides'])}: {j['status']}: {j['error']}" for j in bad[:MAX_PRINTED]]
+        lines += [f"  #{j['num']} {without_password(' '.join(j['overrides']))}: {j['status']}: {j['error']}"
+                  for j in bad[:MAX_PRINTED]]
         if len(bad) > MAX_PRINTED:
             counts = {}
             for j in bad:

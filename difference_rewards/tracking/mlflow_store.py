@@ -23,6 +23,7 @@ import numpy as np
 from ..base import __version__
 from ..base.interrupts import atomic
 from ..config import Checked, from_yaml, trial_seeds
+from ..config.tracking import without_password
 from ..experiment.checkpoints import CheckpointError
 from .preflight import TrackingStoreError, check_store, file_identity, require_store, sqlite_file, sqlite_has_run
 from .resume import finished_run, process_tags
@@ -134,7 +135,7 @@ def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, str]:
         if isinstance(v, dict) and v:
             out.update(flatten(v, key + "."))
         else:
-            out[key] = str(v)
+            out[key] = without_password(str(v))  # a store's URI keeps no password
     return out
 
 
@@ -209,7 +210,7 @@ def job_tags(checked: Checked, choices: dict[str, str], overrides: str) -> dict[
         "seeds": ",".join(str(s) for s in trial_seeds(cfg)),
         "trials": str(cfg.trials),
         "scale": cfg.scale,
-        "overrides": overrides,
+        "overrides": without_password(overrides),
         "git_commit": commit,
         "mlflow.source.git.commit": commit,
         **{f"label.{k}": str(v) for k, v in cfg.labels.items()},
@@ -248,6 +249,7 @@ class RunTracker:
         # Duration is the job's wall time, as dr-train prints it
         self.started_at = time.time()
         self.ended_at: float | None = None
+        self.run_start_ms = 0  # the run's start as the store holds it: its end is never before it
         self._identity: tuple[int, int] | None = None  # the sqlite file's (device, inode) once the run is open
 
     @classmethod
@@ -303,6 +305,7 @@ class RunTracker:
             run = self._client.create_run(exp_id, run_name=self.run_name, tags=tags,
                                           start_time=int(self.started_at * 1000))
             self.run_id = run.info.run_id
+        self.run_start_ms = run.info.start_time or 0
         items = [Param(k, v) for k, v in params.items() if len(v) <= PARAM_LIMIT]
         for i in range(0, len(items), 100):  # log_batch takes at most 100 params
             self._client.log_batch(self.run_id, params=items[i : i + 100])
@@ -312,7 +315,8 @@ class RunTracker:
         """Continue an interrupted run (resumed from its checkpoint) instead of a new one."""
         self._client = client(self.uri)
         self.run_id = run_id
-        self.experiment_id = self._client.get_run(run_id).info.experiment_id
+        info = self._client.get_run(run_id).info
+        self.experiment_id, self.run_start_ms = info.experiment_id, info.start_time or 0
         self.rows = list(rows)
         for k, v in tags.items():
             self._client.set_tag(run_id, k, v)
@@ -387,7 +391,12 @@ class RunTracker:
                 w.writerows(self.rows)
             self._client.log_artifacts(self.run_id, tmp)
         self.ended_at = time.time()
-        self._client.set_terminated(self.run_id, status, end_time=int(self.ended_at * 1000))
+        self._client.set_terminated(self.run_id, status, end_time=self._end_ms())
+
+    def _end_ms(self) -> int:
+        """Now, or the run's start where the clock was set back since (a negative
+        duration in the UI otherwise)."""
+        return max(int(time.time() * 1000), self.run_start_ms)
 
     def fail(self, message: str, status: str = "FAILED") -> None:
         """Close the run ``status`` (FAILED, or KILLED when interrupted) with the traceback."""
@@ -404,7 +413,7 @@ class RunTracker:
         finally:
             for attempt in range(4):  # an interrupt inside a store call can leave that session unusable
                 try:
-                    client(self.uri).set_terminated(self.run_id, status)
+                    client(self.uri).set_terminated(self.run_id, status, end_time=self._end_ms())
                     break
                 except Exception:
                     if attempt == 3:

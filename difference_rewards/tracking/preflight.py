@@ -12,6 +12,7 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.exc import ArgumentError, NoSuchModuleError, SQLAlchemyError
 
 from ..base.errors import BadInput
+from ..config.tracking import without_password
 
 SQLITE_MAGIC = b"SQLite format 3\x00"
 
@@ -21,7 +22,7 @@ class TrackingStoreError(BadInput, RuntimeError):
 
     def __init__(self, uri: str, problem: str):
         self.uri, self.problem = uri, problem
-        super().__init__(f"tracking store {uri!r} cannot be used: {problem}", uri, problem)
+        super().__init__(f"tracking store {without_password(uri)!r} cannot be used: {without_password(problem)}", uri, problem)
 
 
 # database URI schemes of MLflow's database stores (SQLAlchemy's dialects); which module each
