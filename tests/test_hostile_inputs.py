@@ -32,7 +32,7 @@ def test_a_learner_that_does_not_serve_the_domain_is_named_with_what_fits(tmp_pa
 def test_a_postgres_store_without_its_driver_is_refused_naming_both(tmp_path):
     proc = dr_train(["scale=smoke", "tracking.uri=postgresql://u:p@127.0.0.1:1/x"], tmp_path)
     line = _one_line(proc.stderr)
-    assert proc.returncode == 2 and "postgresql://u:p@127.0.0.1:1/x" in line, line
+    assert proc.returncode == 2 and "postgresql://u:***@127.0.0.1:1/x" in line, line  # named, without its password
     assert "needs the Python module 'psycopg'" in line and "pip install 'psycopg[binary]'" in line, line
 
 

@@ -83,6 +83,24 @@ def test_two_sweeps_started_together_on_a_fresh_store_both_finish(tmp_path, fres
         assert not con.execute("SELECT name FROM sqlite_master WHERE name LIKE '_alembic_tmp%'").fetchall()
 
 
+def test_two_sweeps_of_the_same_jobs_from_two_folders_on_one_store_run_each_job_once(tmp_path, store):
+    """The lease is this user's on this machine, not a working folder's: a job both
+    sweeps reach at once runs in one, and the other names it as running elsewhere."""
+    folders = [tmp_path / "a", tmp_path / "b"]
+    args = ["-m", "scale=smoke", "seed=30,31", "learner.steps=400000", f"tracking.uri={store}",
+            "tracking.experiment=same"]  # jobs long enough (seconds) that both sweeps reach one at once
+    for f in folders:
+        f.mkdir()
+    sweeps = [_start(args, f) for f in folders]
+    outs = [p.communicate(timeout=300) for p in sweeps]
+    for p, (out, err) in zip(sweeps, outs):
+        failed = [ln for ln in err.splitlines() if ln.startswith("  #")]
+        assert all("is running in another process" in ln for ln in failed), err[-3000:]
+        assert p.returncode == (1 if failed else 0), err[-3000:]
+    finished = [r.data.tags["seed"] for r in _runs(store, "same") if r.info.status == "FINISHED"]
+    assert sorted(finished) == ["30", "31"]  # each job once
+
+
 def test_a_job_is_held_by_one_process_at_a_time(tmp_path):
     from difference_rewards.runtime.lease import LeaseError, lease
 

@@ -22,7 +22,7 @@ from ..experiment import Experiment
 from ..experiment.checkpoints import load_state
 from ..tracking.mlflow_store import RunTracker
 from ..tracking.mlflow_store import client as store_client
-from .lease import LeaseError, lease
+from .lease import LeaseError, lease, machine_folder
 from .summary import run_summary
 from .sweep import JobDone, JobFailure, read_sweep_info
 
@@ -81,7 +81,7 @@ def run_job(cfg: DictConfig, hydra_cfg) -> JobDone:
     t = job.cfg.tracking
     # one holder per job and store: a second process (an orphaned worker, a concurrent sweep) refuses it
     key = hashlib.sha256(f"{job.digest}\0{t.uri}\0{t.experiment}".encode()).hexdigest()
-    with lease(job.cfg.state_dir, key, job.digest):
+    with lease(machine_folder() or job.cfg.state_dir, key, job.digest):
         return _run(job, hydra_cfg, hydra_cfg.mode == RunMode.MULTIRUN)
 
 

@@ -1,17 +1,33 @@
 """A job runs at most once at a time: an exclusive lease per job key (its config
 digest, store and experiment).
 
-The lease is an ``flock`` on ``<state_dir>/leases/<key>.lock``; the kernel drops it
+The lease is an ``flock`` on ``<folder>/leases/<key>.lock``; the kernel drops it
 when its holder exits, however it exits, so a killed job never blocks its rerun, and
 an orphaned worker still running a job makes the rerun refuse it instead of running
-it twice.
+it twice. The folder is this user's on this machine (:func:`machine_folder`), so two
+sweeps of one store started from two working folders hold one lease per job too.
 """
 from __future__ import annotations
 
 import fcntl
 import os
+import stat
+import tempfile
 from contextlib import contextmanager
 from pathlib import Path
+
+
+def machine_folder() -> Path | None:
+    """``<tmp>/difference-rewards-<uid>``, made private to this user; None where it is
+    not this user's own private folder (another user made it first)."""
+    folder = Path(tempfile.gettempdir()) / f"difference-rewards-{os.getuid()}"
+    try:
+        folder.mkdir(mode=0o700, exist_ok=True)
+        st = folder.lstat()
+    except OSError:
+        return None
+    mine = stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid() and not st.st_mode & 0o077
+    return folder if mine else None
 
 
 class LeaseError(RuntimeError):
