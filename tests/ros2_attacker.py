@@ -71,6 +71,8 @@ def flood(node, args):
 
     client.wait_for_service(timeout_sec=30)  # "ready" once the junk reaches the service too
     node.create_timer(args.period, burst)
+    # the counts so far, each second: a loaded machine may kill the flood before its last line
+    node.create_timer(1.0, lambda: print(json.dumps(counts), flush=True))
     return counts
 
 

@@ -372,7 +372,7 @@ def test_five_pushes_under_a_junk_flood_are_all_accepted_and_reported(scenario):
     for v, (rc, out, err) in zip(range(3, 8), scenario["flood_pushes"]):
         assert rc == 0 and "robot1: accepted" in out, (v, out, err)
     rc, out, err = scenario["flood"]
-    counts = json.loads(out.strip().splitlines()[-1])
+    counts = json.loads([line for line in out.splitlines() if '"sensor_messages"' in line][-1])
     # sensor messages of the wrong length are dropped, said at WARN, and the robot drives on
     assert counts["sensor_messages"] >= 100
     log = scenario["exits"]["robot1 (first run)"][2]
