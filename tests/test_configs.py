@@ -30,17 +30,30 @@ def domain_for(group, name):
     return domains[-1] if domains and domains[-1] != "*" else "bar"
 
 
+def reward_taking(approximator: str) -> str | None:
+    """A reward that takes this approximator's kind of model (private or joint), where
+    the default reward does not."""
+    model = option("approximator", approximator).model
+    if model == option("reward", "approx_difference").model:
+        return None
+    return next(r for r in options("reward") if option("reward", r).needs_approximator
+                and option("reward", r).model == model)
+
+
 @pytest.mark.parametrize("group", GROUPS + ["scale", "experiment"])
 def test_every_option_composes_and_validates(group):
-    for option in options(group):
-        overrides = [f"{group}={option}"] if group == "domain" else [f"domain={domain_for(group, option)}", f"{group}={option}"]
+    for option_name in options(group):
+        overrides = ([f"{group}={option_name}"] if group == "domain"
+                     else [f"domain={domain_for(group, option_name)}", f"{group}={option_name}"])
         if group == "experiment":
-            overrides = [f"experiment={option}"]
-        if option == "none":
+            overrides = [f"experiment={option_name}"]
+        if option_name == "none":
             overrides.append("reward=global")
+        elif group == "approximator" and reward_taking(option_name):
+            overrides.append(f"reward={reward_taking(option_name)}")
         typed = validate(to_config(compose(overrides)))
         if group in SCHEMAS:
-            assert getattr(typed, group).name == option
+            assert getattr(typed, group).name == option_name
 
 
 def test_scale_presets_set_the_domain_sizes():

@@ -50,6 +50,43 @@ class TableApproximatorConfig(ApproximatorConfig):
 
 
 @dataclass
+class JointModelConfig(ApproximatorConfig):
+    """One model G_hat(x) of G over the joint state per trial (the bar: the nights'
+    attendance), for ``reward=learned_difference`` (approximators/joint.py).
+
+    A two-layer tanh network of ``hidden`` units, trained online every step by Adam
+    (``lr``) on that step's (x, G) and ``batch`` samples replayed from the last
+    ``replay`` steps; the targets standardized by running moments (rate ``fit_rate``,
+    also that of the logged fit). For the first ``warmup`` steps the agents are
+    rewarded with G while the model fits. ``counterfactual``: ``remove`` the agent
+    (x - e_a) or move it to night ``default_action``. ``init_seed``: the initial
+    weights' and the replay's stream.
+    """
+
+    name: str = "joint_mlp"
+    hidden: int = 32
+    lr: float = 0.003
+    replay: int = 2048
+    batch: int = 32
+    fit_rate: float = 0.01
+    warmup: int = 200
+    counterfactual: str = "remove"
+    default_action: int = 0
+    init_seed: int = 0
+
+    def validate(self, prefix: str = "approximator") -> None:
+        checks.positive(f"{prefix}.hidden", self.hidden)
+        checks.rate(f"{prefix}.lr", self.lr)
+        checks.positive(f"{prefix}.replay", self.replay)
+        checks.positive(f"{prefix}.batch", self.batch)
+        checks.rate(f"{prefix}.fit_rate", self.fit_rate)
+        checks.non_negative(f"{prefix}.warmup", self.warmup)
+        checks.one_of(f"{prefix}.counterfactual", self.counterfactual, ("remove", "default"))
+        checks.non_negative(f"{prefix}.default_action", self.default_action)
+        checks.non_negative(f"{prefix}.init_seed", self.init_seed)
+
+
+@dataclass
 class MLPApproximatorConfig(ApproximatorConfig):
     """Each agent's two-layer network G_hat_i(s_i, a_i) (paper Sec. 3.2, Alg. 3).
 

@@ -54,6 +54,14 @@ def validate(cfg: Config) -> Config:
             f"(for domain {domain.name!r}: {', '.join(f'approximator={n}' for n in fits) or 'none fits'}), "
             f"not {approximator.name!r}",
         )
+    if reward.needs_approximator and approximator.model != reward.model:
+        fits = [o.name for o in options("approximator").values()
+                if o.target is not None and o.model == reward.model and o.serves(domain.name)]
+        raise ConfigError(
+            "approximator",
+            f"reward {reward.name!r} takes a {reward.model} model, and approximator={approximator.name} is "
+            f"{approximator.model}; use {' or '.join(f'approximator={n}' for n in fits) or 'none fits'}",
+        )
     if not learner.serves(domain.name):
         raise ConfigError(
             "learner", f"{learner.name!r} does not learn domain {domain.name!r}; it supports {list(learner.domains)}"

@@ -58,6 +58,7 @@ class ValueTableLearner:
     def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu", approximator=None):
         self.cfg, self.domain, self.reward = cfg, domain, reward
         self.approximate = approximator is not None  # the reward is D_hat
+        self.fit_metrics = getattr(approximator, "fit_metrics", None)  # a joint model's fit, logged with D_hat_error
         T, N, K = len(seeds), domain.n_agents, domain.n_actions
         self.rngs = [np.random.default_rng(s) for s in seeds]
         self.V = np.zeros((T, N, K), dtype=np.float32)
@@ -185,7 +186,11 @@ class ValueTableLearner:
             if self.step % log_every == 0 or self.step == steps:
                 metrics = {"G": window / count, "G_greedy": self.domain.evaluate(self.greedy_actions()).G}
                 if self.approximate:
-                    metrics["D_hat_error"] = np.abs(r - self.domain.difference(outcome)).mean(axis=-1)
+                    d = self.domain.difference(outcome)
+                    metrics["D_hat_error"] = np.abs(r - d).mean(axis=-1)
+                    if self.fit_metrics is not None:
+                        metrics["D_hat_sign_agreement"] = (np.sign(r) == np.sign(d)).mean(axis=-1)
+                        metrics.update(self.fit_metrics())
                 on_log(self.step, metrics)
                 if progress is not None:
                     progress.update(count)

@@ -40,6 +40,9 @@ class Option:
     ``domains``: for learners and approximators, the domains served (``"*"``: any);
     for rewards, the domains they work on (empty: every one).
     ``needs_approximator`` / ``needs_counterfactual``: for rewards.
+    ``model``: for approximators, what they model: ``private`` (each agent's own G_hat_i
+    from its own state and action: D_hat) or ``joint`` (one G_hat over the joint state,
+    differenced counterfactually); for rewards that need an approximator, the one they take.
     ``has_counterfactual``: for domains, whether analytic D exists.
     ``backend``: for learners, ``numpy`` (CPU only) or ``torch`` (CPU or CUDA).
     """
@@ -53,6 +56,7 @@ class Option:
     needs_approximator: bool = False
     needs_counterfactual: bool = False
     has_counterfactual: bool = False
+    model: str = "private"
     backend: str = "numpy"
 
     def build(self):

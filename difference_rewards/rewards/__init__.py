@@ -5,7 +5,7 @@ domains it works on where not every one, and its label in tables) and
 ``conf/reward/<name>.yaml``."""
 from ..options.registry import register
 from .configs import (ApproxDifferenceRewardConfig, DifferenceRewardConfig, FitnessCriticRewardConfig,
-                      GlobalRewardConfig)
+                      GlobalRewardConfig, LearnedDifferenceRewardConfig)
 
 _AT = "difference_rewards.rewards.evaluations:"
 register("reward", "global", GlobalRewardConfig, _AT + "GlobalReward", label="G")
@@ -13,5 +13,7 @@ register("reward", "difference", DifferenceRewardConfig, _AT + "DifferenceReward
          needs_counterfactual=True)
 register("reward", "approx_difference", ApproxDifferenceRewardConfig, _AT + "ApproxDifferenceReward", label="D_hat",
          needs_approximator=True)
+register("reward", "learned_difference", LearnedDifferenceRewardConfig, _AT + "LearnedDifferenceReward",
+         label="D_learned", needs_approximator=True, model="joint", domains=("bar",))
 register("reward", "fitness_critic", FitnessCriticRewardConfig, "difference_rewards.rewards.critic:FitnessCriticReward",
          label="FC", needs_approximator=True, domains=("rover",))

@@ -36,6 +36,14 @@ class ApproxDifferenceRewardConfig(RewardConfig):
 
 
 @dataclass
+class LearnedDifferenceRewardConfig(RewardConfig):
+    """D_i = G_hat(x) - G_hat(x without agent i) under a learned model of G over the
+    joint state (Proper and Tumer, AAMAS 2012), with ``approximator=joint_mlp``."""
+
+    name: str = "learned_difference"
+
+
+@dataclass
 class FitnessCriticRewardConfig(RewardConfig):
     """A fitness critic: each agent's fitness is its own estimate of G (beyond the paper).
 

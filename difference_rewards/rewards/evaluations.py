@@ -5,6 +5,8 @@ per-agent rewards broadcastable to ``[..., N]`` (numpy or torch, as the domain's
 episode by max (rover, paper-notes row 7)."""
 from __future__ import annotations
 
+import numpy as np
+
 
 class GlobalReward:
     """r_i = G: the broadcast system evaluation."""
@@ -30,6 +32,23 @@ class DifferenceReward:
 
     def episode(self, domain, trajectory, pois):
         return domain.episode_difference(trajectory, pois)
+
+
+class LearnedDifferenceReward:
+    """r_i = G_hat(x) - G_hat(x without i) under the joint model, after it is fitted
+    to this step's G; G itself while the model warms up."""
+
+    def __init__(self, cfg, domain, approximator):
+        self.model = approximator
+        self.steps = 0
+
+    def __call__(self, outcome):
+        m = self.model
+        m.observe(outcome)
+        self.steps += 1
+        if self.steps <= m.cfg.warmup:
+            return np.broadcast_to(np.asarray(outcome.G)[..., None], outcome.actions.shape)
+        return m.difference(outcome)
 
 
 class ApproxDifferenceReward:
