@@ -15,7 +15,7 @@ from dr_deploy.signing import PRIVATE, keygen, load_key
 from dr_robot.answer import Answer, AnswerError, open_sealed, seal
 from dr_robot.bundle import MANIFEST, pack
 from dr_robot.policy import OnnxPolicy
-from dr_robot.ros import Throttled
+from dr_robot.ros import Throttled, log_lines
 from dr_robot.signing import SIGNATURE, SignatureError, load_private_key, public_hex
 from dr_robot import slot as slot_module
 from dr_robot.slot import RECORD, PolicySlot, StoreError
@@ -276,3 +276,18 @@ def test_refusals_are_written_at_most_once_a_second_with_a_count():
     now[0] = 2.5
     warn.flush()  # the flood ended: its last count is written by the node's timer
     assert lines[-1] == "499 more refused in the last 2 s"
+
+
+def test_throttled_warnings_and_infos_log_through_one_rclpy_logger():
+    """rclpy ties each line of code that logs to one severity: the robot's throttled
+    warnings and infos each log from a line of their own (seen: a policy node that
+    logged a refusal, then "already running", died with a ValueError)."""
+    rclpy_logging = pytest.importorskip("rclpy.logging")
+    logger = rclpy_logging.get_logger("dr_test_throttled")
+    warning, info = log_lines(logger)
+    for write in (Throttled(warning), Throttled(info, what="answered"), Throttled(warning, what="dropped")):
+        write("a line")
+    shared = [Throttled(logger.warning), Throttled(logger.info)]  # one line of Throttled logging at both
+    shared[0]("a line")
+    with pytest.raises(ValueError, match="severity cannot be changed"):
+        shared[1]("a line")

@@ -16,7 +16,7 @@ from . import topics
 from .answer import Answer, clean_nonce, seal, utc_now
 from .bundle import Limits
 from .policy import GoalPlanner, OnnxPolicy, quaternion_from_yaw
-from .ros import Throttled, pose_from_odometry, read_parameters, refuse, service_qos, spin
+from .ros import Throttled, log_lines, pose_from_odometry, read_parameters, refuse, service_qos, spin
 from .signing import SignatureError, key_id, load_private_key, public_hex
 from .slot import PolicySlot, StoreError
 
@@ -55,8 +55,9 @@ def main(args=None) -> None:
             except (ValueError, SignatureError, StoreError) as e:
                 raise refuse(self, f"dr_policy: {e}") from None
             log = self.get_logger()
-            self.warn, self.again = Throttled(log.warning), Throttled(log.info, what="answered")
-            self.odd_sensors = Throttled(log.warning, what="dropped")
+            warning, info = log_lines(log)
+            self.warn, self.again = Throttled(warning), Throttled(info, what="answered")
+            self.odd_sensors = Throttled(warning, what="dropped")
             self.create_timer(1.0, self.flush_logs)  # a flood's last count is written too
             if not trusted:
                 log.warning("no trusted_keys: every bundle will be refused")

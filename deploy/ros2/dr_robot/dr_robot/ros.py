@@ -19,6 +19,16 @@ def service_qos():
                       durability=DurabilityPolicy.VOLATILE)
 
 
+def log_lines(logger):
+    """``logger``'s warning and info as two functions, each calling it from a line of its
+    own: rclpy ties each line of code that logs to one severity, and one line logging at
+    two (a Throttled warning, then a Throttled info) raises "Logger severity cannot be
+    changed between calls" inside the node's callback."""
+    def warning(text: str) -> None: logger.warning(text)  # noqa: E704
+    def info(text: str) -> None: logger.info(text)  # noqa: E704
+    return warning, info
+
+
 class Throttled:
     """Lines at most one per ``every`` seconds; the ones held back are counted in the
     next (or by ``flush``, called on a timer), so a flood of junk requests does not
