@@ -54,6 +54,7 @@ class JointModel:
         self.filled = 0
         self.rng = np.random.default_rng(cfg.init_seed + 1)
         self.sq_err = np.zeros(T)  # held-out error: each step's samples, predicted before they are fitted
+        self.g_var = np.zeros(T)
 
     def _params(self) -> dict[str, np.ndarray]:
         return {"W1": self.W1, "b1": self.b1, "W2": self.W2, "b2": self.b2}
@@ -70,10 +71,12 @@ class JointModel:
         """One Adam step towards this step's G and a replayed minibatch."""
         cfg, x, g = self.cfg, outcome.info, np.asarray(outcome.G, dtype=np.float64)
         err = self.predict(x[:, None, :])[:, 0] - g
+        self.sq_err += cfg.fit_rate * (err ** 2 - self.sq_err)
         rate = cfg.fit_rate
-        self.sq_err += rate * (err ** 2 - self.sq_err)
         self.mean += rate * (g - self.mean)
-        self.var = np.maximum(self.var + rate * ((g - self.mean) ** 2 - self.var), 1e-12)
+        self.var += rate * ((g - self.mean) ** 2 - self.var)
+        self.var = np.maximum(self.var, 1e-12)
+        self.g_var += rate * ((g - self.mean) ** 2 - self.g_var)
         slot = self.filled % cfg.replay
         self.replay_x[:, slot], self.replay_g[:, slot] = x, g
         self.filled += 1
@@ -108,13 +111,13 @@ class JointModel:
     def fit_metrics(self) -> dict[str, np.ndarray]:
         """The model's held-out fit per trial, running over recent steps: ``model_mse``
         and ``model_r2`` = 1 - MSE / Var(G)."""
-        return {"model_mse": self.sq_err.copy(), "model_r2": 1.0 - self.sq_err / self.var}
+        return {"model_mse": self.sq_err.copy(), "model_r2": 1.0 - self.sq_err / np.maximum(self.g_var, 1e-12)}
 
     def state_dict(self) -> dict[str, np.ndarray]:
         state = {f"approximator/{k}": v for k, v in self._params().items()}
         state.update({f"approximator/adam_{k}_{i}": mv[i] for k, mv in self._adam.items() for i in (0, 1)})
         state.update({"approximator/mean": self.mean, "approximator/var": self.var, "approximator/sq_err": self.sq_err,
-                      "approximator/replay_x": self.replay_x,
+                      "approximator/g_var": self.g_var, "approximator/replay_x": self.replay_x,
                       "approximator/replay_g": self.replay_g,
                       "approximator/counts": np.array([self.filled, self.updates]),
                       "approximator/rng": np.array(json.dumps(self.rng.bit_generator.state))})
@@ -126,7 +129,7 @@ class JointModel:
         for k, mv in self._adam.items():
             for i in (0, 1):
                 mv[i][...] = state[f"approximator/adam_{k}_{i}"]
-        for k in ("mean", "var", "sq_err", "replay_x", "replay_g"):
+        for k in ("mean", "var", "sq_err", "g_var", "replay_x", "replay_g"):
             getattr(self, k)[...] = state[f"approximator/{k}"]
         self.filled, self.updates = (int(c) for c in state["approximator/counts"])
         self.rng.bit_generator.state = json.loads(str(state["approximator/rng"]))
