@@ -394,6 +394,29 @@ def test_an_unexpected_error_is_reported_once_without_running_the_command_again(
     assert "HYDRA_FULL_ERROR" not in os.environ  # set for Hydra's call only
 
 
+def test_a_ctrl_c_hidden_behind_a_failing_cleanup_is_still_an_interrupt(capsys, monkeypatch, tmp_path):
+    """Ctrl-C inside OmegaConf can surface as the AttributeError of its ``finally``
+    (a 5000-job sweep ended exit 1, 'NoneType ... _invalidate_flags_cache'): it is an
+    interrupt (exit 130 in dr-train), not an error line."""
+    from difference_rewards.commands import train
+    from difference_rewards.config import register_configs
+
+    register_configs()
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", ["dr-train", "scale=smoke"])
+
+    def task(cfg):
+        try:
+            raise KeyboardInterrupt
+        finally:
+            raise AttributeError("'NoneType' object has no attribute '_invalidate_flags_cache'")
+
+    with pytest.raises(KeyboardInterrupt):
+        train.run_hydra(task)
+    assert "error:" not in capsys.readouterr().err
+
+
 def test_hydra_full_error_still_shows_the_traceback(monkeypatch, tmp_path):
     from difference_rewards.commands import train
     from difference_rewards.config import register_configs

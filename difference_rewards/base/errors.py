@@ -28,3 +28,16 @@ def first_line(e: BaseException) -> str:
     remark about autoflush before the database's own error)."""
     lines = [s for s in str(e).strip().splitlines() if s.strip() and not s.startswith("(raised as a result of")]
     return lines[0] if lines else ""
+
+
+def interrupted_within(e: BaseException) -> bool:
+    """Whether ``e`` was raised while a Ctrl-C or SIGTERM was being handled: a library's
+    ``finally`` that fails on a half-done change (OmegaConf's flag restore does) hides
+    the KeyboardInterrupt behind its own error, and the user still pressed Ctrl-C."""
+    seen: set[int] = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False

@@ -8,7 +8,7 @@ import sys
 
 from hydra.errors import ConfigCompositionException, OverrideParseException
 
-from ..base.errors import BadInput, first_line
+from ..base.errors import BadInput, first_line, interrupted_within
 from ..config.compose import composition_error as hydra_one_line  # noqa: F401 (dr-train and the sweep use it)
 
 # what the user gave and Hydra could not compose or parse is bad input too
@@ -50,6 +50,9 @@ def command(prog: str, bad_input: tuple[type, ...] = ()):
             except SystemExit:
                 raise
             except Exception as e:
+                if interrupted_within(e):  # Ctrl-C hidden behind a library's failing cleanup
+                    print(f"{prog}: interrupted", file=sys.stderr)
+                    return 130
                 if os.environ.get("DR_DEBUG") == "1":
                     raise
                 bad = is_bad_input(e, bad_input)

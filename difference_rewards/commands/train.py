@@ -18,7 +18,7 @@ from hydra.errors import HydraException
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from ..base.errors import BadInput, first_line
+from ..base.errors import BadInput, first_line, interrupted_within
 from ..base.interrupts import hold_ctrl_c, interrupt
 from ..cluster.launch import LEFT_RUNNING
 from ..config import ConfigError, register_configs
@@ -152,6 +152,8 @@ def run_hydra(task) -> int:
     except SystemExit as e:
         return e.code if isinstance(e.code, int) else 1
     except Exception as e:
+        if interrupted_within(e):  # Ctrl-C landed in a library's cleanup: still an interrupt (exit 130)
+            raise KeyboardInterrupt from e
         if asked == "1":
             raise
         if isinstance(e, HydraException) or is_bad_input(e):
