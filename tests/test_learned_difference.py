@@ -1,14 +1,20 @@
-"""The learned difference evaluation (approximators/joint.py): with the true G as its
-model it is the analytic D, and with a brute-force recomputation of G without (or
-with moved) each agent; its model learns G from the trials' data; a resumed run
-continues it exactly; a private approximator is refused for it, as it for D_hat."""
+"""The learned difference evaluation (approximators/joint.py for the bar, pooled.py
+for the rover): with the true G as its model it is the analytic D, and a brute-force
+recomputation of G without (or with moved) each agent; the rover's one-pass
+counterfactuals are its model recomputed without each rover; each model learns G
+from the trials' data; a resumed run continues it exactly; a private approximator is
+refused for it, as a joint model is for D_hat."""
 import numpy as np
 import pytest
+import torch
 
 from conftest import dr_train
-from difference_rewards.approximators.configs import JointModelConfig
-from difference_rewards.approximators.joint import JointModel, counterfactual_differences
-from difference_rewards.domains import bar
+from difference_rewards.approximators.configs import JointModelConfig, PooledModelConfig
+from difference_rewards.approximators.joint import JointModel, counterfactual_differences as bar_differences
+from difference_rewards.approximators.pooled import PooledModel, counterfactual_differences
+from difference_rewards.domains import bar, rover
+from difference_rewards.domains.configs import RoverConfig
+from difference_rewards.domains.rover import RoverDomain
 
 N, K, C = 60, 5, 4.0
 
@@ -24,13 +30,13 @@ def _outcome(seed, T=3):
 
 def test_with_the_true_g_as_its_model_it_is_the_analytic_difference():
     out = _outcome(0)
-    learned = counterfactual_differences(_true_g, out.info, out.actions, remove=True, default=0)
+    learned = bar_differences(_true_g, out.info, out.actions, remove=True, default=0)
     np.testing.assert_allclose(learned, bar.BarDomain(N, K, C).difference(out), rtol=1e-12)
 
 
 def test_moving_an_agent_to_the_default_night_is_g_recomputed_with_it_moved():
     out = _outcome(1, T=2)
-    learned = counterfactual_differences(_true_g, out.info, out.actions, remove=False, default=2)
+    learned = bar_differences(_true_g, out.info, out.actions, remove=False, default=2)
     for t in range(2):
         for i in (0, 7, 33):
             moved = out.actions[t].copy()
@@ -46,7 +52,7 @@ def test_the_model_learns_g_from_the_trials_own_samples():
     for step in range(2000):  # attendances spread around N / K, as agents that explore make them
         p = rng.dirichlet(np.full(K, 3.0), size=2)
         actions = np.stack([rng.choice(K, size=N, p=q) for q in p])
-        model.observe(domain.evaluate(actions))
+        model.fit(domain.evaluate(actions))
     assert (model.fit_metrics()["model_r2"] > 0.9).all(), model.fit_metrics()
     learned, analytic = [], []
     for _ in range(20):  # its differences follow D's over attendances like those it learned from
@@ -61,21 +67,117 @@ def test_its_state_round_trips_so_a_resumed_run_continues_exactly():
     domain = bar.BarDomain(N, K, C)
     a, b = (JointModel(JointModelConfig(), domain, n_trials=2) for _ in range(2))
     for s in range(50):
-        a.observe(_outcome(s, T=2))
+        a.fit(_outcome(s, T=2))
     b.load_state_dict({k: np.copy(v) for k, v in a.state_dict().items()})
     for s in range(50, 60):
-        a.observe(_outcome(s, T=2))
-        b.observe(_outcome(s, T=2))
+        a.fit(_outcome(s, T=2))
+        b.fit(_outcome(s, T=2))
     out = _outcome(99, T=2)
     np.testing.assert_array_equal(a.difference(out), b.difference(out))
 
 
 @pytest.mark.parametrize("args,needle", [
-    (["reward=approx_difference", "approximator=joint_mlp"],
-     "reward 'approx_difference' takes a private model, and approximator=joint_mlp is joint; use approximator=table"),
+    (["reward=approx_difference", "approximator=joint_bar"],
+     "reward 'approx_difference' takes a private model, and approximator=joint_bar is joint; use approximator=table"),
     (["reward=learned_difference", "approximator=table"],
-     "reward 'learned_difference' takes a joint model, and approximator=table is private; use approximator=joint_mlp"),
+     "reward 'learned_difference' takes a joint model, and approximator=table is private; use approximator=joint_bar"),
 ])
 def test_a_model_of_the_other_kind_is_refused_naming_the_fit(tmp_path, args, needle):
     proc = dr_train(["scale=smoke", *args], tmp_path)
     assert proc.returncode == 2 and needle in proc.stderr, proc.stderr[-2000:]
+
+
+# -- the rover's sum-pooled model -------------------------------------------------------
+ROVER = RoverConfig(n_rovers=6, n_pois=5, world_size=10.0)
+
+
+def _rover_outcome(seed, R=2, B=3, cfg=ROVER):
+    dom = RoverDomain(cfg, dtype=torch.float64)
+    g = torch.Generator().manual_seed(seed)
+    pois = (torch.rand(R, cfg.n_pois, 2, generator=g, dtype=torch.float64) * cfg.world_size,
+            torch.rand(R, cfg.n_pois, generator=g, dtype=torch.float64) + 0.5)
+    pos = torch.rand(R, B, cfg.n_rovers, 2, generator=g, dtype=torch.float64) * cfg.world_size
+    return dom, dom.evaluate(pos, pois)
+
+
+def _without_each(pos):
+    """``[R, M, N, 2]`` -> ``[R, M, N, N - 1, 2]``: the positions with each rover dropped."""
+    N = pos.shape[-2]
+    keep = torch.tensor([[j for j in range(N) if j != i] for i in range(N)])
+    return pos[..., keep, :]
+
+
+def test_rover_with_the_true_g_as_its_model_it_is_the_analytic_difference():
+    dom, out = _rover_outcome(0)
+
+    def true_g(pos, pois):  # G_t itself, brute force: recomputed with each rover dropped
+        at = lambda p, extra: rover.step_reward(p, pois[0][(slice(None),) + (None,) * extra],  # noqa: E731
+                                               pois[1][(slice(None),) + (None,) * extra])
+        return at(pos, 1), at(_without_each(pos), 2)
+
+    learned, _ = pooled_differences_of(true_g, out)
+    torch.testing.assert_close(learned, dom.difference(out), rtol=1e-12, atol=1e-12)
+
+
+def pooled_differences_of(values, out):
+    return counterfactual_differences(values, out.info[0], out.info[1])
+
+
+@pytest.mark.parametrize("counterfactual", ["remove", "default"])
+def test_rover_one_pass_counterfactuals_equal_the_model_recomputed_without_each_rover(counterfactual):
+    dom, out = _rover_outcome(1)
+    model = PooledModel(PooledModelConfig(counterfactual=counterfactual, hidden=8), dom, n_trials=2)
+    for s in range(5):  # weights and moments away from their start
+        model.fit(_rover_outcome(10 + s)[1])
+    pos, pois = out.info[0], out.info[1]
+    learned, total = pooled_differences_of(model.values, out)
+    R, M, N, _ = pos.shape
+    if counterfactual == "remove":  # the same sums over N - 1 rovers (the pooling's 1/N is fixed)
+        brute = model.total(model.params, _without_each(pos).reshape(R, M * N, N - 1, 2), pois).reshape(R, M, N)
+    else:  # each rover in turn at the world's centre
+        moved = pos.unsqueeze(2).repeat(1, 1, N, 1, 1)
+        moved[:, :, torch.arange(N), torch.arange(N)] = ROVER.world_size / 2
+        brute = model.total(model.params, moved.reshape(R, M * N, N, 2), pois).reshape(R, M, N)
+    sd, mean = model.var.sqrt()[:, None, None], model.mean[:, None, None]
+    torch.testing.assert_close(learned, total.unsqueeze(-1) - (brute * sd + mean), rtol=1e-10, atol=1e-10)
+
+
+def test_rover_model_learns_g_t_and_its_differences_follow_d():
+    cfg = RoverConfig(n_rovers=4, n_pois=4, world_size=10.0)
+    dom, _ = _rover_outcome(0, cfg=cfg)
+    model = PooledModel(PooledModelConfig(), dom, n_trials=2)
+    g = torch.Generator().manual_seed(5)
+    pois = _rover_outcome(0, cfg=cfg)[1].info[1]
+
+    def sample(B):
+        return dom.evaluate(torch.rand(2, B, cfg.n_rovers, 2, generator=g, dtype=torch.float64) * 10.0, pois)
+
+    for _ in range(3000):
+        model.fit(sample(16))
+    assert (model.fit_metrics()["model_r2"] > 0.8).all(), model.fit_metrics()
+    out = sample(200)
+    learned, _ = pooled_differences_of(model.values, out)
+    assert np.corrcoef(learned.ravel().numpy(), dom.difference(out).ravel().numpy())[0, 1] > 0.7
+
+
+def test_rover_model_state_round_trips_so_a_resumed_run_continues_exactly():
+    dom, _ = _rover_outcome(0)
+    a, b = (PooledModel(PooledModelConfig(hidden=8, replay=32, batch=8), dom, n_trials=2) for _ in range(2))
+    for s in range(12):
+        a.fit(_rover_outcome(s)[1])
+    b.load_state_dict({k: v.clone() for k, v in a.state_dict().items()})
+    for s in range(12, 20):
+        a.reward(_rover_outcome(s)[1])
+        b.reward(_rover_outcome(s)[1])
+    out = _rover_outcome(99)[1]
+    torch.testing.assert_close(pooled_differences_of(a.values, out), pooled_differences_of(b.values, out),
+                               rtol=0, atol=0)
+
+
+def test_rover_learned_difference_runs_from_the_command_line_and_logs_its_fit(tmp_path):
+    proc = dr_train(["domain=rover", "reward=learned_difference", "scale=smoke", "approximator.warmup=25",
+                     "trials=2"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for metric in ("model_r2", "model_mse", "D_hat_error", "D_hat_sign_agreement"):
+        assert f"final {metric}" in proc.stdout + proc.stderr, metric
+    assert "engine eager (reward LearnedDifferenceReward" in proc.stdout + proc.stderr

@@ -63,7 +63,7 @@ class JointModelConfig(ApproximatorConfig):
     weights' and the replay's stream.
     """
 
-    name: str = "joint_mlp"
+    name: str = "joint_bar"
     hidden: int = 32
     lr: float = 0.003
     replay: int = 2048
@@ -83,6 +83,48 @@ class JointModelConfig(ApproximatorConfig):
         checks.non_negative(f"{prefix}.warmup", self.warmup)
         checks.one_of(f"{prefix}.counterfactual", self.counterfactual, ("remove", "default"))
         checks.non_negative(f"{prefix}.default_action", self.default_action)
+        checks.non_negative(f"{prefix}.init_seed", self.init_seed)
+
+
+@dataclass
+class PooledModelConfig(ApproximatorConfig):
+    """One model G_hat(z) of G_t over the joint positions per trial (the rover), for
+    ``reward=learned_difference`` (approximators/pooled.py): a sum-pooled Deep Sets
+    model, G_hat(z) = sum_j rho(1/N sum_i phi(z_i - p_j, |z_i - p_j|, V_j)), with
+    phi and rho two-layer tanh networks of ``hidden`` units.
+
+    Each step the model gives every rover's difference, then takes one Adam step
+    (``lr``) on ``batch`` samples drawn from the last ``replay`` team-steps (this
+    step's teams among them); the targets standardized by running moments (rate
+    ``fit_rate``, also that of the logged fit). For the first ``warmup`` steps the
+    rovers are rewarded with G_t while the model fits. ``counterfactual``:
+    ``remove`` the rover (its phi leaves the sums) or move it to the world's centre
+    (``default``). ``pooling``: ``sum`` pools phi itself; ``log_sum`` pools exp(phi)
+    and rho reads the log of the sum (a soft minimum or maximum over the rovers, still
+    a sum that a rover leaves by subtraction). ``init_seed``: the initial weights'
+    and the replay's stream.
+    """
+
+    name: str = "joint_rover"
+    hidden: int = 16
+    lr: float = 0.01
+    replay: int = 4096
+    batch: int = 64
+    fit_rate: float = 0.01
+    warmup: int = 250
+    counterfactual: str = "remove"
+    pooling: str = "log_sum"
+    init_seed: int = 0
+
+    def validate(self, prefix: str = "approximator") -> None:
+        checks.positive(f"{prefix}.hidden", self.hidden)
+        checks.rate(f"{prefix}.lr", self.lr)
+        checks.positive(f"{prefix}.replay", self.replay)
+        checks.positive(f"{prefix}.batch", self.batch)
+        checks.rate(f"{prefix}.fit_rate", self.fit_rate)
+        checks.non_negative(f"{prefix}.warmup", self.warmup)
+        checks.one_of(f"{prefix}.counterfactual", self.counterfactual, ("remove", "default"))
+        checks.one_of(f"{prefix}.pooling", self.pooling, ("sum", "log_sum"))
         checks.non_negative(f"{prefix}.init_seed", self.init_seed)
 
 

@@ -35,7 +35,10 @@ def counterfactual_differences(predict, x: np.ndarray, actions: np.ndarray, remo
 
 
 class JointModel:
-    """G_hat(x) per trial, fitted online; ``observe`` then ``difference`` each step."""
+    """G_hat(x) per trial, fitted online; ``reward`` fits it to this step, then gives
+    the step's differences from it (the logged fit predicts each step before it is fitted)."""
+
+    private = False  # one model per trial, not per agent
 
     def __init__(self, cfg, domain, n_trials: int):
         self.cfg = cfg
@@ -67,7 +70,11 @@ class JointModel:
         z = np.einsum("tmh,th->tm", self._hidden(x), self.W2) + self.b2[:, None]
         return z * np.sqrt(self.var)[:, None] + self.mean[:, None]
 
-    def observe(self, outcome) -> None:
+    def reward(self, outcome) -> np.ndarray:
+        self.fit(outcome)
+        return self.difference(outcome)
+
+    def fit(self, outcome) -> None:
         """One Adam step towards this step's G and a replayed minibatch."""
         cfg, x, g = self.cfg, outcome.info, np.asarray(outcome.G, dtype=np.float64)
         err = self.predict(x[:, None, :])[:, 0] - g

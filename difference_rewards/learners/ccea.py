@@ -56,14 +56,17 @@ class CCEALearner:
     def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu", approximator=None):
         self.cfg, self.domain, self.reward = cfg, domain, reward
         self.approximator = approximator
+        # private approximators live per member or population (copied, gathered, selected
+        # with them); a joint model (the learned difference) is one per trial
+        self.members = approximator if getattr(approximator, "private", True) else None
         self.device, self.dtype = torch.device(device), domain.dtype
         self.gens = [trial_generator(s, self.device) for s in seeds]
         R, N, k = len(seeds), domain.n_agents, cfg.population_size
         self.policy = MLPShape(domain.obs_dim, cfg.hidden, domain.act_dim)
         self.pois = domain.draw_pois(self.gens)
         self.pop = self._normal(N, k, self.policy.n_params) * cfg.init_std
-        if approximator is not None:
-            approximator.init(self.gens, N, k)
+        if self.members is not None:
+            self.members.init(self.gens, N, k)
         self.champion = self.pop[:, :, 0].clone()  # [R, N, n_params]
         self.generation = 0
         # episodes and selection in C where supported; the eager torch code is the reference
@@ -162,7 +165,7 @@ class CCEALearner:
         pos = dom.draw_starts(self.gens, B)
         fitness = torch.zeros(pos.shape[:-1], device=self.device, dtype=self.dtype) if train else None
         G_sum = torch.zeros(pos.shape[:-2], device=self.device, dtype=self.dtype)
-        trajectory, d_err = [], []
+        trajectory, d_err, d_sign = [], [], []
         states = dom.observe(pos, self.pois)
         critic = train and hasattr(self.reward, "finish")  # an episode-level reward (the fitness critic)
         for t in range(dom.cfg.steps):
@@ -174,12 +177,16 @@ class CCEALearner:
             if train:
                 fitness += r
                 if measure and self.approximator is not None and not critic:
-                    d_err.append((r - dom.difference(self._outcome)).abs().mean((-1, -2)))
+                    d = dom.difference(self._outcome)
+                    d_err.append((r - d).abs().mean((-1, -2)))
+                    d_sign.append((torch.sign(r) == torch.sign(d)).to(r.dtype).mean((-1, -2)))
         if critic and dom.cfg.aggregate != "max":
             fitness = self.reward.finish(G_sum / dom.cfg.steps)  # the mean G_t: G_t's scale
         extras = {}
         if d_err:
             extras["D_hat_error"] = torch.stack(d_err).mean(0)
+            if self.members is None:  # a joint model: does its D point D's way
+                extras["D_hat_sign_agreement"] = torch.stack(d_sign).mean(0)
         if dom.cfg.aggregate == "max":
             traj = torch.stack(trajectory, dim=2)  # [R, B, T, N, 2]
             G_team = dom.episode_global(traj, self.pois)
@@ -197,16 +204,16 @@ class CCEALearner:
         ``[R, B, N]``, team G ``[R, B]`` and the extra metrics."""
         R, N, k, P = self.pop.shape
         pop2 = torch.cat([self.pop, self.mutate(self.pop)], dim=2)  # [R, N, 2k, P]
-        if self.approximator is not None:  # successor j + k starts from parent j's network
-            self.approximator.extend(torch.arange(k, device=self.device).expand(R, N, k))
+        if self.members is not None:  # successor j + k starts from parent j's network
+            self.members.extend(torch.arange(k, device=self.device).expand(R, N, k))
         perm = torch.argsort(self._uniform(N, 2 * k), dim=-1)  # team b <- member perm[..., b]
         members = perm.permute(0, 2, 1)  # [R, B, N]
         team_params = take_rows(pop2, perm).permute(0, 2, 1, 3)
-        if self.approximator is not None:
-            self.approximator.gather(members)
+        if self.members is not None:
+            self.members.gather(members)
         team_fitness, G_team, extras = self.episode(team_params, train=True, measure=measure)
-        if self.approximator is not None:
-            self.approximator.scatter(members)
+        if self.members is not None:
+            self.members.scatter(members)
         fitness = torch.empty(R, N, 2 * k, device=self.device, dtype=self.dtype)
         fitness.scatter_(2, perm, team_fitness.permute(0, 2, 1))
         return pop2, perm, fitness, team_fitness, G_team, extras
@@ -226,8 +233,8 @@ class CCEALearner:
         pop2, perm, fitness, team_fitness, G_team, extras = self.candidates(measure)
         keep = self.select(fitness)
         self.pop = take_rows(pop2, keep)
-        if self.approximator is not None:
-            self.approximator.select(keep)
+        if self.members is not None:
+            self.members.select(keep)
         self.last = {"perm": perm, "fitness": fitness, "team_fitness": team_fitness, "G_team": G_team, "keep": keep}
         best = fitness.argmax(-1)  # [R, N]
         self.champion = take_rows(pop2, best.unsqueeze(-1)).squeeze(2)
@@ -260,8 +267,10 @@ class CCEALearner:
             done += 1
             if log_now:
                 metrics["G"] = self.evaluate_champion()
-                if self.approximator is not None:
-                    metrics["approx_mse"] = torch.full((len(self.gens),), self.approximator.take_mse())
+                if self.members is not None:
+                    metrics["approx_mse"] = torch.full((len(self.gens),), self.members.take_mse())
+                elif self.approximator is not None:  # a joint model's held-out fit, per trial
+                    metrics.update(self.approximator.fit_metrics())
                 on_log(self.generation, {k: v.detach().cpu().double().numpy() for k, v in metrics.items()})
                 if progress is not None:
                     progress.update(done)

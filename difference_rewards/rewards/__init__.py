@@ -14,6 +14,6 @@ register("reward", "difference", DifferenceRewardConfig, _AT + "DifferenceReward
 register("reward", "approx_difference", ApproxDifferenceRewardConfig, _AT + "ApproxDifferenceReward", label="D_hat",
          needs_approximator=True)
 register("reward", "learned_difference", LearnedDifferenceRewardConfig, _AT + "LearnedDifferenceReward",
-         label="D_learned", needs_approximator=True, model="joint", domains=("bar",))
+         label="D_learned", needs_approximator=True, model="joint")
 register("reward", "fitness_critic", FitnessCriticRewardConfig, "difference_rewards.rewards.critic:FitnessCriticReward",
          label="FC", needs_approximator=True, domains=("rover",))

@@ -38,7 +38,7 @@ class ApproxDifferenceRewardConfig(RewardConfig):
 @dataclass
 class LearnedDifferenceRewardConfig(RewardConfig):
     """D_i = G_hat(x) - G_hat(x without agent i) under a learned model of G over the
-    joint state (Proper and Tumer, AAMAS 2012), with ``approximator=joint_mlp``."""
+    joint state (Proper and Tumer, AAMAS 2012), with the domain's ``approximator=joint_<domain>``."""
 
     name: str = "learned_difference"
 

@@ -35,20 +35,21 @@ class DifferenceReward:
 
 
 class LearnedDifferenceReward:
-    """r_i = G_hat(x) - G_hat(x without i) under the joint model, after it is fitted
-    to this step's G; G itself while the model warms up."""
+    """r_i = G_hat(x) - G_hat(x without i) under the domain's joint model (which says
+    whether the model is fitted to this step before or after); G itself while the
+    model warms up (its first ``warmup`` steps), as the model fits."""
 
     def __init__(self, cfg, domain, approximator):
         self.model = approximator
         self.steps = 0
 
     def __call__(self, outcome):
-        m = self.model
-        m.observe(outcome)
         self.steps += 1
-        if self.steps <= m.cfg.warmup:
-            return np.broadcast_to(np.asarray(outcome.G)[..., None], outcome.actions.shape)
-        return m.difference(outcome)
+        if self.steps <= self.model.cfg.warmup:
+            self.model.fit(outcome)
+            g = outcome.G[..., None]
+            return np.broadcast_to(g, outcome.actions.shape) if isinstance(g, np.ndarray) else g
+        return self.model.reward(outcome)
 
 
 class ApproxDifferenceReward:

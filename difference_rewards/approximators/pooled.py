@@ -1,0 +1,215 @@
+"""A learned model of G_t over the rovers' joint positions, for the learned difference.
+
+The rover's counterpart of ``joint.py`` (after Proper and Tumer, AAMAS 2012): one
+model per trial of the step evaluation over the positions of all rovers, fitted
+online from the trials' own (positions, G_t) pairs, and each rover's reward its
+counterfactual difference under the model, D_i = G_hat(z) - G_hat(z without i).
+Nothing of G's form is used: the model sees each rover's offset to each POI, that
+offset's length, the POI's value, and the value G_t took.
+
+It is a Deep Sets model (Zaheer et al., 2017), invariant to the order of the rovers:
+
+    G_hat(z) = sum_j rho(s_j),   s_j = 1/N sum_i phi(z_i - p_j, |z_i - p_j|, V_j)
+
+with phi and rho two-layer tanh networks (parameters ``[R, ...]``, one set per
+trial). The pooling is a sum (scaled by the fixed 1/N), so removing rover i takes
+its phi out of every s_j: the N counterfactuals cost one pass of rho over
+``[N, P]`` pooled vectors, not N passes of the model.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+
+Tensor = torch.Tensor
+N_FEATURES = 4  # offset x, offset y, its length (world units / world size), the POI's value
+EXP_LIMIT = 30.0  # log_sum pooling: phi clipped to +-30 before exp (float32 holds e^30 * N)
+LOG_FLOOR = 1e-30  # and its sums floored before the log
+
+
+def pooled_differences(terms: Tensor, rho, replaced: Tensor | None = None) -> tuple[Tensor, Tensor]:
+    """G_hat's pooled form at each sample and without each rover.
+
+    ``terms [R, M, N, P, H]``: phi of every rover-POI pair, already scaled by the
+    pooling's 1/N; ``rho``: pooled vectors ``[R, ..., P, H]`` -> ``[R, ..., P]``.
+    ``replaced [R, 1, 1, P, H]``: the scaled phi of the position a rover is moved to
+    instead of removed. Returns the totals ``[R, M]`` and the totals with each rover
+    gone (or moved) ``[R, M, N]``, in the model's standardized units."""
+    pooled = terms.sum(2)  # [R, M, P, H]
+    total = rho(pooled).sum(-1)
+    without = pooled.unsqueeze(2) - terms
+    if replaced is not None:
+        without = without + replaced
+    return total, rho(without).sum(-1)
+
+
+def counterfactual_differences(values, pos: Tensor, pois) -> tuple[Tensor, Tensor]:
+    """``G_hat(z) - G_hat(z_i')`` for every rover ``[R, M, N]``, and G_hat(z) ``[R, M]``;
+    ``values(pos, pois)`` gives G_hat at positions ``[R, M, N, 2]`` and at each
+    counterfactual ``z_i'`` (``[R, M]``, ``[R, M, N]``): the model's, or G's own."""
+    total, without = values(pos, pois)
+    return total.unsqueeze(-1) - without, total
+
+
+class PooledModel:
+    """G_hat(z) per trial, fitted online; ``reward`` gives this step's differences from
+    the model as it is, then fits it to the step (so the logged fit is held out)."""
+
+    private = False  # one model per trial, not per agent: the CCEA keeps no copies per member
+
+    def __init__(self, cfg, domain, n_trials: int):
+        self.cfg, self.domain = cfg, domain
+        R, H, N = n_trials, cfg.hidden, domain.n_agents
+        dev, dt = domain.device, domain.dtype
+        gen = torch.Generator().manual_seed(cfg.init_seed)
+
+        def weights(*shape):  # N(0, 1 / fan-in), one draw per trial
+            return (torch.randn(R, *shape, generator=gen, dtype=torch.float64) / math.sqrt(shape[0])).to(dev, dt)
+
+        zeros = lambda *shape: torch.zeros(R, *shape, device=dev, dtype=dt)  # noqa: E731
+        self.params = {"W1": weights(N_FEATURES, H), "b1": zeros(H), "W2": weights(H, H), "b2": zeros(H),
+                       "U1": weights(H, H), "c1": zeros(H), "U2": weights(H), "c2": zeros()}
+        self.adam = {k: (torch.zeros_like(v), torch.zeros_like(v)) for k, v in self.params.items()}
+        self.updates = 0
+        f64 = dict(device=dev, dtype=torch.float64)
+        self.mean, self.var = torch.zeros(R, **f64), torch.ones(R, **f64)  # of G_t: the targets' standardization
+        self.sq_err, self.g_var = torch.zeros(R, **f64), torch.zeros(R, **f64)  # held-out fit, running
+        self.replay_pos = torch.zeros(R, cfg.replay, N, 2, device=dev, dtype=dt)
+        self.replay_g = torch.zeros(R, cfg.replay, device=dev, dtype=dt)
+        self.filled = 0
+        self.rng = torch.Generator().manual_seed(cfg.init_seed + 1)
+        self.scale = 1.0 / N
+        c = domain.cfg
+        self.centre = torch.full((2,), c.world_size / 2, device=dev, dtype=dt)
+        self.value_scale = max(c.poi_value_high, 1e-12)
+
+    # -- the model ----------------------------------------------------------------
+    def features(self, pos: Tensor, pois) -> Tensor:
+        """Every rover-POI pair's inputs ``[R, M, N, P, 4]`` from positions ``[R, M, N, 2]``."""
+        poi_pos, poi_val = pois
+        off = (pos.unsqueeze(-2) - poi_pos[:, None, None]) / self.domain.cfg.world_size
+        length = off.norm(dim=-1, keepdim=True)
+        value = (poi_val / self.value_scale)[:, None, None, :, None].expand_as(length)
+        return torch.cat([off, length, value], dim=-1)
+
+    @staticmethod
+    def _layer(x: Tensor, W: Tensor, b: Tensor) -> Tensor:
+        """``x [R, ..., F] @ W [R, F, H] + b [R, H]``, batched over the trials."""
+        R = x.shape[0]
+        y = torch.bmm(x.reshape(R, -1, x.shape[-1]), W) + b[:, None]
+        return y.reshape(*x.shape[:-1], W.shape[-1])
+
+    def phi(self, p: dict, f: Tensor) -> Tensor:
+        return self._layer(torch.tanh(self._layer(f, p["W1"], p["b1"])), p["W2"], p["b2"])
+
+    def rho(self, p: dict, s: Tensor) -> Tensor:
+        h = torch.tanh(self._layer(s, p["U1"], p["c1"]))
+        return self._layer(h, p["U2"].unsqueeze(-1), p["c2"].unsqueeze(-1)).squeeze(-1)
+
+    def terms(self, p: dict, pos: Tensor, pois) -> Tensor:
+        """Every rover-POI pair's pooled term ``[R, M, N, P, H]``, with the pooling's 1/N:
+        phi itself (``pooling=sum``), or exp(phi) (``log_sum``, whose rho reads the
+        log of the sum: a soft minimum or maximum over the rovers)."""
+        out = self.phi(p, self.features(pos, pois))
+        if self.cfg.pooling == "log_sum":
+            out = out.clamp(-EXP_LIMIT, EXP_LIMIT).exp()
+        return out * self.scale
+
+    def pooled_rho(self, p: dict, s: Tensor) -> Tensor:
+        """rho of pooled vectors ``[R, ..., P, H]`` -> ``[R, ..., P]``."""
+        if self.cfg.pooling == "log_sum":  # a sum less one of its terms may round below 0
+            s = s.clamp(min=LOG_FLOOR).log()
+        return self.rho(p, s)
+
+    def total(self, p: dict, pos: Tensor, pois) -> Tensor:
+        """G_hat at positions ``[R, M, N, 2]`` in standardized units, ``[R, M]``."""
+        return self.pooled_rho(p, self.terms(p, pos, pois).sum(2)).sum(-1)
+
+    def values(self, pos: Tensor, pois) -> tuple[Tensor, Tensor]:
+        """G_hat at ``pos`` ``[R, M]`` and with each rover removed (or moved) ``[R, M, N]``,
+        in G's units."""
+        p = self.params
+        terms = self.terms(p, pos, pois)
+        replaced = None
+        if self.cfg.counterfactual == "default":
+            replaced = self.terms(p, self.centre.expand(pos.shape[0], 1, 1, 2), pois)
+        total, without = pooled_differences(terms, lambda s: self.pooled_rho(p, s), replaced)
+        sd, mean = self.var.sqrt().to(total.dtype), self.mean.to(total.dtype)
+        return total * sd[:, None] + mean[:, None], without * sd[:, None, None] + mean[:, None, None]
+
+    # -- the reward's calls -------------------------------------------------------
+    def reward(self, outcome) -> Tensor:
+        """Every rover's difference ``G_hat(z) - G_hat(z without i)`` ``[R, B, N]`` from the
+        model before this step, which it is then fitted to."""
+        pos, pois, _ = outcome.info
+        differences, total = counterfactual_differences(self.values, pos, pois)
+        self.fit(outcome, total)
+        return differences
+
+    def fit(self, outcome, predicted: Tensor | None = None) -> None:
+        """Add this step's team-steps to the replay; one Adam step on a minibatch of it.
+        ``predicted``: G_hat of this step's samples, as :meth:`values` gave it (else
+        computed here), for the held-out fit."""
+        cfg = self.cfg
+        pos, pois, _ = outcome.info
+        g = outcome.G.detach()
+        if predicted is None:
+            sd = self.var.sqrt().to(pos.dtype)
+            predicted = self.total(self.params, pos, pois) * sd[:, None] + self.mean.to(pos.dtype)[:, None]
+        gd, rate = g.double(), cfg.fit_rate
+        self.sq_err += rate * (((predicted.double() - gd) ** 2).mean(-1) - self.sq_err)
+        self.mean += rate * (gd.mean(-1) - self.mean)
+        centred = ((gd - self.mean[:, None]) ** 2).mean(-1)
+        self.var = (self.var + rate * (centred - self.var)).clamp(min=1e-12)
+        self.g_var += rate * (centred - self.g_var)
+        B = pos.shape[1]
+        keep = min(B, cfg.replay)  # a step of more teams than the replay holds keeps its last
+        slots = (self.filled + torch.arange(keep, device=pos.device)) % cfg.replay
+        self.replay_pos[:, slots] = pos[:, B - keep:].detach()
+        self.replay_g[:, slots] = g[:, B - keep:]
+        self.filled += keep
+        pick = torch.randint(0, min(self.filled, cfg.replay), (cfg.batch,), generator=self.rng).to(pos.device)
+        target = (self.replay_g[:, pick].double() - self.mean[:, None]) / self.var.sqrt()[:, None]
+        self._adam_step(self.replay_pos[:, pick], pois, target.to(pos.dtype))
+
+    def _adam_step(self, pos: Tensor, pois, target: Tensor) -> None:
+        with torch.enable_grad():
+            p = {k: v.detach().requires_grad_() for k, v in self.params.items()}
+            loss = ((self.total(p, pos, pois) - target) ** 2).mean(-1).sum()  # each trial's own mean
+            grads = torch.autograd.grad(loss, list(p.values()))
+        self.updates += 1
+        b1, b2, eps, lr = 0.9, 0.999, 1e-8, self.cfg.lr
+        c1, c2 = 1 - b1 ** self.updates, 1 - b2 ** self.updates
+        for (name, w), grad in zip(self.params.items(), grads):
+            m, v = self.adam[name]
+            m.lerp_(grad, 1 - b1)
+            v.mul_(b2).addcmul_(grad, grad, value=1 - b2)
+            w.sub_(lr * (m / c1) / ((v / c2).sqrt() + eps))
+
+    def fit_metrics(self) -> dict[str, Tensor]:
+        """The model's held-out fit per trial, running over recent steps: ``model_mse``
+        and ``model_r2`` = 1 - MSE / Var(G_t)."""
+        return {"model_mse": self.sq_err.clone(), "model_r2": 1.0 - self.sq_err / self.g_var.clamp(min=1e-12)}
+
+    # -- checkpoints ----------------------------------------------------------------
+    def state_dict(self) -> dict[str, Tensor]:
+        state = {f"approximator/{k}": v for k, v in self.params.items()}
+        state.update({f"approximator/adam_{k}_{i}": mv[i] for k, mv in self.adam.items() for i in (0, 1)})
+        for k in ("mean", "var", "sq_err", "g_var", "replay_pos", "replay_g"):
+            state[f"approximator/{k}"] = getattr(self, k)
+        state["approximator/counts"] = torch.tensor([self.filled, self.updates])
+        state["approximator/rng"] = self.rng.get_state()
+        return state
+
+    def load_state_dict(self, state) -> None:
+        put = lambda key, like: like.copy_(torch.as_tensor(state[key], device=like.device, dtype=like.dtype))  # noqa: E731
+        for k, w in self.params.items():
+            put(f"approximator/{k}", w)
+        for k, mv in self.adam.items():
+            for i in (0, 1):
+                put(f"approximator/adam_{k}_{i}", mv[i])
+        for k in ("mean", "var", "sq_err", "g_var", "replay_pos", "replay_g"):
+            put(f"approximator/{k}", getattr(self, k))
+        self.filled, self.updates = (int(c) for c in state["approximator/counts"])
+        self.rng.set_state(torch.as_tensor(state["approximator/rng"], dtype=torch.uint8))
