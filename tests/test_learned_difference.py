@@ -4,6 +4,8 @@ recomputation of G without (or with moved) each agent; the rover's one-pass
 counterfactuals are its model recomputed without each rover; each model learns G
 from the trials' data; a resumed run continues it exactly; a private approximator is
 refused for it, as a joint model is for D_hat."""
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 import torch
@@ -15,6 +17,8 @@ from difference_rewards.approximators.pooled import PooledModel, counterfactual_
 from difference_rewards.domains import bar, rover
 from difference_rewards.domains.configs import RoverConfig
 from difference_rewards.domains.rover import RoverDomain
+from difference_rewards.measures.bar import measure_bar
+from difference_rewards.measures.rover import measure_rover
 
 N, K, C = 60, 5, 4.0
 
@@ -176,8 +180,30 @@ def test_rover_model_state_round_trips_so_a_resumed_run_continues_exactly():
 
 def test_rover_learned_difference_runs_from_the_command_line_and_logs_its_fit(tmp_path):
     proc = dr_train(["domain=rover", "reward=learned_difference", "scale=smoke", "approximator.warmup=25",
-                     "trials=2"], tmp_path)
+                     "trials=2", "measure.selection_teams=3", "measure.samples=2000", "measure.pois=trial"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    for metric in ("model_r2", "model_mse", "D_hat_error", "D_hat_sign_agreement"):
+    for metric in ("model_r2", "model_mse", "D_hat_error", "D_hat_sign_agreement", "selection/D_learned",
+                   "factoredness/D_learned", "learnability/D_learned"):
         assert f"final {metric}" in proc.stdout + proc.stderr, metric
     assert "engine eager (reward LearnedDifferenceReward" in proc.stdout + proc.stderr
+
+
+def test_bar_factoredness_of_the_learned_difference_with_the_true_g_as_its_model_is_d_s():
+    dom = bar.BarDomain(N, K, C)
+    true_model = SimpleNamespace(predict=_true_g, cfg=SimpleNamespace(counterfactual="remove", default_action=0))
+    m = measure_bar(dom, 20_000, [0, 1], model=true_model, chunk=3_000).result("delta")
+    np.testing.assert_allclose(m.factoredness["D_learned"], m.factoredness["D"], rtol=1e-12)
+    np.testing.assert_allclose(m.learnability["D_learned"], m.learnability["D"], rtol=1e-9)
+    np.testing.assert_allclose(m.factoredness["G_hat"], m.factoredness["G"], rtol=1e-12)
+
+
+def test_rover_learned_difference_moves_with_its_own_move_as_g_hat_does():
+    """Removing rover i removes its move too, so (delta reading) D_learned's change under
+    i's move is G_hat's: their factoredness agrees sample for sample."""
+    dom, _ = _rover_outcome(0)
+    model = PooledModel(PooledModelConfig(hidden=8), dom, n_trials=2)
+    for s in range(20):
+        model.fit(_rover_outcome(30 + s)[1])
+    m = measure_rover(dom, 4_000, [0, 1], model=model).result("delta")
+    np.testing.assert_allclose(m.factoredness["D_learned"], m.factoredness["G_hat"], rtol=1e-12)
+    assert 0.0 < m.factoredness["D_learned"].mean() < 1.0 and (m.learnability["D_learned"] > 0).all()

@@ -21,17 +21,23 @@ import json
 import numpy as np
 
 
-def counterfactual_differences(predict, x: np.ndarray, actions: np.ndarray, remove: bool, default: int) -> np.ndarray:
-    """``G_hat(x) - G_hat(x_i')`` for every agent ``[T, N]``: ``x_i'`` is the attendance
-    ``x [T, K]`` without agent i (``remove``) or with it moved to night ``default``;
-    ``predict`` maps attendances ``[T, M, K]`` to ``[T, M]``."""
-    K = x.shape[-1]
-    moved = x[:, None, :] - np.eye(K)[None]  # [T, K, K]: one agent of night k gone
+def night_differences(predict, x: np.ndarray, remove: bool, default: int) -> np.ndarray:
+    """``G_hat(x) - G_hat(x')`` for one agent of each night, ``[T, ..., K]``: ``x'`` is the
+    attendance ``x [T, ..., K]`` with one agent of night k gone (``remove``) or moved to
+    night ``default``; ``predict`` maps attendances ``[T, M, K]`` to ``[T, M]``."""
+    T, K = x.shape[0], x.shape[-1]
+    moved = x[..., None, :] - np.eye(K)  # [T, ..., K, K]: one agent of night k gone
     if not remove:
-        moved[:, :, default] += 1.0
-    g = predict(np.concatenate([x[:, None, :], moved], axis=1))  # [T, 1 + K]
-    per_night = g[:, :1] - g[:, 1:]
-    return np.take_along_axis(per_night, actions.astype(np.intp), axis=-1)
+        moved[..., default] += 1.0
+    both = np.concatenate([x[..., None, :], moved], axis=-2)  # [T, ..., 1 + K, K]
+    g = predict(both.reshape(T, -1, K)).reshape(both.shape[:-1])
+    return g[..., :1] - g[..., 1:]
+
+
+def counterfactual_differences(predict, x: np.ndarray, actions: np.ndarray, remove: bool, default: int) -> np.ndarray:
+    """``G_hat(x) - G_hat(x_i')`` for every agent ``[T, N]`` (:func:`night_differences` of
+    the agent's night: agents on one night share it), ``x [T, K]``, ``actions [T, N]``."""
+    return np.take_along_axis(night_differences(predict, x, remove, default), actions.astype(np.intp), axis=-1)
 
 
 class JointModel:

@@ -87,10 +87,12 @@ class PooledModel:
     # -- the model ----------------------------------------------------------------
     def features(self, pos: Tensor, pois) -> Tensor:
         """Every rover-POI pair's inputs ``[R, M, N, P, 4]`` from positions ``[R, M, N, 2]``."""
-        poi_pos, poi_val = pois
-        off = (pos.unsqueeze(-2) - poi_pos[:, None, None]) / self.domain.cfg.world_size
+        poi_pos, poi_val = pois  # [R, P, 2] and [R, P], or per sample [R, M, P, 2] and [R, M, P]
+        if poi_pos.dim() == 3:
+            poi_pos, poi_val = poi_pos[:, None], poi_val[:, None]
+        off = (pos.unsqueeze(-2) - poi_pos.unsqueeze(-3)) / self.domain.cfg.world_size
         length = off.norm(dim=-1, keepdim=True)
-        value = (poi_val / self.value_scale)[:, None, None, :, None].expand_as(length)
+        value = (poi_val / self.value_scale)[..., None, :, None].expand_as(length)
         return torch.cat([off, length, value], dim=-1)
 
     @staticmethod
@@ -137,6 +139,20 @@ class PooledModel:
         total, without = pooled_differences(terms, lambda s: self.pooled_rho(p, s), replaced)
         sd, mean = self.var.sqrt().to(total.dtype), self.mean.to(total.dtype)
         return total * sd[:, None] + mean[:, None], without * sd[:, None, None] + mean[:, None, None]
+
+    def of_one(self, pos: Tensor, i: Tensor, pois) -> tuple[Tensor, Tensor]:
+        """G_hat at ``pos [R, M, N, 2]`` and rover ``i [R, M]``'s difference under it,
+        each ``[R, M]``, in G's units (for the factoredness measure)."""
+        p = self.params
+        terms = self.terms(p, pos, pois)  # [R, M, N, P, H]
+        pooled = terms.sum(2)
+        mine = torch.gather(terms, 2, i[:, :, None, None, None].expand(-1, -1, 1, *terms.shape[-2:])).squeeze(2)
+        without = pooled - mine
+        if self.cfg.counterfactual == "default":
+            without = without + self.terms(p, self.centre.expand(pos.shape[0], 1, 1, 2), pois).squeeze(2)
+        total = self.pooled_rho(p, pooled).sum(-1)
+        sd, mean = self.var.sqrt().to(total.dtype)[:, None], self.mean.to(total.dtype)[:, None]
+        return total * sd + mean, (total - self.pooled_rho(p, without).sum(-1)) * sd
 
     # -- the reward's calls -------------------------------------------------------
     def reward(self, outcome) -> Tensor:

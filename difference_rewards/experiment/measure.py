@@ -15,11 +15,21 @@ from ..measures.core import Measurement
 from ..measures.rover import Approximation, VisitedStates, measure_rover
 
 
+def _joint_model(cfg: Config, domain, state, seeds):
+    """The run's trained joint model (the learned difference's), or None."""
+    if not state or option("approximator", cfg.approximator.name).model != "joint":
+        return None
+    model = option("approximator", cfg.approximator.name).build()(cfg.approximator, domain, len(seeds))
+    model.load_state_dict(state)
+    return model
+
+
 def _bar(cfg: Config, domain, state, seeds, n, bar):
     G_hat = state.get("approximator/G_hat") if state else None
     a = cfg.approximator
     return measure_bar(domain, n, seeds, G_hat, getattr(a, "counterfactual", "default"),
-                       getattr(a, "default_action", 0), cfg.measure.chunk, progress=bar)
+                       getattr(a, "default_action", 0), cfg.measure.chunk, progress=bar,
+                       model=_joint_model(cfg, domain, state, seeds))
 
 
 def _rover(cfg: Config, domain, state, seeds, n, bar):
@@ -38,7 +48,8 @@ def _rover(cfg: Config, domain, state, seeds, n, bar):
         if "policy/champion" not in state:
             raise ValueError("measure.states=visited needs the run's champion team (policy/champion)")
         visited = VisitedStates(domain, torch.as_tensor(state["policy/champion"]), pois, cfg.learner.hidden)
-    return measure_rover(domain, n, seeds, approx, pois, cfg.measure.chunk, progress=bar, visited=visited)
+    return measure_rover(domain, n, seeds, approx, pois, cfg.measure.chunk, progress=bar, visited=visited,
+                         model=_joint_model(cfg, domain, state, seeds))
 
 
 SAMPLERS = {"bar": _bar, "rover": _rover}
@@ -53,7 +64,7 @@ def measure(cfg: Config, state: dict[str, np.ndarray] | None, samples: int | Non
     """
     n = samples if samples is not None else cfg.measure.samples
     seeds = trial_seeds(cfg, cfg.measure.seed)  # the job's trial layout, on the sampling seed
-    for key in ("approximator/params", "approximator/G_hat", "domain/poi_pos"):
+    for key in ("approximator/params", "approximator/G_hat", "approximator/W1", "domain/poi_pos"):
         if state and key in state and len(state[key]) != len(seeds):
             raise ValueError(f"checkpoint array {key} holds {len(state[key])} trials, the config {len(seeds)}")
     domain = option("domain", cfg.domain.name).build().from_config(cfg.domain, device=cfg.device)

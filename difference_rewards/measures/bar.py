@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..approximators.joint import night_differences as model_night_differences
 from ..domains.bar import BarDomain, global_from_attendance, night_differences, night_value
 from .core import Tally, base_values
 
@@ -18,8 +19,10 @@ MEASURE_STREAM = 0x6D656173
 
 def measure_bar(dom: BarDomain, n_samples: int, seeds: list[int], G_hat: np.ndarray | None = None,
                 counterfactual: str = "default", default_action: int = 0, chunk: int = 50_000,
-                tally: Tally | None = None, progress=None) -> Tally:
-    """Accumulate ``n_samples`` per trial; ``G_hat [R, N, K]`` is each agent's table.
+                tally: Tally | None = None, progress=None, model=None) -> Tally:
+    """Accumulate ``n_samples`` per trial; ``G_hat [R, N, K]`` is each agent's table;
+    ``model``: a trained joint model of G (approximators/joint.py), whose counterfactual
+    difference ``D_learned`` and prediction ``G_hat`` are measured.
 
     ``counterfactual`` (paper-notes row 2): ``taken`` subtracts the entry of the
     action taken; ``default`` and ``expected`` subtract a value that the agent's
@@ -31,6 +34,8 @@ def measure_bar(dom: BarDomain, n_samples: int, seeds: list[int], G_hat: np.ndar
     R, N, K, cap = len(seeds), dom.n_agents, dom.n_nights, dom.capacity
     tally = tally or Tally()
     uniform = np.full(K, 1.0 / K)
+    if model is not None:  # its hidden layer for every sample and night: 1 + K attendances a sample
+        chunk = min(chunk, 5_000)
     done = 0
     while done < n_samples:
         C = min(chunk, n_samples - done)
@@ -59,6 +64,12 @@ def measure_bar(dom: BarDomain, n_samples: int, seeds: list[int], G_hat: np.ndar
                 c = table[..., default_action] if counterfactual == "default" else table.mean(-1)
                 values["D_hat"] = (dG, G1 - c, Go - G0)
             values["G_hat"] = (e1 - e0, e1, None)
+        if model is not None:
+            cf = model.cfg.counterfactual == "remove", model.cfg.default_action
+            L0, L1, Lo = (n(model_night_differences(model.predict, x, *cf), k) for x, k in ((x0, a), (x1, a_new), (xo, a)))
+            values["D_learned"] = (L1 - L0, L1, Lo - L0)
+            P0, P1, Po = (model.predict(x) for x in (x0, x1, xo))
+            values["G_hat"] = (P1 - P0, P1, Po - P0)
         tally.add(dG, values)
         done += C
         if progress is not None:

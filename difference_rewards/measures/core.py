@@ -28,8 +28,11 @@ from ..options import option
 def headline_functions(reward: str) -> tuple[str, str]:
     """The functions whose factoredness and learnability a run trained with ``reward``
     reports: the reward's own (its registered label: G, D, D_hat), except that a
-    reward fitted from an approximator is judged by that approximation, G_hat (Sec. 5.4)."""
+    reward fitted from an approximator is judged by that approximation, G_hat (Sec. 5.4);
+    the learned difference (a joint model of G) by its own counterfactual difference."""
     opt = option("reward", reward)
+    if opt.needs_approximator and opt.model == "joint":  # a model of G itself: its difference is the reward
+        return opt.label, opt.label
     return ("G_hat" if opt.needs_approximator else opt.label), opt.label
 
 

@@ -155,18 +155,21 @@ def sample_terms(dom: RoverDomain, pos, i, new, pos_others, poi_pos, poi_val):
 
 def measure_rover(dom: RoverDomain, n_samples: int, seeds: list[int], approx: Approximation | None = None,
                   trial_pois=None, chunk: int = 50_000, tally: Tally | None = None, progress=None,
-                  visited: VisitedStates | None = None) -> Tally:
+                  visited: VisitedStates | None = None, model=None) -> Tally:
     """Accumulate ``n_samples`` per trial into a :class:`Tally`.
 
     ``trial_pois``: ``(pos [R, M, 2], values [R, M])`` to keep, else POIs are drawn.
     ``visited``: draw the rovers' positions from the trained team's episodes.
+    ``model``: a trained joint model of G_t (approximators/pooled.py), whose
+    counterfactual difference ``D_learned`` and prediction ``G_hat`` are measured.
     One sampling stream per job, from its first seed (apart from training's), so
     the same (seeds, n_samples, chunk) give the same numbers.
     """
     c, dev, dt = dom.cfg, dom.device, torch.float64
     gen = measure_generator(seeds[0], dev)
     R, N, M = len(seeds), c.n_rovers, c.n_pois
-    per_chunk = max(1, min(chunk, ELEMENTS_PER_CHUNK // (R * N * M)))
+    width = 1 if model is None else model.cfg.hidden  # a model holds a vector per rover-POI pair
+    per_chunk = max(1, min(chunk, ELEMENTS_PER_CHUNK // (R * N * M * width)))
     tally = tally or Tally()
     lim, W = c.move_limit, c.world_size
     rand = lambda *s: torch.rand(*s, generator=gen, device=dev, dtype=dt)  # noqa: E731
@@ -198,6 +201,12 @@ def measure_rover(dom: RoverDomain, n_samples: int, seeds: list[int], approx: Ap
             # Eq. 3 with the broadcast G: the frozen counterfactual does not move with a_i
             values["D_hat"] = (dG, G1 - g_c, Go - G0)
             values["G_hat"] = (moved - stay, moved, None)
+        if model is not None:
+            at = lambda z: model.of_one(z.to(model.domain.dtype), i, (poi_pos.to(model.domain.dtype),  # noqa: E731
+                                                                     poi_val.to(model.domain.dtype)))
+            (P0, L0), (P1, L1), (Po, Lo) = at(pos), at(pos.scatter(2, sel, new)), at(pos_others)
+            values["D_learned"] = (L1 - L0, L1, Lo - L0)
+            values["G_hat"] = (P1 - P0, P1, Po - P0)
         tally.add(dG, values)
         done += C
         if progress is not None:

@@ -60,7 +60,7 @@ def selection_quality(build, rewards: dict, state: dict, teams: int) -> dict[str
     for name, over in rewards.items():
         learner = build(over)
         learner.load_full_state(copy.deepcopy(state))
-        if learner.approximator is not None and "approximator/params" in state:
+        if learner.approximator is not None and any(k.startswith("approximator/") for k in state):
             learner.approximator.load_state_dict(copy.deepcopy(state))
         cand, _, fitness, _, _, _ = learner.candidates()
         if pop2 is None:

@@ -37,15 +37,14 @@ class DifferenceReward:
 class LearnedDifferenceReward:
     """r_i = G_hat(x) - G_hat(x without i) under the domain's joint model (which says
     whether the model is fitted to this step before or after); G itself while the
-    model warms up (its first ``warmup`` steps), as the model fits."""
+    model warms up (its first ``warmup`` fits: counted by the model, so a resumed run
+    or a measure on a trained state does not warm up again)."""
 
     def __init__(self, cfg, domain, approximator):
         self.model = approximator
-        self.steps = 0
 
     def __call__(self, outcome):
-        self.steps += 1
-        if self.steps <= self.model.cfg.warmup:
+        if self.model.updates < self.model.cfg.warmup:
             self.model.fit(outcome)
             g = outcome.G[..., None]
             return np.broadcast_to(g, outcome.actions.shape) if isinstance(g, np.ndarray) else g
