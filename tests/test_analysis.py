@@ -159,3 +159,28 @@ def test_selection_table_prints_each_reading_with_its_ratios_and_selection(tmp_p
     assert [r[1] for r in rows][:2] == ["G", "D"] and rows[2][1].startswith("FC scope=individual")
     assert rows[0][3].startswith("1.00 [") and rows[1][4].startswith("1.00 [")  # each against itself
     assert all("nan" not in r[5] for r in rows), out.stdout  # the critic's own selection was logged
+
+
+@pytest.mark.slow
+def test_learned_difference_analysis_writes_its_curves_ratios_and_fit(tmp_path, store):
+    """analysis/learned_difference.py on a bar sweep of G, D and the learned difference:
+    a row per reward, its three ratios, the model's fit at the end, and the figure."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    proc = dr_train(["-m", "scale=smoke", "reward=global,difference,learned_difference", "trials=2",
+                     f"tracking.uri={store}",
+                     "tracking.experiment=learned", f"hydra.sweep.dir={tmp_path / 's'}"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    script = Path(__file__).resolve().parents[1] / "analysis" / "learned_difference.py"
+    out = subprocess.run([sys.executable, str(script), "--experiment", "learned", "--tracking-uri", store,
+                          "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = out.stdout.splitlines()
+    assert [line.split(" | ")[0] for line in lines if line.startswith(("| G ", "| D ", "| D_learned "))] == \
+        ["| G", "| D", "| D_learned"]
+    for ratio in ("D_learned/D", "D_learned/G", "D/G"):
+        assert any(line.startswith(f"| {ratio} | ") and "n too small (n = 2)" in line for line in lines), out.stdout
+    assert any(line.startswith("| model_r2 | ") for line in lines), out.stdout
+    assert (tmp_path / "out" / "learned" / "learned.png").stat().st_size > 1000

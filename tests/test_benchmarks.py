@@ -11,7 +11,9 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(
 
 import bench_bar  # noqa: E402
 import bench_rover  # noqa: E402
+import learned_difference_cost  # noqa: E402
 from difference_rewards.commands.sweep import load_spec  # noqa: E402
+from difference_rewards.config import compose, to_config  # noqa: E402
 from difference_rewards.config.validate import validate  # noqa: E402
 
 
@@ -41,3 +43,12 @@ def test_every_rover_benchmark_cell_times_the_same_trial_generations():
                 for t in batches}
         assert len(work) == 1, work
     assert bench_rover.per_batch(50, 150) == 2  # a floor of 2 generations per run
+
+
+@pytest.mark.parametrize("setting", sorted(learned_difference_cost.SETTINGS))
+def test_the_learned_difference_cost_cells_are_the_settings_they_name(setting):
+    over, _, _ = learned_difference_cost.SETTINGS[setting]
+    for label, extra in learned_difference_cost.CELLS:
+        cfg = validate(to_config(compose(over + extra)))
+        assert cfg.reward.name == ("learned_difference" if label == "learned" else "difference")
+        assert (cfg.learner.engine == "eager") == (label == "D eager") or cfg.domain.name == "bar"

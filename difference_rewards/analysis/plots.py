@@ -9,12 +9,12 @@ from ..options import math_label
 from .stats import REWARDS, label, mean_sem
 
 
-def plot_curves(curves: pd.DataFrame, ax, xlabel: str, ylabel: str = "$G$ (system performance)"):
+def plot_curves(curves: pd.DataFrame, ax, xlabel: str, ylabel: str = "$G$ (system performance)", rewards=REWARDS):
     """Mean curve per reward with a +-1 SEM band; the legend says so and gives each
     curve's trials (n); labels are mathtext ($G$, $D$, $\\hat{D}$)."""
     stats = mean_sem(curves)
-    palette = sns.color_palette("colorblind", 3)
-    for color, r in zip(palette, REWARDS):
+    palette = sns.color_palette("colorblind", len(rewards))
+    for color, r in zip(palette, rewards):
         s = stats[stats.reward == r].sort_values("step")
         if s.empty:
             continue

@@ -93,9 +93,9 @@ def learning_speed(mean_curve: pd.DataFrame, final: float, fraction: float = 0.9
     return float(hit["step"].iloc[0]) if len(hit) else float("nan")
 
 
-def summary(curves: pd.DataFrame, rewards=REWARDS) -> dict:
-    """Converged performance per reward, the paper's ratios with 95% bootstrap CIs, and
-    the steps to 90% of the final value."""
+def summary(curves: pd.DataFrame, rewards=REWARDS, pairs=PAIRS) -> dict:
+    """Converged performance per reward, the ratios ``pairs`` (default: the paper's) with
+    95% bootstrap CIs, and the steps to 90% of the final value."""
     conv = converged(curves)
     stats = mean_sem(curves)
     per_reward = []
@@ -108,7 +108,7 @@ def summary(curves: pd.DataFrame, rewards=REWARDS) -> dict:
             "steps_to_90pct": learning_speed(stats[stats.reward == r], final),
         })
     ratios = []
-    for a, b in PAIRS:
+    for a, b in pairs:
         num = conv.loc[conv.reward == a, "value"].to_numpy()
         den = conv.loc[conv.reward == b, "value"].to_numpy()
         ratio, lo, hi = bootstrap_ratio(num, den)
