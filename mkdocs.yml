@@ -29,6 +29,7 @@ nav:
   - Reproducing the paper: reproducing.md
   - Results: results.md
   - Factoredness and selection: factoredness.md
+  - The learned difference: learned-difference.md
   - Deploying to robots: deploying.md
   - The robot stack: robots.md
   - Scaling out: scaling.md

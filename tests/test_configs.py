@@ -56,6 +56,17 @@ def test_every_option_composes_and_validates(group):
             assert getattr(typed, group).name == option_name
 
 
+@pytest.mark.parametrize("experiment", options("experiment"))
+def test_every_experiment_that_does_not_pin_an_approximator_takes_the_learned_difference(experiment):
+    """A pinned setting with ``reward=learned_difference`` gets its domain's joint model
+    (bar_paper once pinned the table, which refused the learned difference)."""
+    text = (CONF_DIR / "experiment" / f"{experiment}.yaml").read_text()
+    if "/approximator" in text:  # a reading of D_hat's own approximator
+        pytest.skip(f"{experiment} pins an approximator")
+    typed = validate(to_config(compose([f"experiment={experiment}", "reward=learned_difference"])))
+    assert typed.approximator.name == f"joint_{typed.domain.name}"
+
+
 def test_scale_presets_set_the_domain_sizes():
     steps = {s: to_config(compose([f"scale={s}"])).learner.steps for s in options("scale")}
     assert steps["smoke"] < steps["quick"] < steps["paper"] == 500_000

@@ -3,7 +3,6 @@
 defaults:
   - override /domain: bar
   - override /learner: value_table
-  - override /approximator: table
   - override /scale: paper
 
 tracking:
