@@ -16,6 +16,7 @@ the end, as means over trials.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -55,9 +56,13 @@ def main(argv=None) -> None:
     ap.add_argument("--title", default=None)
     args = ap.parse_args(argv)
     uri = store_uri(args.tracking_uri or DEFAULT_URI)
+    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
+        print(f"error: no store at {uri}", file=sys.stderr)  # (reading would create an empty one)
+        sys.exit(2)
     curves = analysis.load_curves(uri, args.experiment)
     if curves.empty:
-        raise SystemExit(f"error: experiment {args.experiment!r} has no runs with a G curve in {uri}")
+        print(f"error: experiment {args.experiment!r} has no runs with a G curve in {uri}", file=sys.stderr)
+        sys.exit(2)
     x = "Generations" if curves["step"].max() < 50_000 else "Steps"
     out = Path(args.out) / args.experiment
     out.mkdir(parents=True, exist_ok=True)

@@ -85,6 +85,10 @@ def test_its_state_round_trips_so_a_resumed_run_continues_exactly():
      "reward 'approx_difference' takes a private model, and approximator=joint_bar is joint; use approximator=table"),
     (["reward=learned_difference", "approximator=table"],
      "reward 'learned_difference' takes a joint model, and approximator=table is private; use approximator=joint_bar"),
+    (["reward=learned_difference", "approximator=none"],
+     "reward 'learned_difference' needs a joint model; choose one (for domain 'bar': approximator=joint_bar)"),
+    (["reward=learned_difference", "learner.engine=fused"],
+     "learner.engine=fused cannot run with reward=learned_difference (not in the kernel); use auto or eager"),
 ])
 def test_a_model_of_the_other_kind_is_refused_naming_the_fit(tmp_path, args, needle):
     proc = dr_train(["scale=smoke", *args], tmp_path)
@@ -207,3 +211,34 @@ def test_rover_learned_difference_moves_with_its_own_move_as_g_hat_does():
     m = measure_rover(dom, 4_000, [0, 1], model=model).result("delta")
     np.testing.assert_allclose(m.factoredness["D_learned"], m.factoredness["G_hat"], rtol=1e-12)
     assert 0.0 < m.factoredness["D_learned"].mean() < 1.0 and (m.learnability["D_learned"] > 0).all()
+
+
+@pytest.mark.parametrize("which", ["bar", "rover"])
+def test_a_checkpoint_whose_counts_cannot_be_is_refused(which):
+    if which == "bar":
+        model = JointModel(JointModelConfig(), bar.BarDomain(N, K, C), n_trials=2)
+        model.fit(_outcome(0, T=2))
+    else:
+        model = PooledModel(PooledModelConfig(hidden=4), _rover_outcome(0)[0], n_trials=2)
+        model.fit(_rover_outcome(0)[1])
+    for counts in ([-5, 0], [3, -1], [1, 7]):
+        state = dict(model.state_dict())
+        state["approximator/counts"] = np.array(counts)
+        with pytest.raises(ValueError, match="approximator/counts says"):
+            model.load_state_dict(state)
+
+
+def test_the_fit_is_nan_not_a_huge_number_while_g_has_not_varied():
+    domain = bar.BarDomain(N, K, C)
+    model = JointModel(JointModelConfig(), domain, n_trials=2)
+    out = _outcome(0, T=2)
+    for _ in range(30):
+        model.fit(out)  # the same G every step
+    assert np.isnan(model.fit_metrics()["model_r2"]).all() and np.isfinite(model.fit_metrics()["model_mse"]).all()
+
+
+def test_a_warm_up_longer_than_the_run_is_said(tmp_path):
+    proc = dr_train(["reward=learned_difference", "scale=smoke", "approximator.warmup=300"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert ("warning: approximator.warmup=300 covers all 300 rewarded steps of this run: every agent learns from G"
+            in proc.stderr), proc.stderr[-2000:]

@@ -123,8 +123,11 @@ class JointModel:
 
     def fit_metrics(self) -> dict[str, np.ndarray]:
         """The model's held-out fit per trial, running over recent steps: ``model_mse``
-        and ``model_r2`` = 1 - MSE / Var(G)."""
-        return {"model_mse": self.sq_err.copy(), "model_r2": 1.0 - self.sq_err / np.maximum(self.g_var, 1e-12)}
+        and ``model_r2`` = 1 - MSE / Var(G) (NaN while G has not varied)."""
+        flat = self.g_var <= 1e-12 * (1.0 + self.mean ** 2)  # G has not varied: R^2 is undefined
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r2 = np.where(flat, np.nan, 1.0 - self.sq_err / self.g_var)
+        return {"model_mse": self.sq_err.copy(), "model_r2": r2}
 
     def state_dict(self) -> dict[str, np.ndarray]:
         state = {f"approximator/{k}": v for k, v in self._params().items()}
@@ -144,5 +147,9 @@ class JointModel:
                 mv[i][...] = state[f"approximator/adam_{k}_{i}"]
         for k in ("mean", "var", "sq_err", "g_var", "replay_x", "replay_g"):
             getattr(self, k)[...] = state[f"approximator/{k}"]
-        self.filled, self.updates = (int(c) for c in state["approximator/counts"])
+        filled, updates = (int(c) for c in state["approximator/counts"])
+        if filled < 0 or updates < 0 or updates > filled:
+            raise ValueError(f"approximator/counts says {filled} samples seen and {updates} fits; "
+                             f"neither can be negative, nor the fits more than the samples")
+        self.filled, self.updates = filled, updates
         self.rng.bit_generator.state = json.loads(str(state["approximator/rng"]))

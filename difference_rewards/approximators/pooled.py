@@ -205,8 +205,10 @@ class PooledModel:
 
     def fit_metrics(self) -> dict[str, Tensor]:
         """The model's held-out fit per trial, running over recent steps: ``model_mse``
-        and ``model_r2`` = 1 - MSE / Var(G_t)."""
-        return {"model_mse": self.sq_err.clone(), "model_r2": 1.0 - self.sq_err / self.g_var.clamp(min=1e-12)}
+        and ``model_r2`` = 1 - MSE / Var(G_t) (NaN while G_t has not varied)."""
+        flat = self.g_var <= 1e-12 * (1.0 + self.mean ** 2)  # G_t has not varied: R^2 is undefined
+        r2 = torch.where(flat, torch.full_like(self.g_var, float("nan")), 1.0 - self.sq_err / self.g_var.clamp(min=1e-300))
+        return {"model_mse": self.sq_err.clone(), "model_r2": r2}
 
     # -- checkpoints ----------------------------------------------------------------
     def state_dict(self) -> dict[str, Tensor]:
@@ -227,5 +229,9 @@ class PooledModel:
                 put(f"approximator/adam_{k}_{i}", mv[i])
         for k in ("mean", "var", "sq_err", "g_var", "replay_pos", "replay_g"):
             put(f"approximator/{k}", getattr(self, k))
-        self.filled, self.updates = (int(c) for c in state["approximator/counts"])
+        filled, updates = (int(c) for c in state["approximator/counts"])
+        if filled < 0 or updates < 0 or updates > filled:
+            raise ValueError(f"approximator/counts says {filled} samples seen and {updates} fits; "
+                             f"neither can be negative, nor the fits more than the samples")
+        self.filled, self.updates = filled, updates
         self.rng.set_state(torch.as_tensor(state["approximator/rng"], dtype=torch.uint8))

@@ -47,10 +47,11 @@ def validate(cfg: Config) -> Config:
     if reward.domains and not reward.serves(domain.name):
         raise ConfigError("reward", f"{reward.name!r} works on domain {list(reward.domains)}, not {domain.name!r}")
     if reward.needs_approximator and approximator.target is None:
-        fits = [o.name for o in options("approximator").values() if o.target is not None and o.serves(domain.name)]
+        fits = [o.name for o in options("approximator").values()
+                if o.target is not None and o.serves(domain.name) and o.model == reward.model]
         raise ConfigError(
             "approximator",
-            f"reward {reward.name!r} needs a private approximator; choose one "
+            f"reward {reward.name!r} needs a {reward.model} model; choose one "
             f"(for domain {domain.name!r}: {', '.join(f'approximator={n}' for n in fits) or 'none fits'}), "
             f"not {approximator.name!r}",
         )

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -73,6 +74,10 @@ class Experiment:
     def run(self) -> Result:
         domain, approximator, reward, learner = self.build()
         result = Result(seeds=self.seeds)
+        warmup = getattr(getattr(approximator, "cfg", None), "warmup", None)
+        if warmup is not None and warmup >= learner.rewarded_steps:  # (a smoke-scale budget, say)
+            print(f"warning: approximator.warmup={warmup:,} covers all {learner.rewarded_steps:,} rewarded steps of "
+                  f"this run: every agent learns from G (lower the warm-up or raise the budget)", file=sys.stderr)
 
         fault = injected_fault(self.cfg.seed)
 

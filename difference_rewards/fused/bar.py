@@ -37,7 +37,7 @@ def unsupported(learner) -> str | None:
     if type(learner.domain) is not BarDomain:
         return f"domain {type(learner.domain).__name__}"
     if type(learner.reward) not in (GlobalReward, DifferenceReward, ApproxDifferenceReward):
-        return f"reward {type(learner.reward).__name__} (a plugin)"
+        return f"reward {type(learner.reward).__name__} (not in the kernel)"
     approx = getattr(learner.reward, "approximator", None)
     if approx is not None and type(approx) is not TableApproximator:
         return f"approximator {type(approx).__name__}"

@@ -85,6 +85,11 @@ class CCEALearner:
         """The generations run so far: what a checkpoint's step counts."""
         return self.generation
 
+    @property
+    def rewarded_steps(self) -> int:
+        """The episode steps whose rewards the members are scored by in the whole budget."""
+        return self.cfg.generations * self.domain.cfg.steps
+
     # -- per-trial random draws (each trial its own stream) -----------------------
     def _uniform(self, *shape) -> torch.Tensor:
         if self._rand is not None:

@@ -27,6 +27,8 @@ from ..ema import ema
 from ..fused.bar import fused_or_reason
 from ..options import ConfigError
 
+KERNEL_REWARDS = ("global", "difference", "approx_difference")  # the rewards fused/bar_steps.c computes
+
 
 def order_keys(values: np.ndarray, actions) -> np.ndarray:
     """int64 keys whose order is (value, then lower action first); float32 values."""
@@ -54,6 +56,9 @@ class ValueTableLearner:
         if cfg.learner.engine == "fused" and cfg.learner.exploration != "epsilon_greedy":
             raise ConfigError("learner.engine", f"learner.engine=fused cannot run with learner.exploration="
                               f"{cfg.learner.exploration}; use auto or eager")
+        if cfg.learner.engine == "fused" and cfg.reward.name not in KERNEL_REWARDS:
+            raise ConfigError("learner.engine", f"learner.engine=fused cannot run with reward={cfg.reward.name} "
+                              f"(not in the kernel); use auto or eager")
 
     def __init__(self, cfg, domain, reward, seeds: list[int], device: str = "cpu", approximator=None):
         self.cfg, self.domain, self.reward = cfg, domain, reward
@@ -88,6 +93,11 @@ class ValueTableLearner:
     def steps_done(self) -> int:
         """The steps run so far: what a checkpoint's step counts."""
         return self.step
+
+    @property
+    def rewarded_steps(self) -> int:
+        """The steps whose rewards the agents learn from in the whole budget."""
+        return self.budget
 
     # -- acting ------------------------------------------------------------------
     def greedy_actions(self) -> np.ndarray:
