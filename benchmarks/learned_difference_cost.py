@@ -2,8 +2,8 @@
 
 Whole Experiment runs (no MLflow, one thread, after a short warm-up run of each
 setting) of ``reward=difference`` on its default engine (the fused kernel where it
-runs), D on the eager engine, and ``reward=learned_difference`` (eager: its model is
-torch or numpy code), at each size; prints milliseconds per generation (rover) or per
+runs), D on the eager engine, and ``reward=learned_difference`` without its warm-up
+(eager: its model is torch or numpy code), at each size; prints milliseconds per generation (rover) or per
 1000 steps (bar) and the ratios to D's.
 
     python benchmarks/learned_difference_cost.py                  # ~4 minutes
@@ -20,14 +20,14 @@ SETTINGS = {  # (overrides, units of work per run, the unit's name)
     "rover100": (["experiment=rover100_paper", "learner.generations=2"], 2, "generation"),
 }
 CELLS = (("D", ["reward=difference"]), ("D eager", ["reward=difference", "learner.engine=eager"]),
-         ("learned", ["reward=learned_difference"]))
+         ("learned", ["reward=learned_difference", "approximator.warmup=0"]))  # every step differenced
 
 
 def timed(over: list[str]) -> tuple[float, str]:
     from difference_rewards import Experiment
     from difference_rewards.config import compose, to_config
 
-    cfg = to_config(compose(over + ["tracking.enabled=false", "progress=off", "log_every=1"]))
+    cfg = to_config(compose(over + ["tracking.enabled=false", "progress=off"]))
     start = time.perf_counter()
     result = Experiment(cfg, in_worker=True).run()  # in a worker: one thread, as a sweep's job
     return time.perf_counter() - start, result.engine.split(" ")[0]
