@@ -230,10 +230,10 @@ def test_a_checkpoint_whose_counts_cannot_be_is_refused(which):
 
 def test_the_fit_is_nan_not_a_huge_number_while_g_has_not_varied():
     domain = bar.BarDomain(N, K, C)
-    model = JointModel(JointModelConfig(), domain, n_trials=2)
+    model = JointModel(JointModelConfig(fit_rate=1.0), domain, n_trials=2)  # moments of this step alone
     out = _outcome(0, T=2)
     for _ in range(30):
-        model.fit(out)  # the same G every step
+        model.fit(out)  # the same G every step: its running variance is 0
     assert np.isnan(model.fit_metrics()["model_r2"]).all() and np.isfinite(model.fit_metrics()["model_mse"]).all()
 
 
