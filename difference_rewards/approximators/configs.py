@@ -49,6 +49,18 @@ class TableApproximatorConfig(ApproximatorConfig):
         checks.non_negative(f"{prefix}.default_action", self.default_action)
 
 
+def check_online_fit(cfg, prefix: str) -> None:
+    """The checks of a joint model's online fit, shared by the bar's and the rover's."""
+    checks.positive(f"{prefix}.hidden", cfg.hidden)
+    checks.rate(f"{prefix}.lr", cfg.lr)
+    checks.positive(f"{prefix}.replay", cfg.replay)
+    checks.positive(f"{prefix}.batch", cfg.batch)
+    checks.rate(f"{prefix}.fit_rate", cfg.fit_rate)
+    checks.non_negative(f"{prefix}.warmup", cfg.warmup)
+    checks.one_of(f"{prefix}.counterfactual", cfg.counterfactual, ("remove", "default"))
+    checks.non_negative(f"{prefix}.init_seed", cfg.init_seed)
+
+
 @dataclass
 class JointModelConfig(ApproximatorConfig):
     """One model G_hat(x) of G over the joint state per trial (the bar: the nights'
@@ -75,23 +87,16 @@ class JointModelConfig(ApproximatorConfig):
     init_seed: int = 0
 
     def validate(self, prefix: str = "approximator") -> None:
-        checks.positive(f"{prefix}.hidden", self.hidden)
-        checks.rate(f"{prefix}.lr", self.lr)
-        checks.positive(f"{prefix}.replay", self.replay)
-        checks.positive(f"{prefix}.batch", self.batch)
-        checks.rate(f"{prefix}.fit_rate", self.fit_rate)
-        checks.non_negative(f"{prefix}.warmup", self.warmup)
-        checks.one_of(f"{prefix}.counterfactual", self.counterfactual, ("remove", "default"))
+        check_online_fit(self, prefix)
         checks.non_negative(f"{prefix}.default_action", self.default_action)
-        checks.non_negative(f"{prefix}.init_seed", self.init_seed)
 
 
 @dataclass
 class PooledModelConfig(ApproximatorConfig):
     """One model G_hat(z) of G_t over the joint positions per trial (the rover), for
     ``reward=learned_difference`` (approximators/pooled.py): a sum-pooled Deep Sets
-    model, G_hat(z) = sum_j rho(1/N sum_i phi(z_i - p_j, |z_i - p_j|, V_j)), with
-    phi and rho two-layer tanh networks of ``hidden`` units.
+    model, G_hat(z) = sum_j rho(log(1/N sum_i exp(phi(z_i - p_j, |z_i - p_j|, V_j))))
+    (``pooling=log_sum``), with phi and rho two-layer tanh networks of ``hidden`` units.
 
     Each step the model gives every rover's difference, then takes one Adam step
     (``lr``) on ``batch`` samples drawn from the last ``replay`` team-steps (this
@@ -117,15 +122,8 @@ class PooledModelConfig(ApproximatorConfig):
     init_seed: int = 0
 
     def validate(self, prefix: str = "approximator") -> None:
-        checks.positive(f"{prefix}.hidden", self.hidden)
-        checks.rate(f"{prefix}.lr", self.lr)
-        checks.positive(f"{prefix}.replay", self.replay)
-        checks.positive(f"{prefix}.batch", self.batch)
-        checks.rate(f"{prefix}.fit_rate", self.fit_rate)
-        checks.non_negative(f"{prefix}.warmup", self.warmup)
-        checks.one_of(f"{prefix}.counterfactual", self.counterfactual, ("remove", "default"))
+        check_online_fit(self, prefix)
         checks.one_of(f"{prefix}.pooling", self.pooling, ("sum", "log_sum"))
-        checks.non_negative(f"{prefix}.init_seed", self.init_seed)
 
 
 @dataclass
