@@ -2,13 +2,14 @@
 
 Short runs on search seeds (1000 and up: never the seeds the results are reported
 on), over a grid of the model's size and learning rate (the bar) or its pooling and
-learning rate (the rover), beside G and D on the same seeds and budget. Each cell is one job of
+learning rate (the rover), or the POIs' neighbours pooled (100 rovers), beside G and D on the same seeds and budget. Each cell is one job of
 ``trials`` batched trials; two jobs run at once (one per core). Prints a Markdown
 table: the final G (mean over trials), the model's held-out R^2, the sign agreement
 of its differences with D's, and the job's seconds.
 
     python analysis/learned_difference_search.py --domain bar
     python analysis/learned_difference_search.py --domain rover --generations 150
+    python analysis/learned_difference_search.py --domain rover100 --generations 100 --trials 1
 """
 from __future__ import annotations
 
@@ -22,7 +23,10 @@ import numpy as np
 GRIDS = {
     "bar": {"approximator.hidden": [16, 32], "approximator.lr": [0.001, 0.003, 0.01]},
     "rover": {"approximator.pooling": ["sum", "log_sum"], "approximator.lr": [0.003, 0.01, 0.03]},
+    "rover100": {"approximator.neighbours": [2, 4, 8]},  # all 100 cost 15 s a generation
 }
+BASES = {"bar": ["domain=bar", "scale=quick"], "rover": ["domain=rover", "scale=quick"],
+         "rover100": ["experiment=rover100_paper"]}
 
 
 def run(over: list[str]) -> dict:
@@ -49,8 +53,8 @@ def main(argv=None) -> None:
     ap.add_argument("--generations", type=int, default=150, help="rover: generations per job")
     ap.add_argument("--steps", type=int, default=None, help="bar: learner steps per job (default: the quick scale's)")
     args = ap.parse_args(argv)
-    base = [f"domain={args.domain}", "scale=quick", f"trials={args.trials}", f"seed={args.seed}"]
-    if args.domain == "rover":
+    base = BASES[args.domain] + [f"trials={args.trials}", f"seed={args.seed}"]
+    if args.domain != "bar":
         base.append(f"learner.generations={args.generations}")
     elif args.steps:
         base.append(f"learner.steps={args.steps}")

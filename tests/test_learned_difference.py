@@ -131,10 +131,12 @@ def pooled_differences_of(values, out):
     return counterfactual_differences(values, out.info[0], out.info[1])
 
 
+@pytest.mark.parametrize("neighbours", [0, 2])
 @pytest.mark.parametrize("counterfactual", ["remove", "default"])
-def test_rover_one_pass_counterfactuals_equal_the_model_recomputed_without_each_rover(counterfactual):
+def test_rover_one_pass_counterfactuals_equal_the_model_recomputed_without_each_rover(counterfactual, neighbours):
     dom, out = _rover_outcome(1)
-    model = PooledModel(PooledModelConfig(counterfactual=counterfactual, hidden=8), dom, n_trials=2)
+    model = PooledModel(PooledModelConfig(counterfactual=counterfactual, hidden=8, neighbours=neighbours), dom,
+                        n_trials=2)
     for s in range(5):  # weights and moments away from their start
         model.fit(_rover_outcome(10 + s)[1])
     pos, pois = out.info[0], out.info[1]
@@ -148,6 +150,11 @@ def test_rover_one_pass_counterfactuals_equal_the_model_recomputed_without_each_
         brute = model.total(model.params, moved.reshape(R, M * N, N, 2), pois).reshape(R, M, N)
     sd, mean = model.var.sqrt()[:, None, None], model.mean[:, None, None]
     torch.testing.assert_close(learned, total.unsqueeze(-1) - (brute * sd + mean), rtol=1e-10, atol=1e-10)
+    if neighbours:  # the replay's kept nearest rovers give the model the fit sees
+        near = model.nearest(pos, pois)[1][:, :, :neighbours]
+        torch.testing.assert_close(model.total(model.params, pos, pois, near), model.total(model.params, pos, pois))
+    i = torch.arange(R * M).reshape(R, M) % N  # the factoredness measure's one rover a sample
+    torch.testing.assert_close(model.of_one(pos, i, pois), (total, learned.gather(2, i[..., None])[..., 0]))
 
 
 def test_rover_model_learns_g_t_and_its_differences_follow_d():
@@ -168,9 +175,11 @@ def test_rover_model_learns_g_t_and_its_differences_follow_d():
     assert np.corrcoef(learned.ravel().numpy(), dom.difference(out).ravel().numpy())[0, 1] > 0.7
 
 
-def test_rover_model_state_round_trips_so_a_resumed_run_continues_exactly():
+@pytest.mark.parametrize("neighbours", [0, 2])
+def test_rover_model_state_round_trips_so_a_resumed_run_continues_exactly(neighbours):
     dom, _ = _rover_outcome(0)
-    a, b = (PooledModel(PooledModelConfig(hidden=8, replay=32, batch=8), dom, n_trials=2) for _ in range(2))
+    a, b = (PooledModel(PooledModelConfig(hidden=8, replay=32, batch=8, neighbours=neighbours), dom, n_trials=2)
+            for _ in range(2))
     for s in range(12):
         a.fit(_rover_outcome(s)[1])
     b.load_state_dict({k: v.clone() for k, v in a.state_dict().items()})

@@ -106,8 +106,10 @@ class PooledModelConfig(ApproximatorConfig):
     ``remove`` the rover (its phi leaves the sums) or move it to the world's centre
     (``default``). ``pooling``: ``sum`` pools phi itself; ``log_sum`` pools exp(phi)
     and rho reads the log of the sum (a soft minimum or maximum over the rovers, still
-    a sum that a rover leaves by subtraction). ``init_seed``: the initial weights'
-    and the replay's stream.
+    a sum that a rover leaves by subtraction). ``neighbours``: k > 0 pools, for each
+    POI, only its k nearest rovers (scaled by 1/k; a locality prior that makes a step
+    cost ``k x P`` pairs, not ``N x P``); 0, or k >= N, pools every rover.
+    ``init_seed``: the initial weights' and the replay's stream.
     """
 
     name: str = "joint_rover"
@@ -119,11 +121,13 @@ class PooledModelConfig(ApproximatorConfig):
     warmup: int = 250
     counterfactual: str = "remove"
     pooling: str = "log_sum"
+    neighbours: int = 0
     init_seed: int = 0
 
     def validate(self, prefix: str = "approximator") -> None:
         check_online_fit(self, prefix)
         checks.one_of(f"{prefix}.pooling", self.pooling, ("sum", "log_sum"))
+        checks.non_negative(f"{prefix}.neighbours", self.neighbours)
 
 
 @dataclass

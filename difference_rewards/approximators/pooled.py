@@ -15,6 +15,12 @@ with phi and rho two-layer tanh networks (parameters ``[R, ...]``, one set per
 trial). The pooling is a sum (scaled by the fixed 1/N), so removing rover i takes
 its phi out of every s_j: the N counterfactuals cost one pass of rho over
 ``[N, P]`` pooled vectors, not N passes of the model.
+
+With ``neighbours = k`` (a locality prior, for many rovers) each s_j pools only the
+k rovers nearest POI j (scaled by 1/k). Removing rover i then changes only the s_j
+of the POIs it is among the k nearest of, where the (k+1)-th nearest takes its
+place: the counterfactuals cost ``k x P`` passes of rho, and phi runs on ``(k + 1) x
+P`` pairs a sample instead of ``N x P``.
 """
 from __future__ import annotations
 
@@ -42,6 +48,29 @@ def pooled_differences(terms: Tensor, rho, replaced: Tensor | None = None) -> tu
     if replaced is not None:
         without = without + replaced
     return total, rho(without).sum(-1)
+
+
+def per_sample(pois) -> tuple[Tensor, Tensor]:
+    """POI positions and values, ``[R, P, 2]`` and ``[R, P]`` (a trial's) or per sample ``[R, M,
+    P, 2]`` and ``[R, M, P]``, as ``[R, 1 or M, P, 2]`` and ``[R, 1 or M, P]``."""
+    poi_pos, poi_val = pois
+    if poi_pos.dim() == 3:
+        return poi_pos[:, None], poi_val[:, None]
+    return poi_pos, poi_val
+
+
+def smallest(x: Tensor, k: int) -> tuple[Tensor, Tensor]:
+    """The k smallest of each row of ``x [..., N]``, smallest first, and their indices:
+    ``topk``'s, by k passes of ``min`` (at k = 5 of N = 100, 2.5x faster than topk on one
+    CPU thread)."""
+    x = x.clone()
+    values, indices = [], []
+    for _ in range(k):
+        v, i = x.min(-1, keepdim=True)
+        values.append(v)
+        indices.append(i)
+        x.scatter_(-1, i, float("inf"))
+    return torch.cat(values, -1), torch.cat(indices, -1)
 
 
 def counterfactual_differences(values, pos: Tensor, pois) -> tuple[Tensor, Tensor]:
@@ -79,21 +108,44 @@ class PooledModel:
         self.replay_g = torch.zeros(R, cfg.replay, device=dev, dtype=dt)
         self.filled = 0
         self.rng = torch.Generator().manual_seed(cfg.init_seed + 1)
-        self.scale = 1.0 / N
+        self.k = cfg.neighbours if 0 < cfg.neighbours < N else 0  # 0: every rover in every sum
+        self.scale = 1.0 / (self.k or N)
+        # with neighbours: each replayed sample's k nearest rovers per POI, kept so a fit need not find them
+        self.buffers = ("mean", "var", "sq_err", "g_var", "replay_pos", "replay_g") + (("replay_near",) if self.k else ())
+        if self.k:
+            self.replay_near = torch.zeros(R, cfg.replay, self.k, domain.cfg.n_pois, device=dev,
+                                           dtype=torch.int16 if N <= 2 ** 15 else torch.int32)
         c = domain.cfg
         self.centre = torch.full((2,), c.world_size / 2, device=dev, dtype=dt)
         self.value_scale = max(c.poi_value_high, 1e-12)
 
     # -- the model ----------------------------------------------------------------
-    def features(self, pos: Tensor, pois) -> Tensor:
-        """Every rover-POI pair's inputs ``[R, M, N, P, 4]`` from positions ``[R, M, N, 2]``."""
-        poi_pos, poi_val = pois  # [R, P, 2] and [R, P], or per sample [R, M, P, 2] and [R, M, P]
-        if poi_pos.dim() == 3:
-            poi_pos, poi_val = poi_pos[:, None], poi_val[:, None]
-        off = (pos.unsqueeze(-2) - poi_pos.unsqueeze(-3)) / self.domain.cfg.world_size
+    def offsets(self, pos: Tensor, pois) -> tuple[Tensor, Tensor]:
+        """Every rover-POI offset ``[R, M, N, P, 2]`` (over the world's size) from positions
+        ``[R, M, N, 2]``, and the POIs' values ``[R, 1 or M, P]``."""
+        poi_pos, poi_val = per_sample(pois)
+        return (pos.unsqueeze(-2) - poi_pos.unsqueeze(-3)) / self.domain.cfg.world_size, poi_val
+
+    def inputs(self, off: Tensor, poi_val: Tensor) -> Tensor:
+        """phi's inputs ``[R, M, K, P, 4]`` from offsets ``[R, M, K, P, 2]``."""
         length = off.norm(dim=-1, keepdim=True)
         value = (poi_val / self.value_scale)[..., None, :, None].expand_as(length)
         return torch.cat([off, length, value], dim=-1)
+
+    def features(self, pos: Tensor, pois) -> Tensor:
+        """Every rover-POI pair's inputs ``[R, M, N, P, 4]`` from positions ``[R, M, N, 2]``."""
+        return self.inputs(*self.offsets(pos, pois))
+
+    def nearest(self, pos: Tensor, pois) -> tuple[Tensor, Tensor, Tensor]:
+        """The k + 1 rovers nearest each POI, nearest first: their inputs ``[R, M, k + 1, P,
+        4]``, indices ``[R, M, k + 1, P]`` and squared distances (over the world's size)."""
+        poi_pos, poi_val = per_sample(pois)
+        ws = self.domain.cfg.world_size  # POI-major [R, M, P, N], x and y apart: topk reads contiguous rows
+        dx = (pos[..., None, :, 0] - poi_pos[..., :, None, 0]) / ws
+        dy = (pos[..., None, :, 1] - poi_pos[..., :, None, 1]) / ws
+        d2, idx = smallest(dx * dx + dy * dy, self.k + 1)
+        off = torch.stack([dx.gather(-1, idx), dy.gather(-1, idx)], dim=-1).transpose(2, 3)
+        return self.inputs(off, poi_val), idx.transpose(2, 3), d2.transpose(2, 3)
 
     @staticmethod
     def _layer(x: Tensor, W: Tensor, b: Tensor) -> Tensor:
@@ -110,10 +162,14 @@ class PooledModel:
         return self._layer(h, p["U2"].unsqueeze(-1), p["c2"].unsqueeze(-1)).squeeze(-1)
 
     def terms(self, p: dict, pos: Tensor, pois) -> Tensor:
-        """Every rover-POI pair's pooled term ``[R, M, N, P, H]``, with the pooling's 1/N:
+        """Every rover-POI pair's pooled term ``[R, M, N, P, H]``."""
+        return self.pooled_terms(p, self.features(pos, pois))
+
+    def pooled_terms(self, p: dict, f: Tensor) -> Tensor:
+        """The pooled terms of inputs ``f [..., 4]``, with the pooling's 1/N (or 1/k):
         phi itself (``pooling=sum``), or exp(phi) (``log_sum``, whose rho reads the
         log of the sum: a soft minimum or maximum over the rovers)."""
-        out = self.phi(p, self.features(pos, pois))
+        out = self.phi(p, f)
         if self.cfg.pooling == "log_sum":
             out = out.clamp(-EXP_LIMIT, EXP_LIMIT).exp()
         return out * self.scale
@@ -124,26 +180,80 @@ class PooledModel:
             s = s.clamp(min=LOG_FLOOR).log()
         return self.rho(p, s)
 
-    def total(self, p: dict, pos: Tensor, pois) -> Tensor:
-        """G_hat at positions ``[R, M, N, 2]`` in standardized units, ``[R, M]``."""
-        return self.pooled_rho(p, self.terms(p, pos, pois).sum(2)).sum(-1)
+    def total(self, p: dict, pos: Tensor, pois, near: Tensor | None = None) -> Tensor:
+        """G_hat at positions ``[R, M, N, 2]`` in standardized units, ``[R, M]``; ``near``:
+        with neighbours, the k nearest rovers of each POI ``[R, M, k, P]``, if known."""
+        if not self.k:
+            terms = self.terms(p, pos, pois)
+        elif near is None:
+            terms = self.pooled_terms(p, self.nearest(pos, pois)[0][:, :, :self.k])
+        else:
+            poi_pos, poi_val = per_sample(pois)
+            R, M, N = pos.shape[:3]
+            at = pos.unsqueeze(3).expand(R, M, N, near.shape[-1], 2).gather(
+                2, near.long().unsqueeze(-1).expand(*near.shape, 2))  # [R, M, k, P, 2]
+            off = (at - poi_pos.unsqueeze(2)) / self.domain.cfg.world_size
+            terms = self.pooled_terms(p, self.inputs(off, poi_val))
+        return self.pooled_rho(p, terms.sum(2)).sum(-1)
 
     def values(self, pos: Tensor, pois) -> tuple[Tensor, Tensor]:
         """G_hat at ``pos`` ``[R, M]`` and with each rover removed (or moved) ``[R, M, N]``,
         in G's units."""
         p = self.params
+        if self.k:
+            return self.in_g_units(*self.neighbour_values(p, pos, pois)[:2])
         terms = self.terms(p, pos, pois)
         replaced = None
         if self.cfg.counterfactual == "default":
             replaced = self.terms(p, self.centre.expand(pos.shape[0], 1, 1, 2), pois)
-        total, without = pooled_differences(terms, lambda s: self.pooled_rho(p, s), replaced)
+        return self.in_g_units(*pooled_differences(terms, lambda s: self.pooled_rho(p, s), replaced))
+
+    def in_g_units(self, total: Tensor, without: Tensor) -> tuple[Tensor, Tensor]:
+        """``[R, M]`` and ``[R, M, N]`` from the model's standardized units to G's."""
         sd, mean = self.var.sqrt().to(total.dtype), self.mean.to(total.dtype)
         return total * sd[:, None] + mean[:, None], without * sd[:, None, None] + mean[:, None, None]
+
+    def neighbour_values(self, p: dict, pos: Tensor, pois) -> tuple[Tensor, Tensor, Tensor]:
+        """:meth:`values` with ``neighbours = k`` (standardized units), and the k nearest
+        rovers of each POI ``[R, M, k, P]``: a rover changes
+        POI j's sum only as one of its k nearest, where the (k+1)-th (or, moved, itself
+        at the centre, if nearer) takes its place; moved to the centre from outside
+        them, it pushes out the k-th where the centre is nearer than that."""
+        k = self.k
+        f, idx, d2 = self.nearest(pos, pois)
+        t = self.pooled_terms(p, f)  # [R, M, k + 1, P, H]
+        pooled = t[:, :, :k].sum(2)  # [R, M, P, H]
+        per_poi = self.pooled_rho(p, pooled)  # [R, M, P]
+        incoming = t[:, :, k]
+        outside = None  # each POI's change when a rover from outside its k moves to the centre
+        if self.cfg.counterfactual == "default":
+            fc, d2c = self.centre_inputs(pos.shape[0], pois)  # [R, 1, 1, P, 4], [R, 1, P]
+            tc = self.pooled_terms(p, fc).squeeze(2)  # [R, 1, P, H]
+            incoming = torch.where((d2c < d2[:, :, k]).unsqueeze(-1), tc, incoming)
+            pushed = self.pooled_rho(p, pooled - t[:, :, k - 1] + tc)
+            outside = torch.where(d2c < d2[:, :, k - 1], per_poi - pushed, torch.zeros_like(per_poi))
+        member = per_poi.unsqueeze(2) - self.pooled_rho(p, pooled.unsqueeze(2) - t[:, :, :k] + incoming.unsqueeze(2))
+        R, M, N = pos.shape[:3]
+        base = torch.zeros(R, M, N, device=pos.device, dtype=member.dtype)
+        if outside is not None:
+            member = member - outside.unsqueeze(2)  # counted once below for every rover
+            base = base + outside.sum(-1, keepdim=True)
+        diff = base.scatter_add(2, idx[:, :, :k].reshape(R, M, -1), member.reshape(R, M, -1))
+        total = per_poi.sum(-1)
+        return total, total.unsqueeze(-1) - diff, idx[:, :, :k]
+
+    def centre_inputs(self, R: int, pois) -> tuple[Tensor, Tensor]:
+        """The world's centre as a rover: inputs ``[R, 1, 1, P, 4]``, squared distances ``[R, 1, P]``."""
+        off, poi_val = self.offsets(self.centre.expand(R, 1, 1, 2), pois)
+        return self.inputs(off, poi_val), (off[..., 0] * off[..., 0] + off[..., 1] * off[..., 1])[:, :, 0]
 
     def of_one(self, pos: Tensor, i: Tensor, pois) -> tuple[Tensor, Tensor]:
         """G_hat at ``pos [R, M, N, 2]`` and rover ``i [R, M]``'s difference under it,
         each ``[R, M]``, in G's units (for the factoredness measure)."""
         p = self.params
+        if self.k:  # k x P rho passes give every rover's: take i's
+            total, without = self.values(pos, pois)
+            return total, total - without.gather(2, i.unsqueeze(-1)).squeeze(-1)
         terms = self.terms(p, pos, pois)  # [R, M, N, P, H]
         pooled = terms.sum(2)
         mine = torch.gather(terms, 2, i[:, :, None, None, None].expand(-1, -1, 1, *terms.shape[-2:])).squeeze(2)
@@ -159,14 +269,20 @@ class PooledModel:
         """Every rover's difference ``G_hat(z) - G_hat(z without i)`` ``[R, B, N]`` from the
         model before this step, which it is then fitted to."""
         pos, pois, _ = outcome.info
-        differences, total = counterfactual_differences(self.values, pos, pois)
-        self.fit(outcome, total)
-        return differences
+        if not self.k:
+            differences, total = counterfactual_differences(self.values, pos, pois)
+            self.fit(outcome, total)
+            return differences
+        total, without, near = self.neighbour_values(self.params, pos, pois)
+        total, without = self.in_g_units(total, without)
+        self.fit(outcome, total, near)
+        return total.unsqueeze(-1) - without
 
-    def fit(self, outcome, predicted: Tensor | None = None) -> None:
+    def fit(self, outcome, predicted: Tensor | None = None, near: Tensor | None = None) -> None:
         """Add this step's team-steps to the replay; one Adam step on a minibatch of it.
         ``predicted``: G_hat of this step's samples, as :meth:`values` gave it (else
-        computed here), for the held-out fit."""
+        computed here), for the held-out fit; ``near``: with neighbours, their k nearest
+        rovers of each POI (else found here)."""
         cfg = self.cfg
         pos, pois, _ = outcome.info
         g = outcome.G.detach()
@@ -184,15 +300,20 @@ class PooledModel:
         slots = (self.filled + torch.arange(keep, device=pos.device)) % cfg.replay
         self.replay_pos[:, slots] = pos[:, B - keep:].detach()
         self.replay_g[:, slots] = g[:, B - keep:]
+        if self.k:
+            if near is None:
+                near = self.nearest(pos, pois)[1][:, :, :self.k]
+            self.replay_near[:, slots] = near[:, B - keep:].to(self.replay_near.dtype)
         self.filled += keep
         pick = torch.randint(0, min(self.filled, cfg.replay), (cfg.batch,), generator=self.rng).to(pos.device)
         target = (self.replay_g[:, pick].double() - self.mean[:, None]) / self.var.sqrt()[:, None]
-        self._adam_step(self.replay_pos[:, pick], pois, target.to(pos.dtype))
+        near = self.replay_near[:, pick] if self.k else None
+        self._adam_step(self.replay_pos[:, pick], pois, target.to(pos.dtype), near)
 
-    def _adam_step(self, pos: Tensor, pois, target: Tensor) -> None:
+    def _adam_step(self, pos: Tensor, pois, target: Tensor, near: Tensor | None = None) -> None:
         with torch.enable_grad():
             p = {k: v.detach().requires_grad_() for k, v in self.params.items()}
-            loss = ((self.total(p, pos, pois) - target) ** 2).mean(-1).sum()  # each trial's own mean
+            loss = ((self.total(p, pos, pois, near) - target) ** 2).mean(-1).sum()  # each trial's own mean
             grads = torch.autograd.grad(loss, list(p.values()))
         self.updates += 1
         b1, b2, eps, lr = 0.9, 0.999, 1e-8, self.cfg.lr
@@ -214,7 +335,7 @@ class PooledModel:
     def state_dict(self) -> dict[str, Tensor]:
         state = {f"approximator/{k}": v for k, v in self.params.items()}
         state.update({f"approximator/adam_{k}_{i}": mv[i] for k, mv in self.adam.items() for i in (0, 1)})
-        for k in ("mean", "var", "sq_err", "g_var", "replay_pos", "replay_g"):
+        for k in self.buffers:
             state[f"approximator/{k}"] = getattr(self, k)
         state["approximator/counts"] = torch.tensor([self.filled, self.updates])
         state["approximator/rng"] = self.rng.get_state()
@@ -227,7 +348,7 @@ class PooledModel:
         for k, mv in self.adam.items():
             for i in (0, 1):
                 put(f"approximator/adam_{k}_{i}", mv[i])
-        for k in ("mean", "var", "sq_err", "g_var", "replay_pos", "replay_g"):
+        for k in self.buffers:
             put(f"approximator/{k}", getattr(self, k))
         filled, updates = (int(c) for c in state["approximator/counts"])
         if filled < 0 or updates < 0 or updates > filled:
