@@ -21,6 +21,7 @@ SETTINGS = {  # (overrides, units of work per run, the unit's name)
 }
 CELLS = (("D", ["reward=difference"]), ("D eager", ["reward=difference", "learner.engine=eager"]),
          ("learned", ["reward=learned_difference", "approximator.warmup=0"]))  # every step differenced
+NEIGHBOURS = {"rover100": 2}  # also timed with approximator.neighbours=k (the 100-rover runs' k)
 
 
 def timed(over: list[str]) -> tuple[float, str]:
@@ -49,16 +50,24 @@ def main(argv=None) -> None:
             if name == "rover100" and trials > 1:
                 continue  # seconds a generation already at one trial
             row = {}
-            for label, extra in CELLS:
+            for label, extra in cells(name):
                 cell = over + extra + [f"trials={trials}"]
                 warm = "learner.generations=1" if "rover" in name else "learner.steps=500"
                 timed([warm if x == over[1] else x for x in cell])
                 seconds, engine = timed(cell)
                 row[label] = (1000 * seconds / units, engine)
-            d, e, learned = (row[k][0] for k, _ in CELLS)
-            print(f"| {name}, ms per {unit} | {trials} | {d:.1f} ({row['D'][1]}) | {e:.1f} | {learned:.1f} | "
-                  f"{learned / d:.1f}x | {learned / e:.1f}x |", flush=True)
+            (d, d_engine), e = row.pop("D"), row.pop("D eager")[0]
+            for label, (learned, _) in row.items():
+                print(f"| {name}, ms per {unit} | {trials} | {d:.1f} ({d_engine}) | {e:.1f} | {label}: "
+                      f"{learned:.1f} | {learned / d:.1f}x | {learned / e:.1f}x |", flush=True)
 
+
+def cells(name: str) -> tuple:
+    """CELLS, and the learned difference with the setting's neighbours, if it has them."""
+    if name not in NEIGHBOURS:
+        return CELLS
+    k = NEIGHBOURS[name]
+    return CELLS + ((f"learned, neighbours {k}", CELLS[-1][1] + [f"approximator.neighbours={k}"]),)
 
 if __name__ == "__main__":
     main()

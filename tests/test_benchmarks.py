@@ -48,7 +48,9 @@ def test_every_rover_benchmark_cell_times_the_same_trial_generations():
 @pytest.mark.parametrize("setting", sorted(learned_difference_cost.SETTINGS))
 def test_the_learned_difference_cost_cells_are_the_settings_they_name(setting):
     over, _, _ = learned_difference_cost.SETTINGS[setting]
-    for label, extra in learned_difference_cost.CELLS:
+    for label, extra in learned_difference_cost.cells(setting):
         cfg = validate(to_config(compose(over + extra)))
-        assert cfg.reward.name == ("learned_difference" if label == "learned" else "difference")
+        assert cfg.reward.name == ("learned_difference" if label.startswith("learned") else "difference")
+        assert getattr(cfg.approximator, "neighbours", 0) == learned_difference_cost.NEIGHBOURS.get(setting, 0) * (
+            "neighbours" in label)
         assert (cfg.learner.engine == "eager") == (label == "D eager") or cfg.domain.name == "bar"
