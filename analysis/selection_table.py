@@ -44,7 +44,9 @@ OWN = {"global": "G", "difference": "D", "approx_difference": "D_hat", "fitness_
        "learned_difference": "D_learned"}  # selection keys
 CRITIC_UNUSED = ("approximator.counterfactual_state", "approximator.signal", "approximator.subtract")
 READING = ("approximator.scope", "approximator.counterfactual_state", "approximator.signal", "approximator.subtract",
-           "approximator.hidden", "approximator.lr", "approximator.neighbours", "approximator.warmup")
+           "approximator.hidden", "approximator.lr", "approximator.counterfactual", "approximator.pooling",
+           "approximator.default_action", "approximator.neighbours", "approximator.warmup")
+AT_DEFAULT = {"approximator.neighbours": "0"}  # options added later: runs from before have no such param
 
 
 def per_seed(run, name):
@@ -72,7 +74,8 @@ for r in runs:
     reward = p["reward.name"]
     reading = READING + (("reward.aggregate",) if reward == "fitness_critic" else ())
     label = {"global": "G", "difference": "D"}.get(reward, OWN.get(reward, reward) + " " + ", ".join(
-        f"{k.split('.')[1]}={p[k]}" for k in reading if k in p and not (reward == "fitness_critic" and k in CRITIC_UNUSED)))
+        f"{k.split('.')[1]}={p[k]}" for k in reading if k in p and p[k] != AT_DEFAULT.get(k)
+        and not (reward == "fitness_critic" and k in CRITIC_UNUSED)))
     group = (p.get("domain.n_rovers"), p.get("domain.radius", "None"), p.get("learner.action_noise", "0.0"),
              p.get("domain.aggregate", "sum"))
     rows.append(dict(label=label, reward=reward, group=group, G=per_seed(r, "G"),

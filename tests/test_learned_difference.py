@@ -14,6 +14,7 @@ from conftest import dr_train
 from difference_rewards.approximators.configs import JointModelConfig, PooledModelConfig
 from difference_rewards.approximators.joint import JointModel, counterfactual_differences as bar_differences
 from difference_rewards.approximators.pooled import PooledModel, counterfactual_differences
+from difference_rewards.config import check, compose
 from difference_rewards.domains import bar, rover
 from difference_rewards.domains.configs import RoverConfig
 from difference_rewards.domains.rover import RoverDomain
@@ -235,6 +236,28 @@ def test_a_checkpoint_whose_counts_cannot_be_is_refused(which):
         state["approximator/counts"] = np.array(counts)
         with pytest.raises(ValueError, match="approximator/counts says"):
             model.load_state_dict(state)
+
+
+def test_a_checkpoint_whose_nearest_rovers_are_not_this_models_is_refused_by_name():
+    dom, out = _rover_outcome(0)
+    model = PooledModel(PooledModelConfig(hidden=4, replay=16, neighbours=2), dom, n_trials=2)
+    model.fit(out)
+    good = model.state_dict()
+    all_pooled = PooledModel(PooledModelConfig(hidden=4, replay=16), dom, n_trials=2).state_dict()
+    for state, needle in ((all_pooled, "missing.*neighbours=0, not 2"),
+                          ({**good, "approximator/replay_near": good["approximator/replay_near"][:, :, :1]}, "shape"),
+                          ({**good, "approximator/replay_near": good["approximator/replay_near"].float()}, "float"),
+                          ({**good, "approximator/replay_near": good["approximator/replay_near"] + 6}, "0 to 5"),
+                          ({**good, "approximator/replay_near": good["approximator/replay_near"] - 1}, "from -1")):
+        with pytest.raises(ValueError, match=needle):
+            model.load_state_dict(state)
+
+
+def test_the_neighbours_option_at_its_default_leaves_the_digests_of_earlier_runs():
+    """A finished run, or a checkpoint, of the code before the option still counts."""
+    for over, digest in ((["domain=rover"], "6b0156535c8fa693"), (["experiment=rover100_paper"], "1d96b8ff3acc0a1f")):
+        assert check(compose(over + ["reward=learned_difference"])).digest == digest
+        assert check(compose(over + ["reward=learned_difference", "approximator.neighbours=2"])).digest != digest
 
 
 def test_the_fit_is_nan_not_a_huge_number_while_g_has_not_varied():

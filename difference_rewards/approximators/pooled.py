@@ -59,10 +59,19 @@ def per_sample(pois) -> tuple[Tensor, Tensor]:
     return poi_pos, poi_val
 
 
+def sums_of_the_others(t: Tensor) -> Tensor:
+    """``out[:, :, r] = sum of t[:, :, s] over s != r`` for ``t [R, M, k, ...]``, from prefix and
+    suffix sums (no subtraction, so no cancellation where one term dominates)."""
+    zero = torch.zeros_like(t[:, :, :1])
+    before = torch.cat([zero, t[:, :, :-1].cumsum(2)], dim=2)
+    after = torch.cat([t.flip(2).cumsum(2).flip(2)[:, :, 1:], zero], dim=2)
+    return before + after
+
+
 def smallest(x: Tensor, k: int) -> tuple[Tensor, Tensor]:
     """The k smallest of each row of ``x [..., N]``, smallest first, and their indices:
-    ``topk``'s, by k passes of ``min`` (at k = 5 of N = 100, 2.5x faster than topk on one
-    CPU thread)."""
+    ``topk``'s, by k passes of ``min``: on one CPU thread, rows of N = 100, best of 5
+    (``torch.topk`` / this): 3.0x at k = 3 (``neighbours=2``), 1.6x at k = 5, 1.0x at k = 9."""
     x = x.clone()
     values, indices = [], []
     for _ in range(k):
@@ -224,15 +233,16 @@ class PooledModel:
         t = self.pooled_terms(p, f)  # [R, M, k + 1, P, H]
         pooled = t[:, :, :k].sum(2)  # [R, M, P, H]
         per_poi = self.pooled_rho(p, pooled)  # [R, M, P]
-        incoming = t[:, :, k]
+        others = sums_of_the_others(t[:, :, :k])  # each pool without rank r, added up, not subtracted:
+        incoming = t[:, :, k]  # a pool of exp(phi) that one term dominates loses float32's digits to pool - t_r
         outside = None  # each POI's change when a rover from outside its k moves to the centre
         if self.cfg.counterfactual == "default":
             fc, d2c = self.centre_inputs(pos.shape[0], pois)  # [R, 1, 1, P, 4], [R, 1, P]
             tc = self.pooled_terms(p, fc).squeeze(2)  # [R, 1, P, H]
             incoming = torch.where((d2c < d2[:, :, k]).unsqueeze(-1), tc, incoming)
-            pushed = self.pooled_rho(p, pooled - t[:, :, k - 1] + tc)
+            pushed = self.pooled_rho(p, others[:, :, k - 1] + tc)
             outside = torch.where(d2c < d2[:, :, k - 1], per_poi - pushed, torch.zeros_like(per_poi))
-        member = per_poi.unsqueeze(2) - self.pooled_rho(p, pooled.unsqueeze(2) - t[:, :, :k] + incoming.unsqueeze(2))
+        member = per_poi.unsqueeze(2) - self.pooled_rho(p, others + incoming.unsqueeze(2))
         R, M, N = pos.shape[:3]
         base = torch.zeros(R, M, N, device=pos.device, dtype=member.dtype)
         if outside is not None:
@@ -286,9 +296,11 @@ class PooledModel:
         cfg = self.cfg
         pos, pois, _ = outcome.info
         g = outcome.G.detach()
+        if self.k and near is None:
+            near = self.nearest(pos, pois)[1][:, :, :self.k]
         if predicted is None:
             sd = self.var.sqrt().to(pos.dtype)
-            predicted = self.total(self.params, pos, pois) * sd[:, None] + self.mean.to(pos.dtype)[:, None]
+            predicted = self.total(self.params, pos, pois, near) * sd[:, None] + self.mean.to(pos.dtype)[:, None]
         gd, rate = g.double(), cfg.fit_rate
         self.sq_err += rate * (((predicted.double() - gd) ** 2).mean(-1) - self.sq_err)
         self.mean += rate * (gd.mean(-1) - self.mean)
@@ -301,8 +313,6 @@ class PooledModel:
         self.replay_pos[:, slots] = pos[:, B - keep:].detach()
         self.replay_g[:, slots] = g[:, B - keep:]
         if self.k:
-            if near is None:
-                near = self.nearest(pos, pois)[1][:, :, :self.k]
             self.replay_near[:, slots] = near[:, B - keep:].to(self.replay_near.dtype)
         self.filled += keep
         pick = torch.randint(0, min(self.filled, cfg.replay), (cfg.batch,), generator=self.rng).to(pos.device)
@@ -341,6 +351,22 @@ class PooledModel:
         state["approximator/rng"] = self.rng.get_state()
         return state
 
+    def check_near(self, near) -> None:
+        """A checkpoint's ``replay_near``: this model's shape, whole numbers, rover indices."""
+        want, N = tuple(self.replay_near.shape), self.domain.n_agents
+        if near is None:
+            raise ValueError(f"approximator/replay_near is missing: the checkpoint was written with "
+                             f"approximator.neighbours=0, not {self.k}")
+        near = torch.as_tensor(near)
+        if tuple(near.shape) != want:
+            raise ValueError(f"approximator/replay_near has shape {tuple(near.shape)}, not {want} (trials, replay, "
+                             f"neighbours, POIs): the checkpoint was written with other settings")
+        if near.is_floating_point() or near.is_complex() or near.dtype == torch.bool:
+            raise ValueError(f"approximator/replay_near holds {near.dtype}, not rover indices")
+        if near.numel() and (int(near.min()) < 0 or int(near.max()) >= N):
+            raise ValueError(f"approximator/replay_near holds rover indices from {int(near.min())} to "
+                             f"{int(near.max())}; this domain's are 0 to {N - 1}")
+
     def load_state_dict(self, state) -> None:
         put = lambda key, like: like.copy_(torch.as_tensor(state[key], device=like.device, dtype=like.dtype))  # noqa: E731
         for k, w in self.params.items():
@@ -348,6 +374,8 @@ class PooledModel:
         for k, mv in self.adam.items():
             for i in (0, 1):
                 put(f"approximator/adam_{k}_{i}", mv[i])
+        if self.k:
+            self.check_near(state.get("approximator/replay_near"))
         for k in self.buffers:
             put(f"approximator/{k}", getattr(self, k))
         filled, updates = (int(c) for c in state["approximator/counts"])
