@@ -5,7 +5,7 @@ and ``learned_difference`` runs of one setting (a sweep such as the one below), 
 writes to ``--out``: the learning curves (mean G per reward, +-1 SEM band), the
 converged G per reward (the mean of each trial's last tenth of points), the ratios
 D_learned/D, D_learned/G and D/G with 95% percentile-bootstrap intervals (trials
-resampled; shown from 10 trials a group), and the model's fit, its differences' agreement with
+resampled; shown from 10 trials a group, or ``--interval-from``), and the model's fit, its differences' agreement with
 D and, where the runs measured them, the selection, factoredness and learnability at
 the end, as means over trials.
 
@@ -54,6 +54,9 @@ def main(argv=None) -> None:
     ap.add_argument("--tracking-uri", default=None, help="the store (default: the default sqlite store)")
     ap.add_argument("--out", default="analysis/out", help="folder for the figure and tables")
     ap.add_argument("--title", default=None)
+    ap.add_argument("--interval-from", type=int, default=analysis.MIN_INTERVAL_N, metavar="N",
+                    help="show the ratios' bootstrap intervals from N trials a group (default %(default)s; "
+                         "fewer trials give a rougher interval)")
     args = ap.parse_args(argv)
     uri = store_uri(args.tracking_uri or DEFAULT_URI)
     if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
@@ -72,7 +75,7 @@ def main(argv=None) -> None:
     fig.tight_layout()
     for ext in ("png", "pdf"):
         fig.savefig(out / f"{args.experiment}.{ext}", dpi=300)
-    tables = analysis.summary(curves, rewards=REWARDS, pairs=PAIRS)
+    tables = analysis.summary(curves, rewards=REWARDS, pairs=PAIRS, min_n=args.interval_from)
     ends = end_values(uri, args.experiment)
     text = "\n\n".join([analysis.markdown_table(tables["per_reward"]),
                         analysis.markdown_table(tables["ratios"].drop(columns=["ci_low", "ci_high"])),

@@ -46,6 +46,15 @@ def test_no_interval_rests_on_fewer_than_10_trials():
     assert analysis.interval_text(full[1], full[2], 10).startswith("[")
 
 
+def test_an_interval_from_fewer_trials_is_shown_only_when_asked_for():
+    num, den = np.array([700.0, 625.0, 708.0, 630.0, 728.0]), np.array([532.0, 428.0, 491.0, 436.0, 546.0])
+    assert math.isnan(analysis.bootstrap_ratio(num, den)[1])
+    ratio, lo, hi = analysis.bootstrap_ratio(num, den, min_n=5)
+    assert lo < ratio < hi and hi - lo > 0.1  # five trials a group: a wide interval, around the ratio
+    assert analysis.interval_text(lo, hi, 5, min_n=5).startswith("[")
+    assert math.isnan(analysis.bootstrap_ratio(num[:1], den[:1], min_n=0)[1])  # one trial: no interval at all
+
+
 def test_learning_speed_is_the_first_step_at_90_percent():
     mean = pd.DataFrame({"step": [10, 20, 30, 40], "mean": [1.0, 5.0, 9.0, 10.0]})
     assert analysis.learning_speed(mean, final=10.0) == 30

@@ -54,16 +54,16 @@ def converged(curves: pd.DataFrame, tail: float = 0.1) -> pd.DataFrame:
 
 
 def bootstrap_ratio(num: np.ndarray, den: np.ndarray, n_boot: int = 10_000, seed: int = 0,
-                    level: float = 0.95) -> tuple[float, float, float]:
+                    level: float = 0.95, min_n: int = MIN_INTERVAL_N) -> tuple[float, float, float]:
     """mean(num) / mean(den) with a percentile bootstrap CI, trials resampled per group.
 
     NaN (all three) when either group is empty; the interval NaN when either group has
-    fewer than ``MIN_INTERVAL_N`` trials (see :func:`interval_text`).
+    fewer than ``min_n`` trials (see :func:`interval_text`).
     """
     num, den = np.asarray(num, float), np.asarray(den, float)
     if num.size == 0 or den.size == 0:
         return float("nan"), float("nan"), float("nan")
-    if min(num.size, den.size) < MIN_INTERVAL_N:
+    if min(num.size, den.size) < max(min_n, 2):
         return float(num.mean() / den.mean()), float("nan"), float("nan")
     rng = np.random.default_rng(seed)
     a = rng.choice(num, (n_boot, num.size)).mean(1)
@@ -74,10 +74,10 @@ def bootstrap_ratio(num: np.ndarray, den: np.ndarray, n_boot: int = 10_000, seed
     return float(num.mean() / den.mean()), float(lo), float(hi)
 
 
-def interval_text(lo: float, hi: float, n: int, digits: int = 3) -> str:
-    """``[lo, hi]``, or "n too small" where the interval rests on fewer than ``MIN_INTERVAL_N`` trials."""
-    if n < MIN_INTERVAL_N or not (np.isfinite(lo) and np.isfinite(hi)):
-        return f"{TOO_FEW} (n = {n})" if n < MIN_INTERVAL_N else "-"
+def interval_text(lo: float, hi: float, n: int, digits: int = 3, min_n: int = MIN_INTERVAL_N) -> str:
+    """``[lo, hi]``, or "n too small" where the interval rests on fewer than ``min_n`` trials."""
+    if n < max(min_n, 2) or not (np.isfinite(lo) and np.isfinite(hi)):
+        return f"{TOO_FEW} (n = {n})" if n < max(min_n, 2) else "-"
     return f"[{lo:.{digits}g}, {hi:.{digits}g}]"
 
 
@@ -93,9 +93,9 @@ def learning_speed(mean_curve: pd.DataFrame, final: float, fraction: float = 0.9
     return float(hit["step"].iloc[0]) if len(hit) else float("nan")
 
 
-def summary(curves: pd.DataFrame, rewards=REWARDS, pairs=PAIRS) -> dict:
+def summary(curves: pd.DataFrame, rewards=REWARDS, pairs=PAIRS, min_n: int = MIN_INTERVAL_N) -> dict:
     """Converged performance per reward, the ratios ``pairs`` (default: the paper's) with
-    95% bootstrap CIs, and the steps to 90% of the final value."""
+    95% bootstrap CIs (from ``min_n`` trials a group), and the steps to 90% of the final value."""
     conv = converged(curves)
     stats = mean_sem(curves)
     per_reward = []
@@ -111,8 +111,8 @@ def summary(curves: pd.DataFrame, rewards=REWARDS, pairs=PAIRS) -> dict:
     for a, b in pairs:
         num = conv.loc[conv.reward == a, "value"].to_numpy()
         den = conv.loc[conv.reward == b, "value"].to_numpy()
-        ratio, lo, hi = bootstrap_ratio(num, den)
+        ratio, lo, hi = bootstrap_ratio(num, den, min_n=min_n)
         ratios.append({"ratio": f"{label(a)}/{label(b)}", "value": ratio, "ci_low": lo, "ci_high": hi,
-                       "95% interval": interval_text(lo, hi, min(num.size, den.size)),
+                       "95% interval": interval_text(lo, hi, min(num.size, den.size), min_n=min_n),
                        "trials": f"{num.size}/{den.size}"})
     return {"per_reward": pd.DataFrame(per_reward), "ratios": pd.DataFrame(ratios)}
