@@ -206,20 +206,20 @@ def test_points_sent_before_a_kill_saved_their_checkpoint_are_not_sent_twice(tmp
 
 @pytest.mark.slow
 def test_a_default_dr_train_interrupted_at_a_random_moment_continues_into_the_same_run(tmp_path, store):
-    """A long run with every default but a shorter checkpoint_seconds (15, for CI's
+    """A long run with every default but a shorter checkpoint_seconds (4, for CI's
     minutes; the path is the default's): Ctrl-C at a random moment after the first
     timed checkpoint, then the same command again."""
-    args = ["seed=31", "learner.steps=2500000", "checkpoint_seconds=15", f"tracking.uri={store}"]
+    args = ["seed=31", "learner.steps=5000000", "checkpoint_seconds=4", f"tracking.uri={store}"]
     cmd = [sys.executable, "-m", "difference_rewards", *args]
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "CI": "true", "MLFLOW_DISABLE_TELEMETRY": "true"}
     first = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    # it trains for about 40 s on a quiet 2-core machine (longer under load); the first timed
-    # checkpoint comes 15 s into training: Ctrl-C at a random moment of the 5 s after it
+    # it trains for 22 s on a quiet AVX-512 core (about 80 s on a slower one); the first timed
+    # checkpoint comes 4 s into training: Ctrl-C at a random moment of the 4 s after it
     deadline = time.monotonic() + 300
     while not list((tmp_path / ".dr-state").glob("*.npz")) and first.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
     assert first.poll() is None, "the run ended before its first timed checkpoint"
-    wait = random.uniform(0, 5)
+    wait = random.uniform(0, 4)
     time.sleep(wait)
     first.send_signal(signal.SIGINT)
     out, err = first.communicate(timeout=60)
@@ -233,12 +233,12 @@ def test_a_default_dr_train_interrupted_at_a_random_moment_continues_into_the_sa
     assert run.info.status == "FINISHED"
     for name in ("G", "G_greedy"):
         steps = [m.step for m in c.get_metric_history(run.info.run_id, name)]
-        assert sorted(steps) == list(range(1000, 2_500_001, 1000)), name  # every logged step, exactly once
+        assert sorted(steps) == list(range(1000, 5_000_001, 1000)), name  # every logged step, exactly once
 
 
 @pytest.mark.slow
 def test_an_interrupt_before_any_checkpoint_says_the_rerun_starts_over(tmp_path, store):
-    cmd = [sys.executable, "-m", "difference_rewards", "learner.steps=2000000", f"tracking.uri={store}"]
+    cmd = [sys.executable, "-m", "difference_rewards", "learner.steps=6000000", f"tracking.uri={store}"]  # outlasts the 8 s
     first = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                              env={**os.environ, "CI": "true", "MLFLOW_DISABLE_TELEMETRY": "true"})
     time.sleep(8)  # started (about 3 s of imports), well before checkpoint_seconds
