@@ -103,9 +103,16 @@ class Proc:
         return self.p.returncode, "\n".join(self.out), "\n".join(self.err)
 
     def interrupt(self):
+        """Ctrl-C, then its exit; one that has not ended 20 s later is killed (so the
+        fixture leaks no process) and its exit is None, which the SIGINT test reports."""
         if self.p.poll() is None:
             self.p.send_signal(signal.SIGINT)
-        return self.finish(20)
+        try:
+            return self.finish(20)
+        except subprocess.TimeoutExpired:
+            self.p.kill()
+            self.p.wait(10)
+            return None, "\n".join(self.out), "\n".join(self.err) + "\n(no exit within 20 s of SIGINT: killed)"
 
 
 def _params(tmp, robot, index, key):
@@ -174,7 +181,9 @@ def _offer(env, robots_dir, data: bytes = b"", text: str | None = None):
 
 
 def _attacker(env, *args):
-    return Proc([sys.executable, str(ROOT / "tests" / "ros2_attacker.py"), *map(str, args)], env)
+    proc = Proc([sys.executable, str(ROOT / "tests" / "ros2_attacker.py"), *map(str, args)], env)
+    proc.tool = True  # the test's own hostile node, not one of the robot stack's
+    return proc
 
 
 def _peak_rss_mib(pid):
@@ -314,7 +323,8 @@ def scenario(trained_bundle, ros_env, tmp_path_factory):
         r["after_v8_again"] = time.monotonic()
         _goals_after(world, r["after_v8_again"] + 0.5)
     finally:
-        r["exits"] = {**ended, **{name: p.interrupt() for name, p in nodes.items()}}
+        r["exits"] = {**ended, **{name: p.interrupt() for name, p in nodes.items() if not getattr(p, "tool", False)}}
+        r["tool_exits"] = {name: p.interrupt() for name, p in nodes.items() if getattr(p, "tool", False)}
     r["goals"], r["sensors"] = world.events("goal"), world.events("sensors")
     return r
 
