@@ -17,6 +17,7 @@ import numpy as np
 from mlflow.tracking import MlflowClient
 
 from difference_rewards.analysis import bootstrap_ratio
+from difference_rewards.config.digest import ADDED_LATER
 from difference_rewards.tracking.preflight import TrackingStoreError, require_store
 
 if not 3 <= len(sys.argv) <= 4:
@@ -46,7 +47,8 @@ CRITIC_UNUSED = ("approximator.counterfactual_state", "approximator.signal", "ap
 READING = ("approximator.scope", "approximator.counterfactual_state", "approximator.signal", "approximator.subtract",
            "approximator.hidden", "approximator.lr", "approximator.counterfactual", "approximator.pooling",
            "approximator.default_action", "approximator.neighbours", "approximator.warmup")
-AT_DEFAULT = {"approximator.neighbours": "0"}  # options added later: runs from before have no such param
+# options added later, at their defaults: runs from before have no such param, so the label leaves them out
+AT_DEFAULT = {f"{group}.{key}": str(value) for group, keys in ADDED_LATER.items() for key, value in keys.items()}
 
 
 def per_seed(run, name):

@@ -19,7 +19,7 @@ its phi out of every s_j: the N counterfactuals cost one pass of rho over
 With ``neighbours = k`` (a locality prior, for many rovers) each s_j pools only the
 k rovers nearest POI j (scaled by 1/k). Removing rover i then changes only the s_j
 of the POIs it is among the k nearest of, where the (k+1)-th nearest takes its
-place: the counterfactuals cost ``k x P`` passes of rho, and phi runs on ``(k + 1) x
+place: the counterfactuals cost ``(k + 1) x P`` passes of rho, and phi runs on ``(k + 1) x
 P`` pairs a sample instead of ``N x P``.
 """
 from __future__ import annotations
@@ -194,9 +194,9 @@ class PooledModel:
         with neighbours, the k nearest rovers of each POI ``[R, M, k, P]``, if known."""
         if not self.k:
             terms = self.terms(p, pos, pois)
-        elif near is None:
-            terms = self.pooled_terms(p, self.nearest(pos, pois)[0][:, :, :self.k])
         else:
+            if near is None:
+                near = self.nearest(pos, pois)[1][:, :, :self.k]
             poi_pos, poi_val = per_sample(pois)
             R, M, N = pos.shape[:3]
             at = pos.unsqueeze(3).expand(R, M, N, near.shape[-1], 2).gather(
@@ -261,7 +261,7 @@ class PooledModel:
         """G_hat at ``pos [R, M, N, 2]`` and rover ``i [R, M]``'s difference under it,
         each ``[R, M]``, in G's units (for the factoredness measure)."""
         p = self.params
-        if self.k:  # k x P rho passes give every rover's: take i's
+        if self.k:  # (k + 1) x P rho passes give every rover's: take i's
             total, without = self.values(pos, pois)
             return total, total - without.gather(2, i.unsqueeze(-1)).squeeze(-1)
         terms = self.terms(p, pos, pois)  # [R, M, N, P, H]
