@@ -7,7 +7,9 @@ import pytest
 
 from conftest import check_figure_outputs, dr_train
 from difference_rewards import analysis
-from difference_rewards.commands.sweep import dr_train_args
+from difference_rewards.commands.sweep import dr_train_args, known_sweeps
+from difference_rewards.config import check, compose
+from difference_rewards.runtime.sweep import expand_sweep
 
 
 def frame(rows):
@@ -80,6 +82,21 @@ def test_sweep_commands_cover_rewards_times_trials():
     assert "seed=0,25,50,75" in dr_train_args("figure2", "paper")[0]
 
 
+@pytest.mark.parametrize("sweep", known_sweeps())
+def test_every_job_of_every_sweep_spec_composes_and_validates(sweep):
+    """Each spec at its paper scale (the hours-long one; the other scales differ in
+    trials and budgets only): every job's config, on its first seed, passes the checks
+    a worker runs, so no sweep fails on a spec error hours in."""
+    jobs = 0
+    for multirun in dr_train_args(sweep, "paper"):
+        overrides = [o if not o.startswith("seed=") else o.split(",")[0] for o in multirun[1:]
+                     if not o.startswith("hydra.")]
+        for job in expand_sweep(overrides):
+            check(compose(job))
+            jobs += 1
+    assert jobs >= len(dr_train_args(sweep, "paper"))
+
+
 def test_factoredness_sweep_runs_D_once_and_D_hat_per_capacity():
     d, d_hat = dr_train_args("factoredness", "quick")
     sizes = "experiment=study_rovers100,study_rovers50,study_rovers20,study_rovers10,study_rovers5"
@@ -92,7 +109,7 @@ def test_factoredness_sweep_runs_D_once_and_D_hat_per_capacity():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sweep", ["figure3", "figure4"])  # figure2: tests/test_wheel.py, from the wheel
+@pytest.mark.parametrize("sweep", ["figure3"])  # figure2: tests/test_wheel.py, from the wheel; the rest below
 def test_smoke_sweep_and_its_notebook(sweep, tmp_path, store, capfd):
     from difference_rewards.commands.figures import run_notebook
 

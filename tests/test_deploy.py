@@ -2,7 +2,9 @@
 import json
 import math
 import shutil
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -260,3 +262,17 @@ def test_push_refuses_bad_arguments_and_a_python_without_rclpy(trained, monkeypa
     assert main(["push", b, "--robots", "robot1"]) == 2
     err = capsys.readouterr().err
     assert "rclpy" in err and "difference-rewards[ros]" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("code", [0, 1])
+def test_a_ros_shutdown_that_hangs_ends_the_command_with_its_own_code_after_all_is_said(code):
+    """DDS can hang in its shutdown (ros2/rclpy#944 and kin): push and status say
+    everything first, then give the shutdown CLOSE_SECONDS and exit with their code."""
+    script = (f"import sys, time\nfrom dr_deploy import fleet\nfleet.CLOSE_SECONDS = 1.0\n"
+              f"fleet._OPEN.append(lambda: time.sleep(60))\nprint('robot1: accepted')\nfleet.finish({code})\n"
+              f"print('not reached')\n")
+    t = time.monotonic()
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=30)
+    assert time.monotonic() - t < 20
+    assert done.returncode == code and done.stdout == "robot1: accepted\n"
+    assert done.stderr.strip() == "dr-deploy: ROS 2 did not shut down within 1 s; exiting without it"

@@ -80,7 +80,7 @@ def test_a_misspelt_option_in_a_sweep_is_refused_before_anything_is_recorded(tmp
     proc = dr_train(["-m", "reward=diference,global", "scale=smoke"], tmp_path)
     assert proc.returncode == 2
     assert proc.stderr == ("error: invalid override: no config 'reward/diference'; available: approx_difference, "
-                           "difference, fitness_critic, global, learned_difference\n"), proc.stderr
+                           "difference, dpp, fitness_critic, global, learned_difference\n"), proc.stderr
     # refused in the parent: no store, no sweep folder, no worker started
     assert not (tmp_path / "mlflow.db").exists() and not (tmp_path / "multirun").exists()
 

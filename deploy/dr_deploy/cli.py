@@ -24,6 +24,7 @@ from difference_rewards.tracking.preflight import require_store
 from dr_robot.bundle import BundleError, Limits
 from dr_robot.topics import check_robot
 
+from . import fleet
 from .export import export
 from .push import checked_archive, push, status
 from .registry import DeployError, history, promote
@@ -97,7 +98,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    return command(f"dr-deploy {args.command}", bad_input=(DeployError, BundleError))(_run)(args)
+    code = command(f"dr-deploy {args.command}", bad_input=(DeployError, BundleError))(_run)(args)
+    fleet.finish(code)  # after push or status: shut ROS 2 down, bounded, once all is said
+    return code
 
 
 def _run(args) -> int:
@@ -207,7 +210,7 @@ def _push(args) -> int:
     def refused(robot, why):
         print(f"{robot}: refused {why}", file=sys.stderr, flush=True)
 
-    asked = push(data, robots, keys, args.timeout, args.domain_id, said, refused)
+    asked = push(data, robots, keys, args.timeout, args.domain_id, said, refused, keep_open=True)
     failed = [r for r, a in asked.items() if a.answer is None or a.answer.state != "accepted"]
     for r in failed:
         a = asked[r]
@@ -222,7 +225,7 @@ def _push(args) -> int:
 
 def _status(args) -> int:
     robots, keys = _asking(args)
-    asked = status(robots, keys, args.timeout, args.domain_id)
+    asked = status(robots, keys, args.timeout, args.domain_id, keep_open=True)
     for r, a in asked.items():
         if a.answer is None:
             print(f"{r}: {_silence(r, a, args.timeout)}")

@@ -10,8 +10,12 @@ sourced ROS 2 or from the ``ros`` extra (the ``ros-*`` wheels on PyPI).
 """
 from __future__ import annotations
 
+import faulthandler
+import os
 import secrets
 import signal
+import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -26,6 +30,8 @@ NO_RCLPY = ("dr-deploy speaks ROS 2 through rclpy, which this Python cannot impo
 FIRST_RETRY = 2.0  # seconds before a request is sent again; each wait is 1.5x the last, up to MAX_RETRY
 MAX_RETRY = 10.0
 MAX_OUTSTANDING = 4  # requests per robot awaiting an answer; older ones are dropped
+CLOSE_SECONDS = 10.0  # a middleware that takes longer to shut down is left to the OS (``finish``)
+_OPEN: list[Callable[[], None]] = []  # the shutdowns of contexts an ask left open for ``finish``
 
 
 @dataclass
@@ -50,8 +56,10 @@ class Question:
 
 
 def ask(question: Question, robots: list[str], keys: dict[str, str], timeout: float, domain_id: int | None = None,
-        on_answer=None, on_refused=None) -> dict[str, Asked]:
-    """Ask every robot; return robot -> Asked once all answered or ``timeout`` s passed."""
+        on_answer=None, on_refused=None, keep_open: bool = False) -> dict[str, Asked]:
+    """Ask every robot; return robot -> Asked once all answered or ``timeout`` s passed.
+    ``keep_open``: leave the ROS 2 context for ``finish`` to shut down, after the answers are
+    out (a command line's way: DDS can hang in its shutdown)."""
     try:
         import rclpy
         from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -66,9 +74,12 @@ def ask(question: Question, robots: list[str], keys: dict[str, str], timeout: fl
                 for sig in (signal.SIGINT, signal.SIGTERM)}  # (a KeyboardInterrupt inside an rclpy call garbles it)
     rclpy.init(context=context, domain_id=domain_id)  # a context of our own: rclpy installs no signal handlers
     asked = {r: Asked() for r in robots}
+    made = []  # what to shut down, newest first
     try:
         node = rclpy.create_node("dr_deploy", context=context)
+        made.insert(0, node.destroy_node)
         executor = SingleThreadedExecutor(context=context)
+        made.insert(0, executor.shutdown)
         executor.add_node(node)
         clients = {r: node.create_client(question.srv_type, topics.scoped(r, question.service), qos_profile=service_qos())
                    for r in robots}
@@ -96,13 +107,45 @@ def ask(question: Question, robots: list[str], keys: dict[str, str], timeout: fl
                 pass
             if stop or not context.ok():  # Ctrl-C, SIGTERM, or shut down from outside
                 raise KeyboardInterrupt
-        executor.shutdown()
-        node.destroy_node()
     finally:
-        rclpy.try_shutdown(context=context)
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
+        close = _closer([*made, lambda: rclpy.try_shutdown(context=context)])
+        if keep_open:
+            _OPEN.append(close)
+        else:
+            close()
     return asked
+
+
+def _closer(steps: list[Callable[[], None]]) -> Callable[[], None]:
+    def close():
+        for step in steps:
+            step()
+    return close
+
+
+def finish(code: int) -> None:
+    """End the process with ``code`` once the contexts asks left open are shut down, or
+    ``CLOSE_SECONDS`` after trying (a DDS shutdown can hang: ros2/rclpy#944 and kin):
+    then one line says so, and the exit code is still the command's."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if _OPEN:
+        def give_up():
+            print(f"dr-deploy: ROS 2 did not shut down within {CLOSE_SECONDS:g} s; exiting without it",
+                  file=sys.stderr, flush=True)
+            os._exit(code)
+        threading.Timer(CLOSE_SECONDS, give_up).start()
+        faulthandler.dump_traceback_later(CLOSE_SECONDS + 5, exit=True)  # if the hang holds the GIL
+        try:
+            while _OPEN:
+                _OPEN.pop()()
+        except Exception as e:  # a shutdown that fails changes nothing already said
+            print(f"dr-deploy: ROS 2 shutdown failed ({type(e).__name__}: {e})", file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)  # skip the interpreter's teardown of rclpy's objects, which can hang too
 
 
 def _settle(question: Question, robot: str, key: str, fut, nonce: str, asked: Asked, on_answer, on_refused) -> None:

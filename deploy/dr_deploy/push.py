@@ -38,10 +38,10 @@ def checked_archive(bundle: Path) -> bytes:
 
 
 def push(data: bytes, robots: list[str], keys: dict[str, str], timeout: float = 30.0,
-         domain_id: int | None = None, on_answer=None, on_refused=None) -> dict[str, Asked]:
+         domain_id: int | None = None, on_answer=None, on_refused=None, keep_open: bool = False) -> dict[str, Asked]:
     """Offer the archive ``data`` (``checked_archive``) to every robot; wait up to
     ``timeout`` s for their answers (accepted, or rejected with the reason).
-    ``keys``: each robot's public key."""
+    ``keys``: each robot's public key; ``keep_open``: as ``fleet.ask``."""
     bundle_id = sha256(data)
     wire = _wire()
 
@@ -54,11 +54,11 @@ def push(data: bytes, robots: list[str], keys: dict[str, str], timeout: float = 
 
     question = Question(topics.LOAD_BUNDLE, wire.LoadBundle,
                         lambda nonce: wire.load_request(data, nonce), wire.sealed_of_load, about_this_bundle)
-    return ask(question, robots, keys, timeout, domain_id, on_answer, on_refused)
+    return ask(question, robots, keys, timeout, domain_id, on_answer, on_refused, keep_open)
 
 
 def status(robots: list[str], keys: dict[str, str], timeout: float = 10.0, domain_id: int | None = None,
-           on_refused=None) -> dict[str, Asked]:
+           on_refused=None, keep_open: bool = False) -> dict[str, Asked]:
     """Each robot's signed report: what it runs (version, sha256, since) and its last refusal."""
     wire = _wire()
 
@@ -66,7 +66,7 @@ def status(robots: list[str], keys: dict[str, str], timeout: float = 10.0, domai
         return "" if answer.state == "report" else f"a signed answer of {answer.robot} that is not a report"
 
     question = Question(topics.STATUS, wire.Status, wire.status_request, wire.sealed_of_status, a_report)
-    return ask(question, robots, keys, timeout, domain_id, on_refused=on_refused)
+    return ask(question, robots, keys, timeout, domain_id, on_refused=on_refused, keep_open=keep_open)
 
 
 def _wire():

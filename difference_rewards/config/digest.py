@@ -24,7 +24,8 @@ from .validate import validate
 NOT_IN_DIGEST = ("tracking", "progress", "labels", "force", "state_dir", "checkpoint_seconds")
 # Options added after runs were recorded, with the value that reproduces those runs:
 # at that value they stay out of the digest, so an earlier finished run still counts.
-ADDED_LATER = {"learner": {"action_noise": 0.0}, "measure": {"selection_at": "final"}, "approximator": {"neighbours": 0}}
+ADDED_LATER = {"learner": {"action_noise": 0.0}, "measure": {"selection_at": "final"}, "approximator": {"neighbours": 0},
+               "domain": {"coupling": 1}}
 
 
 def config_digest(cfg: Config) -> str:

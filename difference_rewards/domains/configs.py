@@ -40,7 +40,9 @@ class RoverConfig(DomainConfig):
     ``move_limit``, ``axis`` clips each coordinate (row 8). ``start_box``: rovers
     start uniform in a square of this side at the centre, redrawn per episode
     (row 9). ``radius`` / ``sensor_radius``: observation radius for G and for the
-    sensors, ``None`` for none (row 6).
+    sensors, ``None`` for none (row 6). ``coupling``: a POI counts only while k
+    rovers within ``radius`` observe it, its step value V k / (the sum of their k
+    delta) (paper-notes, "Tight coupling"); 1 is the paper's domain.
     """
 
     name: str = "rover"
@@ -57,6 +59,7 @@ class RoverConfig(DomainConfig):
     aggregate: str = "sum"
     radius: Optional[float] = None
     sensor_radius: Optional[float] = None
+    coupling: int = 1
 
     def validate(self, prefix: str = "domain") -> None:
         checks.note(f"{prefix}.world_size", "> delta_min")
@@ -66,6 +69,11 @@ class RoverConfig(DomainConfig):
             checks.note(f"{prefix}.{key}", "unset (null), or > 0")
         checks.positive(f"{prefix}.n_rovers", self.n_rovers)
         checks.positive(f"{prefix}.n_pois", self.n_pois)
+        checks.note(f"{prefix}.coupling", ">= 1 and <= n_rovers")
+        checks.at_least(f"{prefix}.coupling", self.coupling, 1)
+        if self.coupling > self.n_rovers:
+            raise ConfigError(f"{prefix}.coupling", f"needs that many rovers at a POI at once: at most n_rovers "
+                              f"({self.n_rovers}), got {self.coupling}")
         checks.positive(f"{prefix}.world_size", self.world_size)
         checks.positive(f"{prefix}.steps", self.steps)
         checks.positive(f"{prefix}.delta_min", self.delta_min)

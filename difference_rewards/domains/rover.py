@@ -21,6 +21,7 @@ from __future__ import annotations
 import torch
 from dr_robot import rover_core
 
+from ..options.errors import ConfigError
 from .outcome import StepOutcome
 
 Tensor = torch.Tensor
@@ -172,34 +173,134 @@ def poi_terms(d2: Tensor, poi_values: Tensor, delta_min: float, radius: float | 
     return best, nearest, poi_values / second
 
 
+def _bounded(d2: Tensor, delta_min: float, radius: float | None) -> Tensor:
+    """delta of Eq. 9 per rover and POI, inf beyond ``radius``: ``[P, ..., N]`` -> ``[..., N, P]``."""
+    bounded = d2.clamp(min=delta_min * delta_min)
+    if radius is not None:
+        bounded = bounded.masked_fill(d2 > radius * radius, float("inf"))
+    return bounded.movedim(0, -1)
+
+
+def coupled_terms(d2: Tensor, poi_values: Tensor, delta_min: float, radius: float | None, coupling: int):
+    """A POI's step value under coupling k (paper-notes, "Tight coupling"): V_j k / S_k,
+    S_k the sum of the k smallest delta of rovers within ``radius``; 0 unless k are.
+
+    Returns ``best [..., P]``, ``order [..., m, P]`` (the m = min(k + 1, N) nearest
+    rovers' indices) and ``near [..., m, P]`` (their delta, ascending)."""
+    bounded = _bounded(d2, delta_min, radius)
+    m = min(coupling + 1, bounded.shape[-2])
+    near, order = bounded.topk(m, dim=-2, largest=False, sorted=True)
+    if near.shape[-2] < coupling:
+        return torch.zeros_like(poi_values.expand(near.shape[:-2] + near.shape[-1:])), order, near
+    return poi_values * coupling / near[..., :coupling, :].sum(-2), order, near
+
+
+def coupled_without(best: Tensor, near: Tensor, poi_values: Tensor, coupling: int) -> Tensor:
+    """Each POI's step value without the s-th of its k nearest rovers, ``[..., k, P]``:
+    the (k + 1)-th takes its place. The k-sums are added up, not subtracted (no
+    cancellation, and an absent rover's inf stays inf)."""
+    k = coupling
+    if near.shape[-2] <= k:  # no (k + 1)-th rover: any of the k leaving ends the observation
+        return torch.zeros(*best.shape[:-1], min(k, near.shape[-2]), best.shape[-1], dtype=best.dtype,
+                           device=best.device)
+    others = torch.tensor([[j for j in range(k + 1) if j != s] for s in range(k)], device=near.device)
+    sums = near[..., others.reshape(-1), :].unflatten(-2, (k, k)).sum(-2)  # [..., k, P]
+    return poi_values.unsqueeze(-2) * k / sums
+
+
+def coupled_difference_steps(d2: Tensor, poi_values: Tensor, delta_min: float, radius: float | None,
+                             coupling: int):
+    """Per step: ``best [..., P]``, and ``without [..., P, N]``, each POI's value
+    without each rover (``best`` for a rover outside its k nearest)."""
+    best, order, near = coupled_terms(d2, poi_values, delta_min, radius, coupling)
+    n = d2.shape[-1]
+    gone = coupled_without(best, near, poi_values, coupling)  # [..., s, P]
+    s = gone.shape[-2]
+    without = best.unsqueeze(-1).expand(*best.shape, n).clone()  # [..., P, N]
+    return best, without.scatter_(-1, order[..., :s, :].transpose(-1, -2), gone.transpose(-1, -2))
+
+
+def partners_values(d2: Tensor, poi_values: Tensor, delta_min: float, radius: float | None, coupling: int,
+                    partners: int) -> Tensor:
+    """Each POI's step value with n counterfactual partners, copies of rover i at its
+    place, added (D++): ``[..., n, P, N]`` for n = 1..``partners``.
+
+    With S(m) the sum of the m smallest delta and d_i rover i's, the k smallest of the
+    list with n copies of d_i more sum to min over c = 0..n of S(k - c) + c d_i."""
+    k = coupling
+    bounded = _bounded(d2, delta_min, radius)  # [..., N, P]
+    m = min(k, bounded.shape[-2])
+    near = bounded.topk(m, dim=-2, largest=False, sorted=True).values
+    inf = torch.full_like(near[..., :1, :], float("inf"))
+    near = torch.cat([near, inf.expand(*near.shape[:-2], k - m, near.shape[-1])], -2) if m < k else near
+    prefix = torch.cat([torch.zeros_like(near[..., :1, :]), near.cumsum(-2)], -2)  # S(0..k): [..., k+1, P]
+    mine = bounded.transpose(-1, -2)  # d_i: [..., P, N]
+    values = []
+    total = prefix[..., k, :].unsqueeze(-1).expand_as(mine)  # c = 0: S(k)
+    for n in range(1, partners + 1):  # the running min over c = 0..min(n, k)
+        if n <= k:
+            total = torch.minimum(total, prefix[..., k - n, :].unsqueeze(-1) + n * mine)
+        values.append(poi_values.unsqueeze(-1) * k / total)
+    return torch.stack(values, -3)
+
+
+def escalate(d: Tensor, dpp: Tensor) -> Tensor:
+    """D++'s choice per rover (paper-notes, "D++"): D unless D++ with k - 1 partners is
+    above it; then D++ with the fewest partners n at which it rises over n - 1's (D
+    being 0 partners'). ``d [..., N]``, ``dpp [..., k-1, N]`` -> ``[..., N]``."""
+    if dpp.shape[-2] == 0:
+        return d
+    seq = torch.cat([d.unsqueeze(-2), dpp], -2)  # [..., k, N]: 0..k-1 partners
+    rises = seq[..., 1:, :] > seq[..., :-1, :]
+    first = rises.to(torch.int8).argmax(-2, keepdim=True)  # the first rise (one exists when escalating)
+    chosen = dpp.gather(-2, first).squeeze(-2)
+    return torch.where(dpp[..., -1, :] > d, chosen, d)
+
+
 def difference_from_terms(best: Tensor, nearest: Tensor, second: Tensor, n_rovers: int) -> Tensor:
     """D_i from :func:`poi_terms`: a POI's nearest rover is worth V/nearest - V/second."""
     d = torch.zeros(*best.shape[:-1], n_rovers, dtype=best.dtype, device=best.device)
     return d.scatter_add_(-1, nearest, best - second)
 
 
-def step_reward(rover_pos, poi_pos, poi_values, delta_min: float = 1.0, radius: float | None = None):
+def step_values(d2: Tensor, poi_values: Tensor, delta_min: float, radius: float | None, coupling: int = 1):
+    """Each POI's G_t term ``[..., P]`` from :func:`pairs`' ``d2``, at any coupling."""
+    if coupling == 1:
+        return poi_terms(d2, poi_values, delta_min, radius, need_second=False)[0]
+    return coupled_terms(d2, poi_values, delta_min, radius, coupling)[0]
+
+
+def step_difference_from(d2: Tensor, poi_values: Tensor, delta_min: float, radius: float | None,
+                         coupling: int = 1) -> Tensor:
+    """D_i,t ``[..., N]`` from :func:`pairs`' ``d2``, at any coupling."""
+    if coupling == 1:
+        return difference_from_terms(*poi_terms(d2, poi_values, delta_min, radius, True), d2.shape[-1])
+    best, without = coupled_difference_steps(d2, poi_values, delta_min, radius, coupling)
+    return (best.unsqueeze(-1) - without).sum(-2)
+
+
+def step_reward(rover_pos, poi_pos, poi_values, delta_min: float = 1.0, radius: float | None = None,
+                coupling: int = 1):
     """G_t: ``rover_pos [..., N, 2]`` -> ``[...]`` (Eq. 10's inner sum); POIs broadcast."""
     was_numpy, (rp, pp, pv) = _torch(rover_pos, poi_pos, poi_values)
     rp, pp, pv = _shared(rp, pp, pv)
-    best, _, _ = poi_terms(pairs(rp, pp)[2], pv, delta_min, radius, need_second=False)
-    return _out(best.sum(-1), was_numpy)
+    return _out(step_values(pairs(rp, pp)[2], pv, delta_min, radius, coupling).sum(-1), was_numpy)
 
 
-def step_difference(rover_pos, poi_pos, poi_values, delta_min: float = 1.0, radius: float | None = None):
+def step_difference(rover_pos, poi_pos, poi_values, delta_min: float = 1.0, radius: float | None = None,
+                    coupling: int = 1):
     """D_i,t = G_t - G_t without rover i, for every rover: ``[..., N, 2]`` -> ``[..., N]``.
 
-    Only a POI's nearest rover changes G_t when removed, by V/nearest - V/second.
-    POIs broadcast as in :func:`step_reward`.
+    Only a POI's k nearest rovers change G_t when removed (the nearest, by
+    V/nearest - V/second, at coupling 1). POIs broadcast as in :func:`step_reward`.
     """
     was_numpy, (rp, pp, pv) = _torch(rover_pos, poi_pos, poi_values)
     rp, pp, pv = _shared(rp, pp, pv)
-    terms = poi_terms(pairs(rp, pp)[2], pv, delta_min, radius, need_second=True)
-    return _out(difference_from_terms(*terms, rp.shape[-2]), was_numpy)
+    return _out(step_difference_from(pairs(rp, pp)[2], pv, delta_min, radius, coupling), was_numpy)
 
 
 def global_reward(trajectory, poi_pos, poi_values, delta_min: float = 1.0,
-                  radius: float | None = None, aggregate: str = "sum"):
+                  radius: float | None = None, aggregate: str = "sum", coupling: int = 1):
     """G of an episode, ``trajectory [..., T, N, 2]`` -> ``[...]`` (Eq. 10).
 
     ``poi_pos [..., P, 2]`` and ``poi_values [..., P]`` broadcast against the leading
@@ -210,21 +311,27 @@ def global_reward(trajectory, poi_pos, poi_values, delta_min: float = 1.0,
     """
     was_numpy, (tr, pp, pv) = _torch(trajectory, poi_pos, poi_values)
     tr, pp, pv = _per_step(tr, pp, pv)
-    best, _, _ = poi_terms(pairs(tr, pp)[2], pv, delta_min, radius, False)
-    g = best.sum((-1, -2)) if aggregate == "sum" else best.amax(-2).sum(-1)  # best: [..., T, P]
-    return _out(g, was_numpy)
+    best = step_values(pairs(tr, pp)[2], pv, delta_min, radius, coupling)  # [..., T, P]
+    return _out(_aggregate(best, aggregate), was_numpy)
+
+
+def _aggregate(best: Tensor, aggregate: str) -> Tensor:
+    """G from per-step POI terms ``[..., T, P]``."""
+    return best.sum((-1, -2)) if aggregate == "sum" else best.amax(-2).sum(-1)
 
 
 def difference_rewards(trajectory, poi_pos, poi_values, delta_min: float = 1.0,
-                       radius: float | None = None, aggregate: str = "sum"):
+                       radius: float | None = None, aggregate: str = "sum", coupling: int = 1):
     """D_i = G - G without rover i for every rover, ``[..., T, N, 2]`` -> ``[..., N]``.
 
-    One batched pass: per POI and step, the nearest and second-nearest rover. POIs
-    broadcast as in :func:`global_reward`.
+    One batched pass: per POI and step, the nearest and second-nearest rover (the
+    k + 1 nearest at coupling k). POIs broadcast as in :func:`global_reward`.
     """
     was_numpy, (tr, pp, pv) = _torch(trajectory, poi_pos, poi_values)
     tr, pp, pv = _per_step(tr, pp, pv)
     d2 = pairs(tr, pp)[2]
+    if coupling > 1:
+        return _out(_coupled_difference(d2, pv, delta_min, radius, aggregate, coupling), was_numpy)
     best, nearest, second = poi_terms(d2, pv, delta_min, radius, need_second=True)
     n = tr.shape[-2]
     if aggregate == "sum":
@@ -236,6 +343,42 @@ def difference_rewards(trajectory, poi_pos, poi_values, delta_min: float = 1.0,
     g_without = without.amax(-3).sum(-2)  # [..., N]
     g = best.amax(-2).sum(-1)
     return _out(g.unsqueeze(-1) - g_without, was_numpy)
+
+
+def _coupled_difference(d2: Tensor, pv: Tensor, delta_min: float, radius, aggregate: str, coupling: int):
+    best, without = coupled_difference_steps(d2, pv, delta_min, radius, coupling)  # [..., T, P], [..., T, P, N]
+    if aggregate == "sum":
+        return (best.unsqueeze(-1) - without).sum((-2, -3))
+    return _aggregate(best, "max").unsqueeze(-1) - without.amax(-3).sum(-2)
+
+
+def dpp_rewards(trajectory, poi_pos, poi_values, delta_min: float = 1.0, radius: float | None = None,
+                aggregate: str = "sum", coupling: int = 1, partners: int | None = None,
+                escalation: bool = True):
+    """D++ of every rover (Rahmattalabi et al., IROS 2016), ``[..., T, N, 2]`` -> ``[..., N]``.
+
+    D++_i(n) = (G(z + n copies of rover i) - G(z)) / n, the copies at rover i's place
+    at every step; ``partners`` (default k - 1) the most copies. With ``escalation``
+    the rover gets :func:`escalate`'s choice between D and D++(1..partners); without,
+    D++(partners) itself (``[..., N]`` either way). POIs broadcast as in :func:`global_reward`.
+    """
+    was_numpy, (tr, pp, pv) = _torch(trajectory, poi_pos, poi_values)
+    tr, pp, pv = _per_step(tr, pp, pv)
+    d2 = pairs(tr, pp)[2]
+    partners = coupling - 1 if partners is None else partners
+    d = (_coupled_difference(d2, pv, delta_min, radius, aggregate, coupling) if coupling > 1
+         else difference_rewards(tr, pp, pv, delta_min, radius, aggregate))
+    if partners < 1:
+        return _out(d, was_numpy)
+    best = step_values(d2, pv, delta_min, radius, coupling)  # [..., T, P]
+    values = partners_values(d2, pv, delta_min, radius, coupling, partners)  # [..., T, n, P, N]
+    if aggregate == "sum":  # the gains summed, not two sums subtracted
+        gain = (values - best[..., None, :, None]).sum((-2, -4))  # [..., n, N]
+    else:
+        gain = values.amax(-4).sum(-2) - _aggregate(best, "max")[..., None, None]
+    n = torch.arange(1, values.shape[-3] + 1, dtype=gain.dtype, device=gain.device).unsqueeze(-1)
+    dpp = gain / n
+    return _out(escalate(d, dpp) if escalation else dpp[..., -1, :], was_numpy)
 
 
 class RoverDomain:
@@ -262,7 +405,12 @@ class RoverDomain:
 
     @staticmethod
     def check_config(cfg) -> None:
-        pass
+        """A coupled domain where a part of the platform computes coupling 1 only is
+        refused before compute."""
+        k = cfg.domain.coupling
+        if k > 1 and cfg.measure.samples > 0:
+            raise ConfigError("measure.samples", f"the factoredness sampler's closed form is for coupling 1, not "
+                              f"domain.coupling={k}; set measure.samples=0 (measure.selection_teams serves any coupling)")
 
     # -- random draws, one generator per trial ------------------------------------
     def _uniform(self, gens, *shape) -> Tensor:
@@ -301,23 +449,31 @@ class RoverDomain:
 
     def evaluate(self, pos: Tensor, pois, actions=None, states=None, poi_pairs=None):
         """G_t of every team at ``pos``, as a StepOutcome the rewards read."""
+        c = self.cfg
         poi_pairs = self.poi_pairs(pos, pois) if poi_pairs is None else poi_pairs
-        best, _, _ = poi_terms(poi_pairs[2], pois[1].unsqueeze(1), self.cfg.delta_min, self.cfg.radius, False)
+        best = step_values(poi_pairs[2], pois[1].unsqueeze(1), c.delta_min, c.radius, c.coupling)
         return StepOutcome(actions=actions, G=best.sum(-1), info=(pos, pois, poi_pairs), states=states)
 
     def difference(self, outcome) -> Tensor:
         """Analytic D_i,t of every rover, ``[R, B, N]``."""
+        c = self.cfg
         pos, pois, poi_pairs = outcome.info
-        terms = poi_terms(poi_pairs[2], pois[1].unsqueeze(1), self.cfg.delta_min, self.cfg.radius, True)
-        return difference_from_terms(*terms, pos.shape[-2])
+        return step_difference_from(poi_pairs[2], pois[1].unsqueeze(1), c.delta_min, c.radius, c.coupling)
+
+    def _episode(self, fn, trajectory: Tensor, pois, **kw) -> Tensor:
+        c = self.cfg
+        poi_pos, poi_val = pois
+        return fn(trajectory, poi_pos[:, None], poi_val[:, None], c.delta_min, c.radius, c.aggregate,
+                  coupling=c.coupling, **kw)
 
     def episode_global(self, trajectory: Tensor, pois) -> Tensor:
         """G of whole episodes, ``[R, B, T, N, 2]`` -> ``[R, B]`` (the domain's aggregate)."""
-        poi_pos, poi_val = pois
-        return global_reward(trajectory, poi_pos[:, None], poi_val[:, None], self.cfg.delta_min,
-                             self.cfg.radius, self.cfg.aggregate)
+        return self._episode(global_reward, trajectory, pois)
 
     def episode_difference(self, trajectory: Tensor, pois) -> Tensor:
-        poi_pos, poi_val = pois
-        return difference_rewards(trajectory, poi_pos[:, None], poi_val[:, None], self.cfg.delta_min,
-                                  self.cfg.radius, self.cfg.aggregate)
+        """D_i of whole episodes, ``[R, B, N]``."""
+        return self._episode(difference_rewards, trajectory, pois)
+
+    def episode_dpp(self, trajectory: Tensor, pois, partners: int | None = None, escalation: bool = True) -> Tensor:
+        """D++_i of whole episodes, ``[R, B, N]`` (:func:`dpp_rewards`)."""
+        return self._episode(dpp_rewards, trajectory, pois, partners=partners, escalation=escalation)

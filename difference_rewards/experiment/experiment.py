@@ -162,9 +162,10 @@ class Experiment:
 
 
     def _measure_selection(self, learner, approximator, result, log_step: int | None) -> None:
-        """Selection quality of G, D and (if this run's reward needs an approximator: D_hat,
-        the fitness critic) its reading, under the reward's label, on the learner's
-        populations as they are now (measures/selection.py), logged at ``log_step``."""
+        """Selection quality of G, D, D++ (``Dpp``, coupled domains only) and (if this
+        run's reward needs an approximator: D_hat, the fitness critic) its reading, under
+        the reward's label, on the learner's populations as they are now
+        (measures/selection.py), logged at ``log_step``."""
         from ..measures.selection import selection_quality  # torch (2.3 s), for CCEA jobs only
 
         def build(reward):  # this config with another reward (and no approximator), or as it is
@@ -175,6 +176,8 @@ class Experiment:
             return Experiment(cfg).build()[3]
 
         readings = {"G": "global", "D": "difference"}
+        if getattr(self.cfg.domain, "coupling", 1) > 1:  # D++ is D at coupling 1
+            readings["Dpp"] = "dpp"
         own = option("reward", self.cfg.reward.name)
         if own.needs_approximator:
             readings[own.label] = None

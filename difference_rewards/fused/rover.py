@@ -37,6 +37,8 @@ def static_reason(cfg) -> str | None:
         return f"device={cfg.device} (the kernel is CPU-only)"
     if getattr(cfg.domain, "aggregate", "sum") != "sum":
         return f"domain.aggregate={cfg.domain.aggregate}"
+    if getattr(cfg.domain, "coupling", 1) != 1:
+        return f"domain.coupling={cfg.domain.coupling} (the kernel's POIs are loosely coupled)"
     if cfg.reward.name not in REWARD_CODES:
         return f"reward={cfg.reward.name} (not in the kernel)"
     return None
@@ -51,6 +53,8 @@ def unsupported(learner) -> str | None:
         return f"dtype {learner.dtype}"
     if dom.cfg.aggregate != "sum":
         return f"domain.aggregate={dom.cfg.aggregate}"
+    if dom.cfg.coupling != 1:
+        return f"domain.coupling={dom.cfg.coupling} (the kernel's POIs are loosely coupled)"
     if type(learner.reward) not in (GlobalReward, DifferenceReward, ApproxDifferenceReward, FitnessCriticReward):
         return f"reward {type(learner.reward).__name__} (not in the kernel)"
     if learner.approximator is not None and type(learner.approximator) is not MLPApproximator:

@@ -173,11 +173,12 @@ class CCEALearner:
         trajectory, d_err, d_sign = [], [], []
         states = dom.observe(pos, self.pois)
         critic = train and hasattr(self.reward, "finish")  # an episode-level reward (the fitness critic)
+        episodic = train and getattr(self.reward, "episodic", False)  # scored on the whole episode (D++)
         for t in range(dom.cfg.steps):
             last = t + 1 == dom.cfg.steps
             pos, states, G_t, r = self.step(team, pos, states, train, last)
             G_sum += G_t
-            if dom.cfg.aggregate == "max":
+            if dom.cfg.aggregate == "max" or episodic:
                 trajectory.append(pos)
             if train:
                 fitness += r
@@ -200,6 +201,8 @@ class CCEALearner:
             elif train and self.approximator is None:
                 fitness = self.reward.episode(dom, traj, self.pois).expand_as(fitness).clone()
             return fitness, G_team, extras
+        if episodic:
+            fitness = self.reward.episode(dom, torch.stack(trajectory, dim=2), self.pois)
         return fitness, G_sum, extras
 
     def candidates(self, measure: bool = False):

@@ -110,7 +110,10 @@ def ensure_loaded() -> None:
 
 
 def math_label(label: str) -> str:
-    """A label as matplotlib mathtext: G -> $G$, D_hat -> $\\hat{D}$; a longer name stays text."""
+    """A label as matplotlib mathtext: G -> $G$, D_hat -> $\\hat{D}$, Dpp -> $D^{++}$; a
+    longer name stays text."""
+    if len(label) == 3 and label.endswith("pp"):
+        return f"${label[0]}^{{++}}$"
     base, hat = (label[:-4], True) if label.endswith("_hat") else (label, False)
     if len(base) != 1:
         return label

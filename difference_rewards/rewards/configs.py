@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 from ..options import checks
 
@@ -33,6 +34,24 @@ class ApproxDifferenceRewardConfig(RewardConfig):
     """D_hat_i = G - G_hat_i(c): the paper's local approximation (Eqs. 3 and 5)."""
 
     name: str = "approx_difference"
+
+
+@dataclass
+class DppRewardConfig(RewardConfig):
+    """D++ (Rahmattalabi, Chung, Colby and Tumer, IROS 2016): D_i, or where copies of
+    agent i added as counterfactual partners raise G, (G(z + n copies) - G(z)) / n.
+
+    ``partners``: the most copies (``None``: coupling - 1, the D++ paper's);
+    ``escalation``: D++'s choice between D and 1..partners copies (paper-notes,
+    "D++"); ``false`` gives D++ with ``partners`` copies itself."""
+
+    name: str = "dpp"
+    partners: Optional[int] = None
+    escalation: bool = True
+
+    def validate(self, prefix: str = "reward") -> None:
+        if self.partners is not None:
+            checks.positive(f"{prefix}.partners", self.partners)
 
 
 @dataclass

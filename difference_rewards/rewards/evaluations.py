@@ -1,8 +1,8 @@
-"""The three rewards: ``global`` (G), ``difference`` (analytic D), ``approx_difference``
-(the paper's D_hat). Each is a callable StepOutcome ->
-per-agent rewards broadcastable to ``[..., N]`` (numpy or torch, as the domain's).
-``episode`` gives the episode-level reward where a domain aggregates G over an
-episode by max (rover, paper-notes row 7)."""
+"""The rewards: ``global`` (G), ``difference`` (analytic D), ``dpp`` (D++),
+``approx_difference`` (the paper's D_hat), ``learned_difference``. Each is a callable
+StepOutcome -> per-agent rewards broadcastable to ``[..., N]`` (numpy or torch, as the
+domain's). ``episode`` gives the episode-level reward where a domain aggregates G over
+an episode by max (rover, paper-notes row 7), and always for an ``episodic`` reward."""
 from __future__ import annotations
 
 import numpy as np
@@ -32,6 +32,23 @@ class DifferenceReward:
 
     def episode(self, domain, trajectory, pois):
         return domain.episode_difference(trajectory, pois)
+
+
+class DppReward:
+    """r_i = D++_i of the episode (the domain's ``episode_dpp``): an episode-level
+    reward, as D++'s choice between D and its partners is made on the episode's
+    values; a step's own reward is 0 (``episodic``: the learner asks for ``episode``)."""
+
+    episodic = True
+
+    def __init__(self, cfg, domain, approximator=None):
+        self.cfg = cfg
+
+    def __call__(self, outcome):
+        return 0.0
+
+    def episode(self, domain, trajectory, pois):
+        return domain.episode_dpp(trajectory, pois, self.cfg.partners, self.cfg.escalation)
 
 
 class LearnedDifferenceReward:

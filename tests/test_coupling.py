@@ -1,0 +1,150 @@
+"""Tightly coupled rovers and D++ against slow, obviously-correct loops: G at coupling
+k, D by removing the rover, D++ by adding copies of it (paper-notes, "Tight coupling"
+and "D++")."""
+import math
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from difference_rewards.config import check
+from difference_rewards.config.compose import compose
+from difference_rewards.domains import rover
+from difference_rewards.domains.configs import RoverConfig
+from difference_rewards.experiment import Experiment
+from difference_rewards.options import ConfigError
+
+
+def ref_delta(a, b, dmin):
+    return max((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2, dmin * dmin)
+
+
+def ref_step(rovers, pois, vals, dmin, radius, k):
+    """A POI counts while k rovers within radius observe it: V / (mean of their k delta)."""
+    total = 0.0
+    for j, p in enumerate(pois):
+        near = sorted(ref_delta(p, r, dmin) for r in rovers if radius is None or math.dist(r, p) <= radius)
+        if len(near) >= k:
+            total += vals[j] / (sum(near[:k]) / k)
+    return total
+
+
+def ref_global(traj, pois, vals, dmin, radius, k, aggregate):
+    if aggregate == "sum":
+        return sum(ref_step(step, pois, vals, dmin, radius, k) for step in traj)
+    return sum(max(ref_step(step, [p], [vals[j]], dmin, radius, k) for step in traj) for j, p in enumerate(pois))
+
+
+def ref_escalation(d, dpp):
+    """D++'s choice as paper-notes reads Algorithm 1, one rover at a time."""
+    if not dpp or dpp[-1] <= d:
+        return d
+    previous = d
+    for value in dpp:
+        if value > previous:
+            return value
+        previous = value
+    return d
+
+
+def scenes(n):
+    rng = np.random.default_rng(36)
+    for trial in range(n):
+        N, P, T, k = int(rng.integers(2, 7)), int(rng.integers(1, 5)), int(rng.integers(1, 4)), int(rng.integers(1, 5))
+        traj = rng.uniform(0, 5, (T, N, 2))
+        pois, vals = rng.uniform(0, 5, (P, 2)), rng.uniform(0.5, 2.0, P)
+        traj[:, 1] = traj[:, 0]  # a tie: two rovers at one place
+        if N > 3:
+            traj[0, 3] = pois[0] + [0.2, 0.1]  # closer than delta_min
+        yield trial, traj, pois, vals, k, (None, 2.5)[trial % 2], ("sum", "max")[trial // 2 % 2]
+
+
+@pytest.mark.parametrize("trial, traj, pois, vals, k, radius, aggregate", list(scenes(24)))
+def test_G_D_and_Dpp_match_brute_force(trial, traj, pois, vals, k, radius, aggregate):
+    N = traj.shape[1]
+    G = ref_global(traj, pois, vals, 1.0, radius, k, aggregate)
+    assert rover.global_reward(traj, pois, vals, 1.0, radius, aggregate, coupling=k) == pytest.approx(G, rel=1e-12)
+    D = rover.difference_rewards(traj, pois, vals, 1.0, radius, aggregate, coupling=k)
+    partners = k + 1  # beyond k - 1, to check the copies' sums past the coupling too
+    raw = [rover.dpp_rewards(traj, pois, vals, 1.0, radius, aggregate, coupling=k, partners=n, escalation=False)
+           for n in range(1, partners + 1)]
+    chosen = rover.dpp_rewards(traj, pois, vals, 1.0, radius, aggregate, coupling=k)
+    for i in range(N):
+        without = ref_global(np.delete(traj, i, axis=1), pois, vals, 1.0, radius, k, aggregate)
+        assert D[i] == pytest.approx(G - without, abs=1e-10)
+        dpp = []
+        for n in range(1, partners + 1):
+            copies = np.repeat(traj[:, i : i + 1], n, axis=1)
+            added = ref_global(np.concatenate([traj, copies], axis=1), pois, vals, 1.0, radius, k, aggregate)
+            dpp.append((added - G) / n)
+            assert raw[n - 1][i] == pytest.approx(dpp[-1], abs=1e-10)
+        assert chosen[i] == pytest.approx(ref_escalation(G - without, dpp[: k - 1]), abs=1e-10)
+
+
+def test_coupling_one_is_the_loosely_coupled_domain_and_dpp_is_D_there():
+    rng = np.random.default_rng(1)
+    traj, pois, vals = rng.uniform(0, 6, (4, 5, 2)), rng.uniform(0, 6, (3, 2)), rng.uniform(0.5, 2, 3)
+    for aggregate in ("sum", "max"):
+        d = rover.difference_rewards(traj, pois, vals, 1.0, 3.0, aggregate)
+        assert np.array_equal(rover.difference_rewards(traj, pois, vals, 1.0, 3.0, aggregate, coupling=1), d)
+        assert np.array_equal(rover.dpp_rewards(traj, pois, vals, 1.0, 3.0, aggregate, coupling=1), d)
+
+
+def test_a_lone_rover_at_coupling_two_gets_nothing_from_D_and_its_partner_from_Dpp():
+    traj = np.array([[[1.0, 1.0], [20.0, 20.0]]])  # T=1: rover 0 beside the POI, rover 1 far off
+    pois, vals = np.array([[1.5, 1.0]]), np.array([1.0])
+    assert rover.global_reward(traj, pois, vals, 1.0, 4.0, coupling=2) == 0.0
+    np.testing.assert_array_equal(rover.difference_rewards(traj, pois, vals, 1.0, 4.0, coupling=2), [0.0, 0.0])
+    # one copy of rover 0 completes the pair: V / mean(delta) = 1 / 1 (delta_min), over 1 partner
+    np.testing.assert_allclose(rover.dpp_rewards(traj, pois, vals, 1.0, 4.0, coupling=2), [1.0, 0.0])
+
+
+def test_the_domains_hot_path_equals_the_pure_functions_when_coupled():
+    cfg = RoverConfig(n_rovers=6, n_pois=4, world_size=6.0, radius=3.0, sensor_radius=2.5, coupling=3)
+    dom = rover.RoverDomain(cfg, dtype=torch.float64)
+    g = [torch.Generator().manual_seed(s) for s in (0, 1)]
+    pois = dom.draw_pois(g)
+    traj = dom.draw_starts(g, 3)[:, :, None] + torch.randn(2, 3, 5, 6, 2, dtype=torch.float64, generator=g[0])
+    pp, pv = pois[0][:, None], pois[1][:, None]
+    out = dom.evaluate(traj[:, :, 0], pois)
+    torch.testing.assert_close(out.G, rover.step_reward(traj[:, :, 0], pp, pv, 1.0, 3.0, coupling=3))
+    torch.testing.assert_close(dom.difference(out), rover.step_difference(traj[:, :, 0], pp, pv, 1.0, 3.0, coupling=3))
+    torch.testing.assert_close(dom.episode_dpp(traj, pois),
+                               rover.dpp_rewards(traj, pp[:, :, None], pv[:, :, None], 1.0, 3.0, coupling=3))
+
+
+@pytest.mark.parametrize("overrides, field, words", [
+    (["domain.coupling=0"], "domain.coupling", ">= 1"),
+    (["domain.coupling=11"], "domain.coupling", "at most n_rovers (10)"),
+    (["domain.coupling=2", "measure.samples=1000"], "measure.samples", "coupling 1"),
+    (["domain=bar", "reward=dpp"], "reward", "works on domain ['rover']"),
+    (["reward=dpp", "reward.partners=0"], "reward.partners", "> 0"),
+    (["domain.coupling=2", "learner.engine=fused"], "learner.engine", "loosely coupled"),
+])
+def test_a_coupled_config_a_part_cannot_serve_is_refused_before_compute(overrides, field, words):
+    base = [] if overrides[0].startswith("domain=") else ["domain=rover"]
+    with pytest.raises(ConfigError) as e:
+        check(compose([*base, *overrides]))
+    assert e.value.field == field and words in str(e.value)
+
+
+def test_the_coupling_option_leaves_earlier_runs_digests_alone():
+    cfg = compose(["domain=rover", "scale=smoke"])
+    same = compose(["domain=rover", "scale=smoke", "domain.coupling=1"])
+    other = compose(["domain=rover", "scale=smoke", "domain.coupling=2"])
+    assert check(cfg).digest == check(same).digest != check(other).digest
+    assert "coupling" not in OmegaConf.to_yaml(cfg.domain) or cfg.domain.coupling == 1
+
+
+@pytest.mark.parametrize("reward", ["dpp", "learned_difference"])
+def test_coupled_runs_train_and_the_same_seed_gives_the_same_metrics(reward, tmp_path):
+    over = ["domain=rover", f"reward={reward}", "scale=smoke", "trials=2", "domain.coupling=2", "domain.radius=4",
+            "learner.generations=4", "log_every=2", "measure.selection_teams=2", "progress=off"]
+    runs = [Experiment(compose(over)).run() for _ in range(2)]
+    a, b = ({**{k: r.final(k) for k in r.curve}, **r.measured} for r in runs)
+    assert runs[0].engine.startswith("eager (domain.coupling=2")
+    assert set(a) >= {"G", "selection/G", "selection/D", "selection/Dpp"}
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])
+    assert np.isfinite(a["G"]).all()
