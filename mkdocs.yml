@@ -30,6 +30,7 @@ nav:
   - Results: results.md
   - Factoredness and selection: factoredness.md
   - The learned difference: learned-difference.md
+  - Tight coupling and D++: coupling.md
   - Deploying to robots: deploying.md
   - The robot stack: robots.md
   - Scaling out: scaling.md

@@ -41,7 +41,7 @@ if not runs:
     sys.exit(f"error: experiment {experiment!r} has no finished run whose selection measure scored the {scored} "
              f"populations")
 
-OWN = {"global": "G", "difference": "D", "approx_difference": "D_hat", "fitness_critic": "FC",
+OWN = {"global": "G", "difference": "D", "dpp": "Dpp", "approx_difference": "D_hat", "fitness_critic": "FC",
        "learned_difference": "D_learned"}  # selection keys
 CRITIC_UNUSED = ("approximator.counterfactual_state", "approximator.signal", "approximator.subtract")
 READING = ("approximator.scope", "approximator.counterfactual_state", "approximator.signal", "approximator.subtract",

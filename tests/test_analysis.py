@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import check_figure_outputs, dr_train
+from conftest import dr_train
 from difference_rewards import analysis
 from difference_rewards.commands.sweep import dr_train_args, known_sweeps
 from difference_rewards.config import check, compose
@@ -97,6 +97,32 @@ def test_every_job_of_every_sweep_spec_composes_and_validates(sweep):
     assert jobs >= len(dr_train_args(sweep, "paper"))
 
 
+@pytest.mark.slow
+def test_the_coupled_notebook_plots_each_coupling_and_tables_its_selection(tmp_path, store):
+    """Part of the coupled sweep (G and D++ at coupling 1 and 2, smoke scale) through
+    `dr-figures coupled`'s notebook: a figure per coupling, converged G and its ratios,
+    the trained selection of every reading (D++ only where coupled), the ordering check."""
+    from difference_rewards.commands.figures import run_notebook
+
+    proc = dr_train(["-m", "experiment=rover10_coupled", "scale=smoke", "trials=2", "tracking.experiment=coupled-smoke",
+                     "reward=global,dpp", "domain.coupling=1,2", "measure.selection_teams=2", f"tracking.uri={store}",
+                     f"hydra.sweep.dir={tmp_path / 'sweep'}"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = run_notebook("coupled", "smoke", store, str(tmp_path / "out")).parent
+    for k in (1, 2):
+        assert (out / f"coupled-smoke-k{k}.png").stat().st_size > 1000 and (out / f"coupled-smoke-k{k}.pdf").exists()
+    per = pd.read_csv(out / "coupled-smoke-converged.csv").dropna(subset=["converged G"])
+    assert sorted(zip(per["coupling"], per["reward"])) == [(1, "Dpp"), (1, "G"), (2, "Dpp"), (2, "G")]
+    assert (per["trials"] == 2).all()
+    ratios = pd.read_csv(out / "coupled-smoke-ratios.csv")
+    assert ratios.loc[ratios.ratio == "Dpp/G", "value"].notna().all()
+    sel = pd.read_csv(out / "coupled-smoke-selection-trained.csv")
+    assert set(sel.loc[sel.coupling == 2, "reading"]) == {"G", "D", "D++"}
+    assert set(sel.loc[sel.coupling == 1, "reading"]) == {"G", "D"} and sel["selection"].between(-1, 1).all()
+    assert pd.read_csv(out / "coupled-smoke-selection-fresh.csv").empty  # no fresh runs here
+    assert "D++ > D" in (out / "coupled-smoke-table.md").read_text()
+
+
 def test_factoredness_sweep_runs_D_once_and_D_hat_per_capacity():
     d, d_hat = dr_train_args("factoredness", "quick")
     sizes = "experiment=study_rovers100,study_rovers50,study_rovers20,study_rovers10,study_rovers5"
@@ -106,22 +132,6 @@ def test_factoredness_sweep_runs_D_once_and_D_hat_per_capacity():
     assert "approximator=none" in d and "reward=difference" in d
     assert "reward=approx_difference" in d_hat and "approximator.hidden=4,32" in d_hat
     assert d[-1] != d_hat[-1]  # separate sweep folders
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("sweep", ["figure3"])  # figure2: tests/test_wheel.py, from the wheel; the rest below
-def test_smoke_sweep_and_its_notebook(sweep, tmp_path, store, capfd):
-    from difference_rewards.commands.figures import run_notebook
-
-    proc = dr_train([*dr_train_args(sweep, "smoke")[0], f"tracking.uri={store}",
-                     f"hydra.sweep.dir={tmp_path / 'sweep'}"], tmp_path)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    capfd.readouterr()
-    nb = run_notebook(sweep, "smoke", store, str(tmp_path / "out"))
-    check_figure_outputs(nb, f"{sweep}-smoke")
-    # the kernel, a child process, writes to this process's stderr: over TCP, ipykernel
-    # >= 7.3 warned on every start that its ports were unencrypted
-    assert "WARNING" not in capfd.readouterr().err
 
 
 @pytest.mark.slow

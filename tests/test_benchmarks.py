@@ -10,6 +10,7 @@ import pytest
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks"))
 
 import bench_bar  # noqa: E402
+import bench_coupling  # noqa: E402
 import bench_rover  # noqa: E402
 import learned_difference_cost  # noqa: E402
 from difference_rewards.commands.sweep import load_spec  # noqa: E402
@@ -54,3 +55,9 @@ def test_the_learned_difference_cost_cells_are_the_settings_they_name(setting):
         assert getattr(cfg.approximator, "neighbours", 0) == learned_difference_cost.NEIGHBOURS.get(setting, 0) * (
             "neighbours" in label)
         assert (cfg.learner.engine == "eager") == (label == "D eager") or cfg.domain.name == "bar"
+
+
+def test_the_coupling_benchmark_times_each_reward_at_coupling_one_and_three():
+    seconds, engine = bench_coupling.timed(["experiment=rover10_coupled", "trials=1", "reward=dpp",
+                                            "domain.coupling=3", "domain.n_rovers=4", "learner.population_size=2"], 1)
+    assert seconds > 0 and engine == "eager" and bench_coupling.REWARDS == ("global", "difference", "dpp")

@@ -31,16 +31,21 @@ def trial_histories(tracking_uri: str, experiment: str, metric: str = "G"):
             yield run, seed, sorted(client.get_metric_history(run.info.run_id, key), key=lambda m: m.step)
 
 
-def load_curves(tracking_uri: str, experiment: str, metric: str = "G") -> pd.DataFrame:
-    """Per-trial curves of ``metric`` from every FINISHED job run of an experiment."""
+def load_curves(tracking_uri: str, experiment: str, metric: str = "G", params: tuple[str, ...] = ()) -> pd.DataFrame:
+    """Per-trial curves of ``metric`` from every FINISHED job run of an experiment;
+    ``params``: run parameters (e.g. ``domain.coupling``) as more columns, which then
+    tell runs apart as the reward does (None where a run has no such parameter)."""
+    params = tuple(params)
     rows = [
-        {"reward": run.data.tags["reward"], "seed": seed, "step": m.step, "value": m.value}
+        {**{p: run.data.params.get(p) for p in params},
+         "reward": run.data.tags["reward"], "seed": seed, "step": m.step, "value": m.value}
         for run, seed, hist in trial_histories(tracking_uri, experiment, metric)
         for m in hist
     ]
-    df = pd.DataFrame(rows, columns=["reward", "seed", "step", "value"])
+    df = pd.DataFrame(rows, columns=[*params, "reward", "seed", "step", "value"])
     # a trial recorded twice (a forced rerun) counts once: keep its latest values
-    return df.drop_duplicates(["reward", "seed", "step"], keep="last").sort_values(["reward", "seed", "step"])
+    key = [*params, "reward", "seed", "step"]
+    return df.drop_duplicates(key, keep="last").sort_values(key)
 
 
 def converged_by(tracking_uri: str, experiment: str, params: list[str], metric: str = "G",
