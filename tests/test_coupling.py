@@ -120,6 +120,7 @@ def test_the_domains_hot_path_equals_the_pure_functions_when_coupled():
     (["domain.coupling=2", "measure.samples=1000"], "measure.samples", "coupling 1"),
     (["domain=bar", "reward=dpp"], "reward", "works on domain ['rover']"),
     (["reward=dpp", "reward.partners=0"], "reward.partners", "> 0"),
+    (["reward=dpp", "reward.partners=10"], "reward.partners", "at most n_rovers - 1 (9)"),
     (["domain.coupling=2", "learner.engine=fused"], "learner.engine", "loosely coupled"),
 ])
 def test_a_coupled_config_a_part_cannot_serve_is_refused_before_compute(overrides, field, words):

@@ -221,12 +221,13 @@ def coupled_difference_steps(d2: Tensor, poi_values: Tensor, delta_min: float, r
 
 
 def partners_values(d2: Tensor, poi_values: Tensor, delta_min: float, radius: float | None, coupling: int,
-                    partners: int) -> Tensor:
+                    partners: int):
     """Each POI's step value with n counterfactual partners, copies of rover i at its
-    place, added (D++): ``[..., n, P, N]`` for n = 1..``partners``.
+    place, added (D++): yields ``[..., P, N]`` for n = 1..``partners`` in turn (one at a
+    time: a D++ of many partners holds one n's values, not all).
 
     With S(m) the sum of the m smallest delta and d_i rover i's, the k smallest of the
-    list with n copies of d_i more sum to min over c = 0..n of S(k - c) + c d_i."""
+    list with n copies of d_i more sum to min over c = 0..min(n, k) of S(k - c) + c d_i."""
     k = coupling
     bounded = _bounded(d2, delta_min, radius)  # [..., N, P]
     m = min(k, bounded.shape[-2])
@@ -235,13 +236,11 @@ def partners_values(d2: Tensor, poi_values: Tensor, delta_min: float, radius: fl
     near = torch.cat([near, inf.expand(*near.shape[:-2], k - m, near.shape[-1])], -2) if m < k else near
     prefix = torch.cat([torch.zeros_like(near[..., :1, :]), near.cumsum(-2)], -2)  # S(0..k): [..., k+1, P]
     mine = bounded.transpose(-1, -2)  # d_i: [..., P, N]
-    values = []
     total = prefix[..., k, :].unsqueeze(-1).expand_as(mine)  # c = 0: S(k)
     for n in range(1, partners + 1):  # the running min over c = 0..min(n, k)
         if n <= k:
             total = torch.minimum(total, prefix[..., k - n, :].unsqueeze(-1) + n * mine)
-        values.append(poi_values.unsqueeze(-1) * k / total)
-    return torch.stack(values, -3)
+        yield poi_values.unsqueeze(-1) * k / total
 
 
 def escalate(d: Tensor, dpp: Tensor) -> Tensor:
@@ -371,13 +370,14 @@ def dpp_rewards(trajectory, poi_pos, poi_values, delta_min: float = 1.0, radius:
     if partners < 1:
         return _out(d, was_numpy)
     best = step_values(d2, pv, delta_min, radius, coupling)  # [..., T, P]
-    values = partners_values(d2, pv, delta_min, radius, coupling, partners)  # [..., T, n, P, N]
-    if aggregate == "sum":  # the gains summed, not two sums subtracted
-        gain = (values - best[..., None, :, None]).sum((-2, -4))  # [..., n, N]
-    else:
-        gain = values.amax(-4).sum(-2) - _aggregate(best, "max")[..., None, None]
-    n = torch.arange(1, values.shape[-3] + 1, dtype=gain.dtype, device=gain.device).unsqueeze(-1)
-    dpp = gain / n
+    gains = []
+    for n, values in enumerate(partners_values(d2, pv, delta_min, radius, coupling, partners), 1):  # [..., T, P, N]
+        if aggregate == "sum":  # the gains summed, not two sums subtracted
+            gain = (values - best.unsqueeze(-1)).sum((-2, -3))
+        else:
+            gain = values.amax(-3).sum(-2) - _aggregate(best, "max").unsqueeze(-1)
+        gains.append(gain / n)
+    dpp = torch.stack(gains, -2)  # [..., n, N]
     return _out(escalate(d, dpp) if escalation else dpp[..., -1, :], was_numpy)
 
 
@@ -408,6 +408,11 @@ class RoverDomain:
         """A coupled domain where a part of the platform computes coupling 1 only is
         refused before compute."""
         k = cfg.domain.coupling
+        partners = getattr(cfg.reward, "partners", None)
+        most = max(1, cfg.domain.n_rovers - 1)
+        if partners is not None and partners > most:
+            raise ConfigError("reward.partners", f"counts copies of a rover beside the others: at most n_rovers - 1 "
+                              f"({most}), got {partners}")
         if k > 1 and cfg.measure.samples > 0:
             raise ConfigError("measure.samples", f"the factoredness sampler's closed form is for coupling 1, not "
                               f"domain.coupling={k}; set measure.samples=0 (measure.selection_teams serves any coupling)")
