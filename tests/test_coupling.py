@@ -100,6 +100,26 @@ def test_a_lone_rover_at_coupling_two_gets_nothing_from_D_and_its_partner_from_D
     np.testing.assert_allclose(rover.dpp_rewards(traj, pois, vals, 1.0, 4.0, coupling=2), [1.0, 0.0])
 
 
+def test_dpp_in_float32_escalates_past_partners_that_change_nothing():
+    """One copy of rover 2 changes no POI's k = 3 nearest, two complete them: D++ is
+    D++(2), in float32 (the engines') as in float64. A rise of rounding noise at one
+    copy is no rise (it once stopped the escalation there, at about 0)."""
+    traj = torch.tensor([[[0.12128390371799469, 0.018278444185853004], [4.148390769958496, 2.0013668537139893],
+                          [2.810304641723633, 3.0731914043426514], [1.6811857223510742, 0.7684564590454102],
+                          [3.11518931388855, 1.7145205736160278]],
+                         [[4.283230304718018, 4.008907318115234], [3.0100977420806885, 3.5847463607788086],
+                          [4.6947712898254395, 3.4326601028442383], [0.6981695294380188, 0.995771586894989],
+                          [1.216951608657837, 2.9359936714172363]]])
+    poi, val = torch.tensor([[0.5703223943710327, 4.973249435424805]]), torch.ones(1)
+    kw = dict(delta_min=1.0, radius=4.0, aggregate="sum", coupling=3)
+    for dtype in (torch.float32, torch.float64):
+        args = (traj.to(dtype), poi.to(dtype), val.to(dtype))
+        one = rover.dpp_rewards(*args, partners=1, escalation=False, **kw)
+        two = rover.dpp_rewards(*args, partners=2, escalation=False, **kw)
+        assert rover.difference_rewards(*args, **kw)[2] == 0 and one[2] == 0 and two[2] > 0.05
+        assert rover.dpp_rewards(*args, **kw)[2] == two[2]
+
+
 def test_the_domains_hot_path_equals_the_pure_functions_when_coupled():
     cfg = RoverConfig(n_rovers=6, n_pois=4, world_size=6.0, radius=3.0, sensor_radius=2.5, coupling=3)
     dom = rover.RoverDomain(cfg, dtype=torch.float64)
@@ -121,6 +141,7 @@ def test_the_domains_hot_path_equals_the_pure_functions_when_coupled():
     (["domain=bar", "reward=dpp"], "reward", "works on domain ['rover']"),
     (["reward=dpp", "reward.partners=0"], "reward.partners", "> 0"),
     (["reward=dpp", "reward.partners=10"], "reward.partners", "at most n_rovers - 1 (9)"),
+    (["reward=dpp", "domain.n_rovers=1", "reward.partners=1"], "reward.partners", "at most n_rovers - 1 (0)"),
     (["domain.coupling=2", "learner.engine=fused"], "learner.engine", "loosely coupled"),
 ])
 def test_a_coupled_config_a_part_cannot_serve_is_refused_before_compute(overrides, field, words):

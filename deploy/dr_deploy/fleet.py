@@ -119,9 +119,14 @@ def ask(question: Question, robots: list[str], keys: dict[str, str], timeout: fl
 
 
 def _closer(steps: list[Callable[[], None]]) -> Callable[[], None]:
+    """Every step runs, whatever the one before raised (the context's own shutdown
+    last); a step's failure is said in one line and hides nothing else."""
     def close():
         for step in steps:
-            step()
+            try:
+                step()
+            except Exception as e:
+                print(f"dr-deploy: ROS 2 shutdown: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
     return close
 
 
@@ -140,9 +145,10 @@ def finish(code: int) -> None:
         faulthandler.dump_traceback_later(CLOSE_SECONDS + 5, exit=True)  # if the hang holds the GIL
         try:
             while _OPEN:
-                _OPEN.pop()()
-        except Exception as e:  # a shutdown that fails changes nothing already said
-            print(f"dr-deploy: ROS 2 shutdown failed ({type(e).__name__}: {e})", file=sys.stderr, flush=True)
+                _OPEN.pop()()  # each step's failure is said by the closer and changes nothing already said
+        except KeyboardInterrupt:  # Ctrl-C while ROS 2 shuts down: all is said, end now
+            print("dr-deploy: interrupted while ROS 2 shut down", file=sys.stderr, flush=True)
+            os._exit(130)
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)  # skip the interpreter's teardown of rclpy's objects, which can hang too

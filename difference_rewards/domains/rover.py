@@ -222,12 +222,16 @@ def coupled_difference_steps(d2: Tensor, poi_values: Tensor, delta_min: float, r
 
 def partners_values(d2: Tensor, poi_values: Tensor, delta_min: float, radius: float | None, coupling: int,
                     partners: int):
-    """Each POI's step value with n counterfactual partners, copies of rover i at its
-    place, added (D++): yields ``[..., P, N]`` for n = 1..``partners`` in turn (one at a
-    time: a D++ of many partners holds one n's values, not all).
+    """Each POI's step value without and with n counterfactual partners, copies of
+    rover i at its place, added (D++): yields ``[..., P, 1]`` (none added) and then
+    ``[..., P, N]`` for n = 1..``partners`` in turn (one at a time: a D++ of many
+    partners holds one n's values, not all).
 
     With S(m) the sum of the m smallest delta and d_i rover i's, the k smallest of the
-    list with n copies of d_i more sum to min over c = 0..min(n, k) of S(k - c) + c d_i."""
+    list with n copies of d_i more sum to min over c = 0..min(n, k) of S(k - c) + c d_i.
+    Every value comes from the same S, and a copy counts only where it lowers S(k) by
+    more than rounding: where copies change nothing, the value is the first one's, bit
+    for bit (D++'s escalation compares these values, and a rise of one ulp is none)."""
     k = coupling
     bounded = _bounded(d2, delta_min, radius)  # [..., N, P]
     m = min(k, bounded.shape[-2])
@@ -236,10 +240,14 @@ def partners_values(d2: Tensor, poi_values: Tensor, delta_min: float, radius: fl
     near = torch.cat([near, inf.expand(*near.shape[:-2], k - m, near.shape[-1])], -2) if m < k else near
     prefix = torch.cat([torch.zeros_like(near[..., :1, :]), near.cumsum(-2)], -2)  # S(0..k): [..., k+1, P]
     mine = bounded.transpose(-1, -2)  # d_i: [..., P, N]
-    total = prefix[..., k, :].unsqueeze(-1).expand_as(mine)  # c = 0: S(k)
+    s_k = prefix[..., k, :].unsqueeze(-1)  # [..., P, 1]
+    yield poi_values.unsqueeze(-1) * k / s_k
+    below = s_k * (1 - 4 * k * torch.finfo(s_k.dtype).eps)  # lower than this: a real change, not rounding
+    total = s_k.expand_as(mine)
     for n in range(1, partners + 1):  # the running min over c = 0..min(n, k)
         if n <= k:
-            total = torch.minimum(total, prefix[..., k - n, :].unsqueeze(-1) + n * mine)
+            candidate = prefix[..., k - n, :].unsqueeze(-1) + n * mine
+            total = torch.where(candidate < below, torch.minimum(total, candidate), total)
         yield poi_values.unsqueeze(-1) * k / total
 
 
@@ -369,13 +377,14 @@ def dpp_rewards(trajectory, poi_pos, poi_values, delta_min: float = 1.0, radius:
          else difference_rewards(tr, pp, pv, delta_min, radius, aggregate))
     if partners < 1:
         return _out(d, was_numpy)
-    best = step_values(d2, pv, delta_min, radius, coupling)  # [..., T, P]
+    values = partners_values(d2, pv, delta_min, radius, coupling, partners)
+    best = next(values)  # [..., T, P, 1]: from the same sums as the partners' values
     gains = []
-    for n, values in enumerate(partners_values(d2, pv, delta_min, radius, coupling, partners), 1):  # [..., T, P, N]
-        if aggregate == "sum":  # the gains summed, not two sums subtracted
-            gain = (values - best.unsqueeze(-1)).sum((-2, -3))
+    for n, with_n in enumerate(values, 1):  # [..., T, P, N]
+        if aggregate == "sum":  # the gains summed, not two sums subtracted: 0 where no copy counts
+            gain = (with_n - best).sum((-2, -3))
         else:
-            gain = values.amax(-3).sum(-2) - _aggregate(best, "max").unsqueeze(-1)
+            gain = with_n.amax(-3).sum(-2) - best.amax(-3).sum(-2)
         gains.append(gain / n)
     dpp = torch.stack(gains, -2)  # [..., n, N]
     return _out(escalate(d, dpp) if escalation else dpp[..., -1, :], was_numpy)
@@ -409,7 +418,7 @@ class RoverDomain:
         refused before compute."""
         k = cfg.domain.coupling
         partners = getattr(cfg.reward, "partners", None)
-        most = max(1, cfg.domain.n_rovers - 1)
+        most = cfg.domain.n_rovers - 1
         if partners is not None and partners > most:
             raise ConfigError("reward.partners", f"counts copies of a rover beside the others: at most n_rovers - 1 "
                               f"({most}), got {partners}")
