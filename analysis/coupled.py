@@ -18,8 +18,6 @@ tracking_uri = None  # None: the default store (config.tracking.DEFAULT_URI)
 out_dir = "analysis/out"
 
 # %%
-from pathlib import Path
-
 import matplotlib
 
 matplotlib.use("Agg")
@@ -29,14 +27,9 @@ import pandas as pd
 import seaborn as sns
 
 from difference_rewards import analysis
-from difference_rewards.commands.sweep import experiment_name, load_spec
-from difference_rewards.config.tracking import DEFAULT_URI, store_uri
+from difference_rewards.commands.sweep import sweep_context
 
-tracking_uri = store_uri(tracking_uri or DEFAULT_URI)
-spec = load_spec(sweep)
-name = experiment_name(sweep, scale)
-out = Path(out_dir) / name
-out.mkdir(parents=True, exist_ok=True)
+spec, name, tracking_uri, out = sweep_context(sweep, scale, tracking_uri, out_dir)
 PARAMS = ("domain.coupling", "measure.selection_at", "learner.generations")
 REWARDS = ("global", "difference", "dpp", "approx_difference", "learned_difference")
 READINGS = {"G": "G", "D": "D", "Dpp": "D++", "D_hat": "D_hat", "D_learned": "D_learned"}  # selection keys

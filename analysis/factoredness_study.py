@@ -18,8 +18,6 @@ tracking_uri = None  # None: the default store (config.tracking.DEFAULT_URI)
 out_dir = "analysis/out"
 
 # %%
-from pathlib import Path
-
 import matplotlib
 
 matplotlib.use("Agg")
@@ -29,14 +27,9 @@ import seaborn as sns
 
 from difference_rewards import analysis
 from difference_rewards.analysis import study
-from difference_rewards.commands.sweep import experiment_name, load_spec
-from difference_rewards.config.tracking import DEFAULT_URI, store_uri
+from difference_rewards.commands.sweep import sweep_context
 
-tracking_uri = store_uri(tracking_uri or DEFAULT_URI)
-spec = load_spec(sweep)
-name = experiment_name(sweep, scale)
-out = Path(out_dir) / name
-out.mkdir(parents=True, exist_ok=True)
+spec, name, tracking_uri, out = sweep_context(sweep, scale, tracking_uri, out_dir)
 trials = study.trials(tracking_uri, name)
 trials.to_csv(out / f"{name}-trials.csv", index=False)
 print(f"{name}: {len(trials)} trials;", trials.groupby(["reward", "size"]).size().to_dict())

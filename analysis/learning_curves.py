@@ -15,8 +15,6 @@ tracking_uri = None  # None: the default store (config.tracking.DEFAULT_URI)
 out_dir = "analysis/out"
 
 # %%
-from pathlib import Path
-
 import matplotlib
 
 matplotlib.use("Agg")
@@ -24,14 +22,9 @@ import matplotlib.pyplot as plt
 import seaborn as sns
 
 from difference_rewards import analysis
-from difference_rewards.config.tracking import DEFAULT_URI, store_uri
-from difference_rewards.commands.sweep import experiment_name, load_spec
+from difference_rewards.commands.sweep import sweep_context
 
-tracking_uri = store_uri(tracking_uri or DEFAULT_URI)
-spec = load_spec(sweep)
-name = experiment_name(sweep, scale)
-out = Path(out_dir) / name
-out.mkdir(parents=True, exist_ok=True)
+spec, name, tracking_uri, out = sweep_context(sweep, scale, tracking_uri, out_dir)
 curves = analysis.load_curves(tracking_uri, name)
 print(f"{name}: {curves.groupby('reward')['seed'].nunique().to_dict()} trials per reward "
       f"(the paper ran {spec['paper_trials']})")

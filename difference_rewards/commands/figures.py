@@ -21,7 +21,7 @@ from ..tracking.mlflow_store import client
 from ..tracking.preflight import require_store
 from .errors import command
 from .parsers import parser
-from .sweep import experiment_name, known_sweeps, load_spec
+from .sweep import experiment_name, known_sweeps, load_spec, sweep_context
 
 NOTEBOOK = "learning_curves"  # the default notebook; a sweep spec may name another
 
@@ -46,9 +46,8 @@ def run_notebook(sweep: str, scale: str, tracking_uri: str, out_dir: str, timeou
         config.KernelManager.transport, config.KernelManager.ip = "ipc", os.path.join(sockets, "k")
         NotebookClient(nb, timeout=timeout, kernel_name="python3", config=config,
                        resources={"metadata": {"path": "."}}).execute()
-    out = Path(out_dir) / f"{sweep}-{scale}"
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / f"{sweep}-{scale}.ipynb"
+    out = sweep_context(sweep, scale, tracking_uri, out_dir).out
+    path = out / f"{out.name}.ipynb"
     nbformat.write(nb, path)
     return path
 

@@ -15,11 +15,14 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+from pathlib import Path
+from typing import NamedTuple
 
 import yaml
 
 from ..config import SCALES, ConfigError
 from ..config.resources import sweeps_dir
+from ..config.tracking import DEFAULT_URI, store_uri
 from .errors import command
 from .parsers import parser
 
@@ -38,6 +41,22 @@ def load_spec(name: str) -> dict:
 
 def experiment_name(name: str, scale: str) -> str:
     return f"{name}-{scale}"
+
+
+class SweepContext(NamedTuple):
+    """What an analysis notebook of one sweep reads, and where it writes."""
+    spec: dict
+    experiment: str  # the MLflow experiment the sweep filled
+    tracking_uri: str
+    out: Path  # <out_dir>/<experiment>, made
+
+
+def sweep_context(name: str, scale: str, tracking_uri: str | None = None, out_dir: str = "analysis/out") -> SweepContext:
+    """The preamble every notebook shares; ``tracking_uri`` None is the default store."""
+    experiment = experiment_name(name, scale)
+    out = Path(out_dir) / experiment
+    out.mkdir(parents=True, exist_ok=True)
+    return SweepContext(load_spec(name), experiment, store_uri(tracking_uri or DEFAULT_URI), out)
 
 
 def dr_train_args(name: str, scale: str, extra: list[str] = (), trials: int | None = None) -> list[list[str]]:
