@@ -170,3 +170,19 @@ def test_coupled_runs_train_and_the_same_seed_gives_the_same_metrics(reward, tmp
     for key in a:
         np.testing.assert_array_equal(a[key], b[key])
     assert np.isfinite(a["G"]).all()
+
+
+@pytest.mark.parametrize("engine", ["eager", "fused"])
+def test_dpp_with_no_partner_to_add_runs_Ds_runs_bit_for_bit(engine):
+    over = ["domain=rover", "scale=smoke", "trials=2", "learner.generations=6", "log_every=2", "progress=off",
+            f"learner.engine={engine}"]
+    d, dpp = (Experiment(compose([*over, f"reward={r}"])) for r in ("difference", "dpp"))
+    # one generation's fitness of every member: D's step sums, not the same values summed another way
+    (*_, fd, _, _, _), (*_, fp, _, _, _) = (e.build()[-1].candidates() for e in (d, dpp))
+    assert torch.equal(fd, fp) and fd.abs().sum() > 0
+    d, dpp = d.run(), dpp.run()
+    assert d.engine == dpp.engine and d.engine.startswith(engine)
+    np.testing.assert_array_equal(np.asarray(d.curve["G"]), np.asarray(dpp.curve["G"]))
+    # one partner at coupling 1 is D++ proper: scored on the episode, on the eager path
+    with pytest.raises(ConfigError, match="learner.engine=fused cannot run with reward=dpp"):
+        check(compose([*over[:-1], "learner.engine=fused", "reward=dpp", "reward.partners=1"]))

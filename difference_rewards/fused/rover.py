@@ -15,7 +15,7 @@ import torch
 
 from ..approximators.mlp import MLPApproximator
 from ..rewards.critic import FitnessCriticReward
-from ..rewards.evaluations import ApproxDifferenceReward, DifferenceReward, GlobalReward
+from ..rewards.evaluations import ApproxDifferenceReward, DifferenceReward, DppReward, GlobalReward
 from .build import choose, load
 
 _f32 = ctypes.POINTER(ctypes.c_float)
@@ -39,9 +39,14 @@ def static_reason(cfg) -> str | None:
         return f"domain.aggregate={cfg.domain.aggregate}"
     if getattr(cfg.domain, "coupling", 1) != 1:
         return f"domain.coupling={cfg.domain.coupling} (the kernel's POIs are loosely coupled)"
-    if cfg.reward.name not in REWARD_CODES:
+    if cfg.reward.name not in REWARD_CODES and not _dpp_as_d(cfg.reward, cfg.domain):
         return f"reward={cfg.reward.name} (not in the kernel)"
     return None
+
+
+def _dpp_as_d(reward_cfg, domain_cfg) -> bool:
+    """D++ with no partner to add is D (rewards.evaluations.DppReward), which the kernel has."""
+    return reward_cfg.name == "dpp" and reward_cfg.copies(getattr(domain_cfg, "coupling", 1)) == 0
 
 
 def unsupported(learner) -> str | None:
@@ -55,7 +60,8 @@ def unsupported(learner) -> str | None:
         return f"domain.aggregate={dom.cfg.aggregate}"
     if dom.cfg.coupling != 1:
         return f"domain.coupling={dom.cfg.coupling} (the kernel's POIs are loosely coupled)"
-    if type(learner.reward) not in (GlobalReward, DifferenceReward, ApproxDifferenceReward, FitnessCriticReward):
+    if type(learner.reward) not in (GlobalReward, DifferenceReward, ApproxDifferenceReward, FitnessCriticReward) \
+            and not (type(learner.reward) is DppReward and not learner.reward.episodic):
         return f"reward {type(learner.reward).__name__} (not in the kernel)"
     if learner.approximator is not None and type(learner.approximator) is not MLPApproximator:
         return f"approximator {type(learner.approximator).__name__}"
@@ -113,7 +119,7 @@ class FusedRover:
         dom, c = learner.domain, learner.domain.cfg
         approx = learner.approximator
         code = {"GlobalReward": 0, "DifferenceReward": 1, "ApproxDifferenceReward": 2,
-                "FitnessCriticReward": 3}[type(learner.reward).__name__]
+                "FitnessCriticReward": 3, "DppReward": 1}[type(learner.reward).__name__]
         self.base = dict(
             N=dom.n_agents, P=c.n_pois, T=c.steps, H=learner.policy.hidden,
             HA=approx.shape.hidden if approx is not None else 0, reward=code,

@@ -53,6 +53,10 @@ class DppRewardConfig(RewardConfig):
         if self.partners is not None:
             checks.positive(f"{prefix}.partners", self.partners)
 
+    def copies(self, coupling: int) -> int:
+        """The most partners added at ``domain.coupling``; 0 (coupling 1, unset): D++ is D."""
+        return coupling - 1 if self.partners is None else self.partners
+
 
 @dataclass
 class LearnedDifferenceRewardConfig(RewardConfig):

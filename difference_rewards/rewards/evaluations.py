@@ -37,15 +37,17 @@ class DifferenceReward:
 class DppReward:
     """r_i = D++_i of the episode (the domain's ``episode_dpp``): an episode-level
     reward, as D++'s choice between D and its partners is made on the episode's
-    values; a step's own reward is 0 (``episodic``: the learner asks for ``episode``)."""
-
-    episodic = True
+    values; a step's own reward is 0 (``episodic``: the learner asks for ``episode``).
+    With no partner to add it is D."""
 
     def __init__(self, cfg, domain, approximator=None):
-        self.cfg = cfg
+        self.cfg, self.domain = cfg, domain
+        # no partner to add (coupling 1): D++ is D, so it runs as D does, step by step
+        # and in the fused kernel, and its runs are D's, bit for bit
+        self.episodic = cfg.copies(domain.cfg.coupling) > 0
 
     def __call__(self, outcome):
-        return 0.0
+        return 0.0 if self.episodic else self.domain.difference(outcome)
 
     def episode(self, domain, trajectory, pois):
         return domain.episode_dpp(trajectory, pois, self.cfg.partners, self.cfg.escalation)
