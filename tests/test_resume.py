@@ -16,6 +16,7 @@ from difference_rewards.approximators.configs import MLPApproximatorConfig
 from difference_rewards.experiment.checkpoints import CheckpointError
 from difference_rewards.domains.configs import BarConfig, RoverConfig
 from difference_rewards.learners.configs import CCEAConfig, ValueTableConfig
+from difference_rewards.rewards.configs import DppRewardConfig
 
 
 def bar_cfg():
@@ -34,7 +35,13 @@ def rover_cfg():
     )
 
 
-@pytest.mark.parametrize("make", [bar_cfg, rover_cfg], ids=["bar", "rover"])
+def coupled_dpp_cfg():  # the eager engine and an episode-level reward
+    cfg = rover_cfg()
+    cfg.domain.coupling, cfg.domain.radius, cfg.reward = 2, 4.0, DppRewardConfig()
+    return cfg
+
+
+@pytest.mark.parametrize("make", [bar_cfg, rover_cfg, coupled_dpp_cfg], ids=["bar", "rover", "coupled-dpp"])
 def test_interrupted_then_resumed_equals_uninterrupted(make, tmp_path, monkeypatch):
     whole = Experiment(make()).run()
     path = tmp_path / "state.npz"
