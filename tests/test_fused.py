@@ -25,6 +25,7 @@ from conftest import compose
 from difference_rewards import Experiment
 from difference_rewards.config import ConfigError, to_config, validate
 from difference_rewards.fused import build
+from difference_rewards.learners.ccea import top_m
 from difference_rewards.nets import take_rows
 
 BASE = ["experiment=rover10_paper", "trials=2", "seed=5", "tracking.enabled=false", "progress=off",
@@ -118,6 +119,11 @@ def test_selection_and_mutation_indices_equal_torch():
     for shape, m in (((3, 7, 25, 178), 10), ((2, 5, 1), 1), ((4, 178), 178)):
         u = torch.rand(*shape, generator=g)
         assert torch.equal(lf.fused.top_m(u, m), u.topk(m, dim=-1).indices)
+        # tied draws: both engines take the largest first and, among equals, the lower index
+        tied = (u * 6).floor() / 6
+        order = sorted(range(shape[-1]), key=lambda j: (-float(tied.reshape(-1, shape[-1])[0, j]), j))[:m]
+        assert torch.equal(lf.fused.top_m(tied, m), top_m(tied, m))
+        assert top_m(tied, m).reshape(-1, m)[0].tolist() == order
     for u, m in ((torch.rand(2, 3), 4), (torch.rand(2, 3), 0), (torch.rand(2, 3, dtype=torch.float64), 2)):
         with pytest.raises(ValueError, match="top_m takes float32 rows and 0 < m <= 3"):
             lf.fused.top_m(u, m)  # not left to read out of the row or misread the floats

@@ -298,7 +298,7 @@ class FusedRover:
         return self.team_G(champion.unsqueeze(2), torch.zeros(R, N, 1, dtype=torch.int64))[:, 0]
 
     def top_m(self, u: torch.Tensor, m: int) -> torch.Tensor:
-        """``u.topk(m, dim=-1).indices`` for float32 ``u`` (ties to the lower index)."""
+        """``learners.ccea.top_m(u, m)`` for float32 ``u``: the m largest, ties to the lower index."""
         if u.dtype != torch.float32 or not 0 < m <= u.shape[-1]:
             raise ValueError(f"top_m takes float32 rows and 0 < m <= {u.shape[-1]}, got {u.dtype} and m={m}")
         u = u.contiguous()

@@ -28,6 +28,18 @@ from ..nets import MLPShape, layers_forward, take_rows, to_layers
 from ..options import ConfigError
 
 
+def top_m(u: torch.Tensor, m: int) -> torch.Tensor:
+    """Indices of the ``m`` largest of each row of ``u``, largest first, ties to the lower
+    index: the fused kernel's order. ``torch.topk`` leaves tied values in any order, and a
+    float32 uniform ties about once in a few thousand generations: the engines would part."""
+    vals, idx = u.topk(min(m + 1, u.shape[-1]), dim=-1)
+    tied = (vals[..., 1:] == vals[..., :-1]).any(-1)
+    idx = idx[..., :m]
+    if tied.any():  # the rare rows: a stable sort keeps the lower index first
+        idx[tied] = torch.sort(u[tied], dim=-1, descending=True, stable=True).indices[..., :m]
+    return idx
+
+
 def trial_generator(seed: int, device) -> torch.Generator:
     """A torch generator whose stream is independent for each seed (0 included)."""
     state = np.random.SeedSequence(seed).generate_state(1, dtype=np.uint64)[0]
@@ -109,7 +121,7 @@ class CCEALearner:
             return children
         R, N, k, P = parents.shape
         u = self._uniform(N, k, P)
-        idx = self.fused.top_m(u, m) if self.fused is not None else u.topk(m, dim=-1).indices
+        idx = self.fused.top_m(u, m) if self.fused is not None else top_m(u, m)
         noise = self._normal(N, k, m) * self.cfg.mutation_std
         return children.scatter_add_(-1, idx, noise)
 
