@@ -59,5 +59,8 @@ def test_the_learned_difference_cost_cells_are_the_settings_they_name(setting):
 
 def test_the_coupling_benchmark_times_each_reward_at_coupling_one_and_three():
     seconds, engine = bench_coupling.timed(["experiment=rover10_coupled", "trials=1", "reward=dpp",
-                                            "domain.coupling=3", "domain.n_rovers=4", "learner.population_size=2"], 1)
+                                            "domain.coupling=3", "domain.n_rovers=4", "learner.population_size=2"], 1, 2)
     assert seconds > 0 and engine == "eager" and bench_coupling.REWARDS == ("global", "difference", "dpp")
+    # D++ at coupling 1 has no partner to add: it is D, on the fused kernel
+    assert bench_coupling.timed(["experiment=rover10_coupled", "trials=1", "reward=dpp", "domain.coupling=1",
+                                 "domain.n_rovers=4", "learner.population_size=2"], 1, 1)[1] == "fused"
