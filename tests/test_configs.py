@@ -269,3 +269,12 @@ def test_user_errors_survive_the_trip_from_a_worker_process():
                 TrackingStoreError("sqlite:///x.db", "folder missing")):
         back = pickle.loads(pickle.dumps(err))
         assert type(back) is type(err) and str(back) == str(err)
+
+
+def test_a_whole_number_for_a_true_or_false_setting_is_refused_not_read_as_true():
+    for value in ("2", "-1", " 7"):
+        with pytest.raises(ConfigError, match=f"reward.escalation: takes true or false, got '{value}'"):
+            compose(["domain=rover", "reward=dpp", f"reward.escalation={value}"])
+    assert compose(["domain=rover", "reward=dpp", "reward.escalation=0"]).reward.escalation is False
+    assert compose(["domain=rover", "reward=dpp", "reward.escalation=1"]).reward.escalation is True
+    assert compose(["domain=rover", "domain.n_rovers=2"]).domain.n_rovers == 2  # a number setting keeps its numbers

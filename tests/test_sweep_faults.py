@@ -341,6 +341,8 @@ def test_misspelt_overrides_end_in_one_line_with_a_suggestion(tmp_path):
     for args, needle in ((["learner.epsilonn=3"], "learner.epsilonn: no such setting in learner; did you mean learner.epsilon?"),
                          (["-m", "seed=0,1", "domain=nope"], "no config 'domain/nope'; available: bar, rover"),
                          (["seed=abc"], "seed takes a whole number (e.g. 10), got 'abc'"),
+                         (["domain=rover", "reward=dpp", "reward.escalation=2"],  # OmegaConf alone reads true
+                          "reward.escalation: takes true or false, got '2'"),
                          (["+domain.n_agnets=5"], "did you mean domain.n_agents?")):
         proc = dr_train(args, tmp_path)
         assert proc.returncode == 2 and needle in _one_line(proc.stderr), proc.stderr

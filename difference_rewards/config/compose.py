@@ -72,7 +72,24 @@ def compose(overrides=(), config_dir=None) -> DictConfig:
     if config_dir is not None:
         overrides.append(f"hydra.searchpath=[file://{config_dir}]")
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        return hydra_compose(config_name="config", overrides=overrides)
+        cfg = hydra_compose(config_name="config", overrides=overrides)
+    strict_bools(overrides, cfg)
+    return cfg
+
+
+_WHOLE = re.compile(r"\s*[+-]?\d+\s*")
+
+
+def strict_bools(overrides, cfg: DictConfig) -> None:
+    """Refuse ``key=2`` for a true/false setting: OmegaConf reads any whole number as a
+    bool (2, -1: true) and says nothing. 0 and 1 stay false and true."""
+    for line in overrides:
+        key, sep, value = str(line).partition("=")
+        key = key.lstrip("+~")
+        if not sep or key.startswith("hydra.") or not _WHOLE.fullmatch(value) or value.strip() in ("0", "1"):
+            continue
+        if isinstance(OmegaConf.select(cfg, key, default=None, throw_on_missing=False), bool):
+            raise ConfigError(key, f"takes true or false, got {value!r}")
 
 
 # what a typed field takes, for the one line of a value of the wrong type

@@ -18,6 +18,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from ..config import Checked, check, option
+from ..config.compose import strict_bools
 from ..experiment import Experiment
 from ..experiment.checkpoints import load_state
 from ..tracking.mlflow_store import RunTracker
@@ -55,8 +56,10 @@ class Job:
         return self.checked.digest
 
 
-def prepare(cfg: DictConfig) -> Job:
-    """Validate a composed config and read any checkpoint it left: no record yet."""
+def prepare(cfg: DictConfig, overrides=()) -> Job:
+    """Validate a composed config (and the ``overrides`` it was composed with) and read
+    any checkpoint it left: no record yet."""
+    strict_bools(overrides, cfg)
     checked = check(cfg)
     composed = OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"])
     state_path, meta = None, None
@@ -77,7 +80,7 @@ def resumable(cfg) -> bool:
 
 def run_job(cfg: DictConfig, hydra_cfg) -> JobDone:
     """Run one job of dr-train (``hydra_cfg``: its HydraConfig); return how it ended."""
-    job = prepare(cfg)
+    job = prepare(cfg, hydra_cfg.overrides.task)
     t = job.cfg.tracking
     # one holder per job and store: a second process (an orphaned worker, a concurrent sweep) refuses it
     key = hashlib.sha256(f"{job.digest}\0{t.uri}\0{t.experiment}".encode()).hexdigest()

@@ -32,7 +32,7 @@ from omegaconf import DictConfig, open_dict, read_write
 
 from ..base.errors import first_line
 from ..base.progress import progress_bar
-from ..config.compose import composition_error
+from ..config.compose import composition_error, strict_bools
 from ..config.digest import check
 from ..config.jobs import JobConfigs, check_jobs_compose
 from ..config.tracking import store_uri, without_password
@@ -324,7 +324,9 @@ def compose_each(config: DictConfig) -> None:
     refused = []
     for job in chosen[:MAX_PRECHECKED]:
         try:
-            check(configs(job))  # validated as the job will
+            cfg = configs(job)
+            strict_bools(job, cfg)
+            check(cfg)  # validated as the job will
         except ConfigError as e:
             refused.append(e)
     if refused and len(refused) == len(chosen[:MAX_PRECHECKED]):
