@@ -2,6 +2,7 @@
 k, D by removing the rover, D++ by adding copies of it (paper-notes, "Tight coupling"
 and "D++")."""
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -21,10 +22,12 @@ def ref_delta(a, b, dmin):
 
 
 def ref_step(rovers, pois, vals, dmin, radius, k):
-    """A POI counts while k rovers within radius observe it: V / (mean of their k delta)."""
-    total = 0.0
+    """A POI counts while k rovers within radius observe it: V / (mean of their k delta)
+    (exact on Fractions)."""
+    total = 0
     for j, p in enumerate(pois):
-        near = sorted(ref_delta(p, r, dmin) for r in rovers if radius is None or math.dist(r, p) <= radius)
+        near = sorted(ref_delta(p, r, dmin) for r in rovers
+                      if radius is None or (r[0] - p[0]) ** 2 + (r[1] - p[1]) ** 2 <= radius * radius)
         if len(near) >= k:
             total += vals[j] / (sum(near[:k]) / k)
     return total
@@ -80,6 +83,36 @@ def test_G_D_and_Dpp_match_brute_force(trial, traj, pois, vals, k, radius, aggre
             dpp.append((added - G) / n)
             assert raw[n - 1][i] == pytest.approx(dpp[-1], abs=1e-10)
         assert chosen[i] == pytest.approx(ref_escalation(G - without, dpp[: k - 1]), abs=1e-10)
+
+
+def exact(a):
+    """A float array as nested lists of the Fractions its floats are."""
+    return [exact(x) for x in a] if np.ndim(a) else Fraction(float(a))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("traj, pois, vals, dmin, radius, partners", [
+    # integer-grid scenes (an adversarial test's) where D++(partners) equals D exactly, and
+    # D (G less G without the rover) and D++ (G with copies less G) round apart
+    ([[[1, 3], [3, 1], [3, 3], [2, 0]], [[1, 2], [2, 3], [2, 2], [2, 3]], [[3, 3], [2, 0], [2, 3], [2, 3]]],
+     [[3, 3]], [1.7628737897156073], 0.5, None, 4),
+    ([[[1, 1], [3, 2], [2, 2]], [[0, 3], [2, 0], [0, 2]]], [[3, 1], [3, 1], [1, 1]], [1, 1, 1], 1.0, 2.0, 2),
+])
+def test_a_tie_between_D_and_the_most_partners_goes_to_D_in_either_precision(dtype, traj, pois, vals, dmin, radius,
+                                                                             partners):
+    traj, pois, vals = (np.asarray(x, dtype) for x in (traj, pois, vals))
+    chosen = rover.dpp_rewards(traj, pois, vals, dmin, radius, "max", coupling=2, partners=partners)
+    t, p, v, dm = exact(traj), exact(pois), exact(vals), Fraction(float(dtype(dmin)))
+    r = None if radius is None else Fraction(radius)
+    G = ref_global(t, p, v, dm, r, 2, "max")
+    ties = 0
+    for i in range(traj.shape[1]):
+        d = G - ref_global([[x for a, x in enumerate(step) if a != i] for step in t], p, v, dm, r, 2, "max")
+        dpp = [(ref_global([step + [step[i]] * n for step in t], p, v, dm, r, 2, "max") - G) / n
+               for n in range(1, partners + 1)]
+        ties += dpp[-1] == d
+        assert chosen[i] == pytest.approx(float(ref_escalation(d, dpp)), rel=1e-5 if dtype == np.float32 else 1e-12)
+    assert ties >= 1  # the scene is a tie where rounding decided it
 
 
 def test_coupling_one_is_the_loosely_coupled_domain_and_dpp_is_D_there():

@@ -251,17 +251,22 @@ def partners_values(d2: Tensor, poi_values: Tensor, delta_min: float, radius: fl
         yield poi_values.unsqueeze(-1) * k / total
 
 
-def escalate(d: Tensor, dpp: Tensor) -> Tensor:
+def escalate(d: Tensor, dpp: Tensor, tol: Tensor | float = 0.0) -> Tensor:
     """D++'s choice per rover (paper-notes, "D++"): D unless D++ with k - 1 partners is
     above it; then D++ with the fewest partners n at which it rises over n - 1's (D
-    being 0 partners'). ``d [..., N]``, ``dpp [..., k-1, N]`` -> ``[..., N]``."""
+    being 0 partners'). ``d [..., N]``, ``dpp [..., k-1, N]`` -> ``[..., N]``.
+
+    ``tol`` (broadcast to ``[..., N]``): what a rise must exceed, the rounding of the
+    values compared; D++(k - 1) must exceed D by (k - 1) tol, so that one of the k - 1
+    steps between them rises by more than tol."""
     if dpp.shape[-2] == 0:
         return d
     seq = torch.cat([d.unsqueeze(-2), dpp], -2)  # [..., k, N]: 0..k-1 partners
-    rises = seq[..., 1:, :] > seq[..., :-1, :]
+    tol = torch.as_tensor(tol, dtype=d.dtype, device=d.device)
+    rises = seq[..., 1:, :] - seq[..., :-1, :] > (tol.unsqueeze(-2) if tol.dim() else tol)
     first = rises.to(torch.int8).argmax(-2, keepdim=True)  # the first rise (one exists when escalating)
     chosen = dpp.gather(-2, first).squeeze(-2)
-    return torch.where(dpp[..., -1, :] > d, chosen, d)
+    return torch.where(dpp[..., -1, :] - d > dpp.shape[-2] * tol, chosen, d)
 
 
 def difference_from_terms(best: Tensor, nearest: Tensor, second: Tensor, n_rovers: int) -> Tensor:
@@ -359,6 +364,9 @@ def _coupled_difference(d2: Tensor, pv: Tensor, delta_min: float, radius, aggreg
     return _aggregate(best, "max").unsqueeze(-1) - without.amax(-3).sum(-2)
 
 
+ROUNDING_ULPS = 4  # the rounding of a sum of an episode's POI values, in ulps of the sum (about 0.5 seen)
+
+
 def dpp_rewards(trajectory, poi_pos, poi_values, delta_min: float = 1.0, radius: float | None = None,
                 aggregate: str = "sum", coupling: int = 1, partners: int | None = None,
                 escalation: bool = True):
@@ -383,11 +391,19 @@ def dpp_rewards(trajectory, poi_pos, poi_values, delta_min: float = 1.0, radius:
     for n, with_n in enumerate(values, 1):  # [..., T, P, N]
         if aggregate == "sum":  # the gains summed, not two sums subtracted: 0 where no copy counts
             gain = (with_n - best).sum((-2, -3))
+            g, g_most = best.sum((-2, -3)), with_n.sum((-2, -3))
         else:
-            gain = with_n.amax(-3).sum(-2) - best.amax(-3).sum(-2)
+            g, g_most = best.amax(-3).sum(-2), with_n.amax(-3).sum(-2)
+            gain = g_most - g
         gains.append(gain / n)
     dpp = torch.stack(gains, -2)  # [..., n, N]
-    return _out(escalate(d, dpp) if escalation else dpp[..., -1, :], was_numpy)
+    if not escalation:
+        return _out(dpp[..., -1, :], was_numpy)
+    # D and D++ come from different sums: where they are equal, rounding may put either
+    # above. A rise counts only beyond the rounding of G's sums (G with the most copies
+    # is the largest G compared), so a tie goes to D, in float32 and float64 alike.
+    tol = ROUNDING_ULPS * torch.finfo(d.dtype).eps * (g + g_most)
+    return _out(escalate(d, dpp, tol), was_numpy)
 
 
 class RoverDomain:
