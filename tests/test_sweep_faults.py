@@ -15,6 +15,7 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from conftest import dr_train
+from difference_rewards.tracking.mlflow_store import _half_made
 
 pytestmark = pytest.mark.slow
 
@@ -81,6 +82,35 @@ def test_two_sweeps_started_together_on_a_fresh_store_both_finish(tmp_path, fres
     assert sorted(r.data.tags["seed"] for r in _runs(fresh_store, "twin")) == ["0", "2", "9"]
     with sqlite3.connect(fresh_store[len("sqlite:///"):]) as con:  # no half-made migration table left behind
         assert not con.execute("SELECT name FROM sqlite_master WHERE name LIKE '_alembic_tmp%'").fetchall()
+
+
+def test_a_store_whose_creation_was_sigkilled_is_made_again_whole(tmp_path, fresh_store):
+    """MLflow makes a fresh store's tables in seconds; a SIGKILL then (no interrupt guard
+    holds it) left a half-made schema that every later open refused ("table ... already
+    exists"). Each creator here is killed while its tables are being made."""
+    db = Path(fresh_store[len("sqlite:///"):])
+    make = f"from difference_rewards.tracking.mlflow_store import client; client({fresh_store!r})"
+    for delay in (0.2, 0.6, 1.0):
+        p = subprocess.Popen([sys.executable, "-c", make], env={**os.environ, "MLFLOW_DISABLE_TELEMETRY": "true"})
+        while p.poll() is None and not list(tmp_path.glob("mlflow.db*-*")) and not (db.exists() and db.stat().st_size):
+            time.sleep(0.01)  # until MLflow has begun writing the schema
+        time.sleep(delay)
+        p.kill()
+        assert p.wait() == -signal.SIGKILL, "the creator finished before it was killed: nothing was tested"
+        assert not db.exists()  # nothing half-made in the store's place
+    proc = dr_train(["scale=smoke", f"tracking.uri={fresh_store}", "tracking.experiment=after"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert len(_runs(fresh_store, "after")) == 1 and not list(tmp_path.glob("mlflow.db.creating-*"))
+
+
+def test_a_half_made_store_is_named_and_deleting_it_is_advised_only_where_it_holds_no_run(tmp_path, fresh_store):
+    db = fresh_store[len("sqlite:///"):]
+    MlflowClient(fresh_store).search_experiments()
+    assert "holds a half-made MLflow schema and no runs" in _half_made(db) and "delete it" in _half_made(db)
+    with sqlite3.connect(db) as con:
+        con.execute("INSERT INTO runs (run_uuid, experiment_id, lifecycle_stage, status, start_time) "
+                    "VALUES ('r1', 0, 'active', 'FINISHED', 0)")
+    assert "holds 1 run and a half-migrated" in _half_made(db) and "delete" not in _half_made(db)
 
 
 def test_two_sweeps_of_the_same_jobs_from_two_folders_on_one_store_run_each_job_once(tmp_path, store):
@@ -218,8 +248,12 @@ def test_every_command_refuses_bad_input_in_one_line_and_creates_nothing(tmp_pat
     missing = f"sqlite:///{tmp_path / 'typo' / 'mlflow.db'}"
     keygen(tmp_path / "keys")
     key = tmp_path / "keys" / PRIVATE
+    truncated = tmp_path / "truncated.db"
+    truncated.write_bytes(Path(store[len("sqlite:///"):]).read_bytes()[:20_000])
     cases = [
         (sweep.main, ["figure9"], 2, "no sweep 'figure9'"),
+        (figures.main, ["coupled", "--scale", "smoke", "--tracking-uri", f"sqlite:///{truncated}"], 2,
+         "truncated.db' is a damaged sqlite database"),
         (figures.main, ["figure2", "--scale", "smoke", "--tracking-uri", missing], 2, "does not exist"),
         (figures.main, ["figure2", "--scale", "smoke", "--tracking-uri", f"sqlite:///{tmp_path / 'none.db'}"], 2,
          "no sqlite database"),

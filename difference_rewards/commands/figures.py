@@ -55,7 +55,7 @@ def run_notebook(sweep: str, scale: str, tracking_uri: str, out_dir: str, timeou
 def check_recorded(sweep: str, scale: str, uri: str) -> None:
     """Refuse, before a kernel starts, a store or experiment with nothing to plot."""
     load_spec(sweep)  # an unknown sweep name ends here
-    require_store(uri)
+    require_store(uri, thorough=True)  # a damaged file is named here, not by MLflow's error
     name = experiment_name(sweep, scale)
     c = client(uri)
     exp = c.get_experiment_by_name(name)

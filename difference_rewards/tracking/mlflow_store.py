@@ -11,6 +11,7 @@ import fcntl
 import json
 import logging
 import os
+import sqlite3
 import subprocess
 import tempfile
 import time
@@ -60,10 +61,51 @@ def client(uri: str):
     # block holds every interrupt, as a half-made schema breaks the file for good
     with atomic(strict=True), open(f"{db}.lock", "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        c = MlflowClient(tracking_uri=uri)  # opens the store: the schema is created or migrated here (seconds)
-        c.search_experiments(max_results=1)
+        if not os.path.exists(db) or os.path.getsize(db) == 0:
+            _create_whole(db)
+        try:
+            c = MlflowClient(tracking_uri=uri)  # opens the store: an older schema is migrated here (seconds)
+            c.search_experiments(max_results=1)
+        except Exception as e:
+            if "already exists" not in str(e):
+                raise
+            raise TrackingStoreError(uri, _half_made(db)) from None
     _READY.add(uri)
     return AtomicClient(c)
+
+
+def _half_made(db: str) -> str:
+    """What to say of a store whose schema a killed process left half made or migrated."""
+    try:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as con:
+            runs = con.execute("SELECT count(*) FROM runs").fetchone()[0]
+    except sqlite3.Error:
+        runs = 0
+    if runs:
+        return (f"{db!r} holds {runs} run{'s' * (runs != 1)} and a half-migrated MLflow schema (a process was killed while it "
+                "migrated the store): restore a backup, or record elsewhere")
+    return (f"{db!r} holds a half-made MLflow schema and no runs (a process was killed while it created the "
+            "store): delete it, or record elsewhere")
+
+
+CREATING = ".creating-"  # <db>.creating-<pid>: a store being made, moved into place once whole
+
+
+def _create_whole(db: str) -> None:
+    """Make a fresh store's schema in a file beside ``db`` and move it into place: a
+    SIGKILL (which no interrupt guard holds) while MLflow creates its tables then leaves
+    no store at all, not one that no later open can migrate. The caller holds the lock."""
+    from mlflow.tracking import MlflowClient
+
+    for stale in Path(db).parent.glob(Path(db).name + CREATING + "*"):  # a creator killed earlier
+        stale.unlink(missing_ok=True)
+    part = f"{db}{CREATING}{os.getpid()}"
+    c = MlflowClient(tracking_uri=f"sqlite:///{part}")
+    c.search_experiments(max_results=1)
+    store = getattr(getattr(c, "_tracking_client", None), "store", None)
+    if getattr(store, "engine", None) is not None:  # no connection is left on the moved file
+        store.engine.dispose()
+    os.replace(part, db)
 
 
 class AtomicClient:
