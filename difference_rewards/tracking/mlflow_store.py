@@ -95,7 +95,7 @@ def _create_whole(db: str) -> None:
     """Make a fresh store's schema in a file beside ``db`` and move it into place: a
     SIGKILL (which no interrupt guard holds) while MLflow creates its tables then leaves
     no store at all, not one that no later open can migrate. The caller holds the lock."""
-    from mlflow.tracking import MlflowClient
+    from mlflow.tracking import MlflowClient  # mlflow: 2.5 s, as in client()
 
     for stale in Path(db).parent.glob(Path(db).name + CREATING + "*"):  # a creator killed earlier
         stale.unlink(missing_ok=True)
