@@ -1,5 +1,6 @@
 """Every config option composes and runs; bad configs are refused, naming the field."""
 import itertools
+import re
 
 import numpy as np
 import pytest
@@ -272,8 +273,8 @@ def test_user_errors_survive_the_trip_from_a_worker_process():
 
 
 def test_a_whole_number_for_a_true_or_false_setting_is_refused_not_read_as_true():
-    for value in ("2", "-1", " 7"):
-        with pytest.raises(ConfigError, match=f"reward.escalation: takes true or false, got '{value}'"):
+    for value in ("2", "-1", " 7", "1_0", "'2'"):  # Hydra reads 1_0 as 10; OmegaConf reads the string '2' as true
+        with pytest.raises(ConfigError, match=re.escape(f"reward.escalation: takes true or false, got {value!r}")):
             compose(["domain=rover", "reward=dpp", f"reward.escalation={value}"])
     assert compose(["domain=rover", "reward=dpp", "reward.escalation=0"]).reward.escalation is False
     assert compose(["domain=rover", "reward=dpp", "reward.escalation=1"]).reward.escalation is True

@@ -115,6 +115,23 @@ def test_a_tie_between_D_and_the_most_partners_goes_to_D_in_either_precision(dty
     assert ties >= 1  # the scene is a tie where rounding decided it
 
 
+def test_a_small_real_rise_beside_a_large_G_elsewhere_still_escalates():
+    """The rounding bound follows what each rover's D and D++ sum, not the whole G: here
+    a POI worth 1e5 far off (G about 1e5) beside rover 3's D++(1) rise of 0.0105."""
+    traj = np.array([[[1.5149778440816364, 4.5221252627322475], [3.312527039900041, 1.891173856161188],
+                      [2.803251436858118, 2.1776621101003975], [3.2147269079107614, 2.5839033750983105],
+                      [100.0, 100.2], [100.2, 100.0]]], np.float32)
+    pois = np.array([[1.427860222222318, 4.898338031850231], [4.426398001679347, 3.7933707906931584],
+                     [100.0, 100.0]], np.float32)
+    vals = np.array([1.0, 1.0, 1e5], np.float32)
+    chosen = rover.dpp_rewards(traj, pois, vals, 1.0, 4.0, "sum", coupling=2)
+    t, p, v = exact(traj), exact(pois), exact(vals)
+    G = ref_global(t, p, v, 1, 4, 2, "sum")
+    d = G - ref_global([[x for a, x in enumerate(step) if a != 3] for step in t], p, v, 1, 4, 2, "sum")
+    dpp = ref_global([step + [step[3]] for step in t], p, v, 1, 4, 2, "sum") - G
+    assert dpp - d > Fraction(1, 100) and chosen[3] == pytest.approx(float(dpp), rel=1e-5)
+
+
 def test_coupling_one_is_the_loosely_coupled_domain_and_dpp_is_D_there():
     rng = np.random.default_rng(1)
     traj, pois, vals = rng.uniform(0, 6, (4, 5, 2)), rng.uniform(0, 6, (3, 2)), rng.uniform(0.5, 2, 3)

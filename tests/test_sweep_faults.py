@@ -15,7 +15,7 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from conftest import dr_train
-from difference_rewards.tracking.mlflow_store import _half_made
+from difference_rewards.tracking.mlflow_store import _half_made, client
 
 pytestmark = pytest.mark.slow
 
@@ -101,6 +101,20 @@ def test_a_store_whose_creation_was_sigkilled_is_made_again_whole(tmp_path, fres
     proc = dr_train(["scale=smoke", f"tracking.uri={fresh_store}", "tracking.experiment=after"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert len(_runs(fresh_store, "after")) == 1 and not list(tmp_path.glob("mlflow.db.creating-*"))
+
+
+def test_a_fresh_store_behind_a_symlink_or_with_a_glob_in_its_name_is_made_in_place(tmp_path):
+    odd = tmp_path / "b[1]*.db"
+    stale, other = tmp_path / "b[1]*.db.creating-99999", tmp_path / "b1x.db.creating-99999"
+    stale.write_bytes(b"left by a killed creator")
+    other.write_bytes(b"another store's, being made")
+    client(f"sqlite:///{odd}").search_experiments()
+    assert odd.stat().st_size > 0 and not stale.exists() and other.exists()  # its own leftovers only
+    target, link = tmp_path / "target.db", tmp_path / "link.db"
+    target.touch()
+    link.symlink_to(target)
+    client(f"sqlite:///{link}").search_experiments()
+    assert link.is_symlink() and target.stat().st_size > 0  # the store is the link's target
 
 
 def test_a_half_made_store_is_named_and_deleting_it_is_advised_only_where_it_holds_no_run(tmp_path, fresh_store):

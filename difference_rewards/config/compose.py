@@ -77,7 +77,15 @@ def compose(overrides=(), config_dir=None) -> DictConfig:
     return cfg
 
 
-_WHOLE = re.compile(r"\s*[+-]?\d+\s*")
+def _whole(value: str) -> int | None:
+    """The whole number an override's value reads as (Hydra's ``1_0``, a quoted ``'2'``), or None."""
+    v = value.strip()
+    if len(v) >= 2 and v[0] == v[-1] and v[0] in "'\"":
+        v = v[1:-1].strip()
+    try:
+        return int(v)
+    except ValueError:
+        return None
 
 
 def strict_bools(overrides, cfg: DictConfig) -> None:
@@ -86,7 +94,7 @@ def strict_bools(overrides, cfg: DictConfig) -> None:
     for line in overrides:
         key, sep, value = str(line).partition("=")
         key = key.lstrip("+~")
-        if not sep or key.startswith("hydra.") or not _WHOLE.fullmatch(value) or value.strip() in ("0", "1"):
+        if not sep or key.startswith("hydra.") or _whole(value) in (None, 0, 1):
             continue
         if isinstance(OmegaConf.select(cfg, key, default=None, throw_on_missing=False), bool):
             raise ConfigError(key, f"takes true or false, got {value!r}")

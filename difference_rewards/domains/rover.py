@@ -391,7 +391,6 @@ def dpp_rewards(trajectory, poi_pos, poi_values, delta_min: float = 1.0, radius:
     for n, with_n in enumerate(values, 1):  # [..., T, P, N]
         if aggregate == "sum":  # the gains summed, not two sums subtracted: 0 where no copy counts
             gain = (with_n - best).sum((-2, -3))
-            g, g_most = best.sum((-2, -3)), with_n.sum((-2, -3))
         else:
             g, g_most = best.amax(-3).sum(-2), with_n.amax(-3).sum(-2)
             gain = g_most - g
@@ -400,10 +399,15 @@ def dpp_rewards(trajectory, poi_pos, poi_values, delta_min: float = 1.0, radius:
     if not escalation:
         return _out(dpp[..., -1, :], was_numpy)
     # D and D++ come from different sums: where they are equal, rounding may put either
-    # above. A rise counts only beyond the rounding of G's sums (G with the most copies
-    # is the largest G compared), so a tie goes to D, in float32 and float64 alike.
-    tol = ROUNDING_ULPS * torch.finfo(d.dtype).eps * (g + g_most)
-    return _out(escalate(d, dpp, tol), was_numpy)
+    # above, so a rise counts only beyond the rounding of what was summed, and a tie goes
+    # to D in float32 and float64 alike. With the sum, D adds up its terms without
+    # cancelling and D++ its gains, each a value less another: the values of the steps
+    # the copies change. With the max both are G less another G.
+    if aggregate == "sum":
+        scale = d.abs() + ((with_n + best) * (with_n != best)).sum((-2, -3))
+    else:
+        scale = g + g_most
+    return _out(escalate(d, dpp, ROUNDING_ULPS * torch.finfo(d.dtype).eps * scale), was_numpy)
 
 
 class RoverDomain:

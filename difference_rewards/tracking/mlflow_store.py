@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import fcntl
+import glob
 import json
 import logging
 import os
@@ -97,7 +98,8 @@ def _create_whole(db: str) -> None:
     no store at all, not one that no later open can migrate. The caller holds the lock."""
     from mlflow.tracking import MlflowClient  # mlflow: 2.5 s, as in client()
 
-    for stale in Path(db).parent.glob(Path(db).name + CREATING + "*"):  # a creator killed earlier
+    db = os.path.realpath(db)  # a symlink's target is the store, made in its folder
+    for stale in Path(db).parent.glob(glob.escape(Path(db).name) + CREATING + "*"):  # a creator killed earlier
         stale.unlink(missing_ok=True)
     part = f"{db}{CREATING}{os.getpid()}"
     c = MlflowClient(tracking_uri=f"sqlite:///{part}")
