@@ -124,3 +124,14 @@ def trusted_key(bundle) -> str:
     from dr_deploy.signing import PUBLIC
 
     return (Path(bundle).parent / "keys" / PUBLIC).read_text().strip()
+
+
+# The longest files first (CI's --durations): with `-n 2 --dist loadfile` each file runs
+# whole on one worker, and a long file handed out last runs alone at the end.
+LONGEST_FIRST = ("test_sweep_faults.py", "test_analysis.py", "test_scaling.py", "test_ros2.py", "test_faults.py",
+                 "test_sweep_truth.py", "test_docs_readme.py", "test_resume.py", "test_wheel.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
