@@ -149,7 +149,9 @@ def test_converged_by_reads_each_trial_with_its_options(tmp_path, store):
 def test_factoredness_smoke_study_and_its_notebook(tmp_path, store):
     from difference_rewards.commands.figures import run_notebook
 
+    sizes = "experiment=study_rovers20,study_rovers10,study_rovers5"  # 50 and 100 rovers: most of the time, no new path
     for multirun in dr_train_args("factoredness", "smoke"):
+        multirun = [sizes if a.startswith("experiment=") else a for a in multirun]
         proc = dr_train([*multirun[:-1], f"tracking.uri={store}", f"hydra.sweep.dir={tmp_path / multirun[-1][-1]}"],
                         tmp_path)
         assert proc.returncode == 0, proc.stderr[-2000:]
@@ -157,11 +159,11 @@ def test_factoredness_smoke_study_and_its_notebook(tmp_path, store):
     out = nb.parent
     assert (out / "factoredness-smoke.png").stat().st_size > 1000
     pts = pd.read_csv(out / "factoredness-smoke-points.csv")
-    assert sorted(pts["size"].unique()) == [5, 10, 20, 50, 100] and sorted(pts["hidden"].unique()) == [4, 32]
+    assert sorted(pts["size"].unique()) == [5, 10, 20] and sorted(pts["hidden"].unique()) == [4, 32]
     assert (pts["trials"] == 2).all() and (pts["D_trials"] == 2).all()
     assert pts["ratio"].notna().all() and pts["factoredness"].between(0, 1).all()
     corr = pd.read_csv(out / "factoredness-smoke-correlations.csv")
-    assert list(corr["correlation"]) == ["pearson", "spearman"] and (corr["points"] == 10).all()
+    assert list(corr["correlation"]) == ["pearson", "spearman"] and (corr["points"] == 6).all()
     assert list(corr["factoredness"]) == ["factoredness"] * 2  # uniform states only: none measured on visited
 
 
