@@ -364,7 +364,7 @@ def _coupled_difference(d2: Tensor, pv: Tensor, delta_min: float, radius, aggreg
     return _aggregate(best, "max").unsqueeze(-1) - without.amax(-3).sum(-2)
 
 
-ROUNDING_ULPS = 4  # the rounding of a sum of an episode's POI values, in ulps of the sum (about 0.5 seen)
+ROUNDING_ULPS = 4  # the rounding D++ allows a rise, in ulps of what was summed (about 0.5 seen)
 
 
 def dpp_rewards(trajectory, poi_pos, poi_values, delta_min: float = 1.0, radius: float | None = None,
